@@ -19,7 +19,8 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 # Other parts of facsim add their sub-commands through a module with ``register(subparsers)``, listed here.
 COMMAND_MODULES: tuple[str, ...] = ("stimuli.sets.commands", "stimuli.protocol.commands", "study.commands",
-                                     "analysis.simulate.commands", "analysis.demo", "analysis.commands")
+                                     "analysis.simulate.commands", "analysis.demo", "analysis.commands",
+                                     "study.designer.commands")
 
 
 def _map_point(text: str) -> tuple[float, float]:

@@ -26,7 +26,7 @@ from .render.lights import get_light
 from .render.renderer import FaceRenderer
 from .rig.facerig import FaceRig
 
-__all__ = ["RenderOptions", "render_image", "export_face_mesh", "software_versions", "oval_mask", "apply_mask"]
+__all__ = ["RenderOptions", "render_image", "render_pixels", "export_face_mesh", "software_versions", "oval_mask", "apply_mask"]
 
 
 def software_versions() -> dict:
@@ -106,12 +106,7 @@ def render_image(spec: FaceSpec, output: "str | Path", options: RenderOptions = 
     r = renderer or FaceRenderer(rig, size=options.size, samples=options.samples, view=options.view,
                                  light=options.light, background=options.background)
     try:
-        look = resolve_look(options.skin, tuple(options.tints), rig, face)
-        r.set_appearance(look.appearance)
-        r.set_tints(look.tints)
-        img = r.render(face.shape_weights, view=options.view, light=options.light, pose=face.head_pose, measure=True)
-        if options.mask:
-            img = apply_mask(img, r.background)
+        img, look = render_pixels(face, options, r, measure=True)
         face.warnings = sorted(set(face.warnings) | set(look.warnings))
         record = picture_record(face, r, options)
         record["colour"] = {**look.record, "measured": r.last_measurement.as_dict()}
@@ -123,6 +118,21 @@ def render_image(spec: FaceSpec, output: "str | Path", options: RenderOptions = 
         if own:
             r.close()
     return record
+
+
+def render_pixels(face: ResolvedFace, options: RenderOptions, renderer: FaceRenderer, *, measure: bool = False):
+    """The picture of a resolved face as ``render_image`` makes it, before encoding: ``(img, look)`` with
+    ``img`` the ``(size, size, 4)`` float32 linear RGBA frame (masked when ``options.mask``) and ``look`` the
+    resolved skin and tints. The designer draws its frames with this too, so what it shows is what
+    ``facsim render`` writes."""
+    look = resolve_look(options.skin, tuple(options.tints), renderer.rig, face)
+    renderer.set_appearance(look.appearance)
+    renderer.set_tints(look.tints)
+    img = renderer.render(face.shape_weights, view=options.view, light=options.light, pose=face.head_pose,
+                          measure=measure)
+    if options.mask:
+        img = apply_mask(img, renderer.background)
+    return img, look
 
 
 def picture_record(face: ResolvedFace, r: FaceRenderer, options: RenderOptions) -> dict:

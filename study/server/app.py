@@ -127,6 +127,8 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     from stimuli.protocol import load_protocol
     from study.catalogue import Catalogue
     from study.plan import conditions
+    from stimuli.rig import FaceRig
+    from study.designer.routes import DesignerRoutes
     from study.store import Store
 
     protocol = load_protocol(protocol_path)
@@ -148,6 +150,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
                        conditions=conditions(protocol))
     api = ParticipantAPI(state)
     pages = ExperimenterPages(state)
+    designer = DesignerRoutes(FaceRig.default(), guard=pages.refusal)
 
     async def stimulus(request: Request) -> Response:
         return await stimulus_file(request, catalogue)
@@ -182,11 +185,13 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
         Route("/experimenter/login", pages.login, methods=["POST"]),
         Route("/experimenter/api/summary", pages.summary),
         Route("/experimenter/export/{name}", pages.export),
+        *designer.routes("/experimenter/design"),
     ]
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
         yield
+        designer.close()
         if own_store:
             store.close()
 

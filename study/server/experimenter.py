@@ -45,6 +45,10 @@ class ExperimenterPages:
         token = auth[7:] if auth.lower().startswith("bearer ") else request.cookies.get(COOKIE)
         return token_matches(token, self.state.token_hash)
 
+    def refusal(self, request: Request) -> Response | None:
+        """``None`` for a request that carries the token, else the 401 answer (the login form for a browser)."""
+        return None if self._authorised(request) else self._denied(request)
+
     def _denied(self, request: Request) -> Response:
         if "text/html" in request.headers.get("accept", ""):
             return _page("facsim: experimenter login", _LOGIN_FORM, status=401)
@@ -106,7 +110,9 @@ class ExperimenterPages:
                 '<li><a href="/experimenter/export/sessions.jsonl">sessions.jsonl</a>: every session with its plan</li>'
                 "</ul><p class=\"muted\">A Psych-DS folder with a data dictionary: <code>facsim export --db URL -o DIR"
                 "</code>.</p>"
-                f"<p class=\"muted\">Study link: <code>{html.escape(st.study_link(request))}</code></p>")
+                f"<p class=\"muted\">Study link: <code>{html.escape(st.study_link(request))}</code></p>"
+                '<h2>Design</h2><p><a href="/experimenter/design/">The expression designer</a>: the domain control '
+                "map and AU sliders, rendered live; its faces can be pasted into a protocol.</p>")
         return _page(f"facsim: {st.protocol.name}", body, refresh=10)
 
     async def export(self, request: Request) -> Response:

@@ -1,0 +1,284 @@
+"""Where the designer's URL becomes a face: the page state, its query string, and what "Save this face" gives.
+
+The designer page keeps its whole state in the URL's query string, with the names and spellings of
+``facsim render``'s options, so a link opens the same face and the same state can be rendered from the
+command line::
+
+    ?recipes=alkawaz2015&map=0.3,0.5&au=L12:0.400&au=4B&view=frontal&light=neutral&skin=preset:ita-light
+
+=============  ===================================================================================================
+key            value
+=============  ===================================================================================================
+``recipes``    recipe set (``alkawaz2015``, ``emfacs``); default ``alkawaz2015``
+``map``        ``X,Y`` in -1..1: a point of the domain control map (Algorithm 1); default ``0,0`` (neutral)
+``poles``      the map's four pole expressions at +y, -y, +x, -x; default ``happiness,anger,sadness,fear``
+``expression`` ``NAME[:INTENSITY]`` from the recipe set, instead of a map point (at most one of the two)
+``au``         an extra action unit (``12C``, ``L14A``, ``25:0.400``), repeatable, added on top
+``view``       one of the renderer's views; ``light`` one of its light presets
+``skin``       ``preset:NAME``, ``L=..,a=..,b=..`` or ``melanin=..,haemoglobin=..``; default the default skin
+``tint``       a regional tint (``anger-flush:0.6``, ``cheeks:da=+8``), repeatable
+``size``       image side in pixels, 64..1024 (default 512); ``background`` grey 0..255 or ``#RRGGBB``
+               (default 188); ``mask`` ``1`` for the oval mask
+=============  ===================================================================================================
+
+:meth:`DesignState.from_query` checks every value with the same parsers as the command line and the protocol
+loader, and raises :class:`StateError` naming the key and the value, so a bad link gives a clear message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+from dataclasses import dataclass, replace
+from typing import Mapping, Sequence
+from urllib.parse import urlencode
+
+from stimuli.blend.domain_map import DEFAULT_POLES
+from stimuli.errors import FacsimError
+from stimuli.face import FaceSpec, resolve
+from stimuli.facs.notation import parse_au
+from stimuli.facs.recipes import expression_names, parse_expression_token, recipe_set_names
+from stimuli.picture import RenderOptions
+from stimuli.protocol.schema import canonical_au
+
+__all__ = ["DesignState", "StateError", "KEYS", "SIZE_RANGE"]
+
+KEYS = ("recipes", "map", "poles", "expression", "au", "view", "light", "skin", "tint", "size", "background",
+        "mask")
+_REPEATED = ("au", "tint")
+SIZE_RANGE = (64, 1024)
+_DEFAULT_BACKGROUND = "188"
+
+
+class StateError(FacsimError):
+    """A bad value in the designer's state; ``key`` names the query key."""
+
+    def __init__(self, key: str, message: str):
+        super().__init__(f"{key}: {message}")
+        self.key = key
+
+
+def _cli_parser(name: str):
+    # the command line's own value parsers, so a link and `facsim render` read a value the same way
+    from stimuli import cli
+
+    return getattr(cli, name)
+
+
+def _one(params: Mapping[str, Sequence[str]], key: str) -> str | None:
+    values = params.get(key) or []
+    if len(values) > 1:
+        raise StateError(key, f"given {len(values)} times; give it once")
+    return values[0] if values else None
+
+
+def _number_text(x: float) -> str:
+    text = repr(float(x))
+    return text[:-2] if text.endswith(".0") else text
+
+
+@dataclass(frozen=True)
+class DesignState:
+    """One face on the designer page: what to draw (:class:`~stimuli.face.FaceSpec`), how (the render options),
+    and the spellings it was given in (``background`` as typed, canonical AU tokens)."""
+
+    face: FaceSpec
+    options: RenderOptions
+    background_text: str = _DEFAULT_BACKGROUND
+
+    # ------------------------------------------------------------------ reading
+    @classmethod
+    def from_query(cls, params: Mapping[str, Sequence[str]], rig=None) -> "DesignState":
+        """Read a parsed query string (``{key: [values]}``, as :func:`urllib.parse.parse_qs` gives); raises
+        :class:`StateError` for an unknown key or a bad value, naming the key."""
+        for key in params:
+            if key not in KEYS:
+                from stimuli.protocol._base import did_you_mean
+
+                raise StateError(key, f"unknown key{did_you_mean(key, KEYS)}; the keys are {', '.join(KEYS)}")
+        recipes = _one(params, "recipes") or FaceSpec().recipes
+        if recipes not in recipe_set_names():
+            raise StateError("recipes", f"unknown recipe set {recipes!r}; valid: {', '.join(recipe_set_names())}")
+        face = FaceSpec(recipes=recipes)
+        map_text, expression = _one(params, "map"), _one(params, "expression")
+        if map_text is not None and expression is not None:
+            raise StateError("map", "give a map point or an expression, not both")
+        if map_text is not None:
+            try:
+                point = _cli_parser("_map_point")(map_text)
+            except argparse.ArgumentTypeError as exc:
+                raise StateError("map", str(exc).replace("--map", "map")) from None
+            if not all(-1.0 <= c <= 1.0 for c in point):
+                raise StateError("map", f"x and y must lie in -1..1, got {map_text!r}")
+            face = replace(face, map_point=point)
+        poles = _one(params, "poles")
+        if poles is not None:
+            try:
+                names = _cli_parser("_poles")(poles)
+            except argparse.ArgumentTypeError as exc:
+                raise StateError("poles", str(exc).replace("--poles", "poles")) from None
+            valid = expression_names(recipes)
+            for name in names:
+                if name.lower() not in valid:
+                    raise StateError("poles", f"{name!r} is not an expression of {recipes}; valid: {', '.join(valid)}")
+            face = replace(face, poles=tuple(n.lower() for n in names))
+        if expression is not None:
+            try:
+                name, intensity = parse_expression_token(expression, recipes)
+            except FacsimError as exc:
+                raise StateError("expression", str(exc)) from None
+            level = expression.partition(":")[2].strip()
+            level = level.upper() if level.isalpha() else level
+            face = replace(face, expression=f"{name}:{level}" if level else name)
+        tokens = []
+        for token in params.get("au", []):
+            try:
+                spec = parse_au(token)
+            except FacsimError as exc:
+                raise StateError("au", str(exc)) from None
+            tokens.append((spec.code, spec.side or "", spec.weight, canonical_au(token)))
+        # the protocol's spelling and order (AUs combine order-free), so a saved item loads as this very face
+        face = replace(face, aus=tuple(t[-1] for t in sorted(tokens)))
+        options = cls._options(params)
+        state = cls(face, options, _one(params, "background") or _DEFAULT_BACKGROUND)
+        state.check(rig)
+        return state
+
+    @staticmethod
+    def _options(params) -> RenderOptions:
+        kw = {}
+        for key in ("view", "light", "skin"):
+            value = _one(params, key)
+            if value is not None:
+                kw[key] = value
+        size = _one(params, "size")
+        if size is not None:
+            try:
+                kw["size"] = int(size)
+            except ValueError:
+                raise StateError("size", f"must be a whole number of pixels, got {size!r}") from None
+            lo, hi = SIZE_RANGE
+            if not lo <= kw["size"] <= hi:
+                raise StateError("size", f"must lie in {lo}..{hi}, got {kw['size']}")
+        background = _one(params, "background")
+        if background is not None:
+            if background.strip().lower() == "transparent":
+                raise StateError("background", "the designer shows opaque backgrounds: a grey level 0..255 or #RRGGBB")
+            try:
+                kw["background"] = _cli_parser("_background")(background)
+            except argparse.ArgumentTypeError as exc:
+                raise StateError("background", str(exc).replace("--background", "background")) from None
+        else:
+            kw["background"] = _cli_parser("_background")(_DEFAULT_BACKGROUND)
+        mask = _one(params, "mask")
+        if mask is not None:
+            if mask not in ("0", "1"):
+                raise StateError("mask", f"must be 0 or 1, got {mask!r}")
+            kw["mask"] = mask == "1"
+        kw["tints"] = tuple(params.get("tint", ()))
+        options = RenderOptions(**kw)
+        for key, check in (("view", lambda: RenderOptions(view=options.view).validate()),
+                           ("light", lambda: RenderOptions(light=options.light).validate()),
+                           ("skin", lambda: RenderOptions(skin=options.skin).validate()),
+                           ("tint", options.validate)):
+            try:
+                check()
+            except (FacsimError, ValueError) as exc:
+                raise StateError(key, str(exc)) from None
+        return options
+
+    def check(self, rig=None) -> None:
+        """Resolve the face on ``rig`` (default: the packaged head), so an AU the rig cannot show is a
+        :class:`StateError` now rather than a failed frame."""
+        from stimuli.rig import FaceRig
+
+        try:
+            resolve(self.face, rig or FaceRig.default())
+        except FacsimError as exc:
+            raise StateError("au" if self.face.aus else "expression", str(exc)) from None
+
+    # ------------------------------------------------------------------ writing
+    def fields(self) -> dict:
+        """The state as a JSON-able dict of query keys (canonical values), what the page sets its controls from."""
+        f = self.face
+        o = self.options
+        return {"recipes": f.recipes, "map": list(f.map_point) if f.map_point else None, "poles": list(f.poles),
+                "expression": f.expression, "au": list(f.aus), "view": o.view, "light": o.light, "skin": o.skin,
+                "tint": list(o.tints), "size": o.size, "background": self.background_text, "mask": o.mask}
+
+    def pairs(self) -> list[tuple[str, str]]:
+        """The query's ``(key, value)`` pairs in :data:`KEYS` order, defaults left out."""
+        f, o = self.face, self.options
+        out: list[tuple[str, str]] = []
+        if f.recipes != FaceSpec().recipes:
+            out.append(("recipes", f.recipes))
+        if f.map_point is not None:
+            out.append(("map", ",".join(_number_text(c) for c in f.map_point)))
+        if tuple(f.poles) != DEFAULT_POLES:
+            out.append(("poles", ",".join(f.poles)))
+        if f.expression is not None:
+            out.append(("expression", f.expression))
+        out += [("au", t) for t in f.aus]
+        defaults = RenderOptions()
+        for key in ("view", "light"):
+            if getattr(o, key) != getattr(defaults, key):
+                out.append((key, getattr(o, key)))
+        if o.skin is not None:
+            out.append(("skin", o.skin))
+        out += [("tint", t) for t in o.tints]
+        if o.size != defaults.size:
+            out.append(("size", str(o.size)))
+        if self.background_text != _DEFAULT_BACKGROUND:
+            out.append(("background", self.background_text))
+        if o.mask:
+            out.append(("mask", "1"))
+        return out
+
+    def query(self) -> str:
+        """The canonical query string (no leading ``?``)."""
+        return urlencode(self.pairs(), safe=",:;=")
+
+    def render_command(self, output: str = "face.png") -> str:
+        """The ``facsim render`` command line that draws the same pixels."""
+        args = ["facsim", "render"]
+        pairs = self.pairs()
+        if not any(key == "background" for key, _ in pairs):
+            # the page's default grey is the protocol's (#bcbcbc); `facsim render`'s own default is linear 0.5
+            pairs.append(("background", self.background_text))
+        for key, value in pairs:
+            # one word per option: a value may start with "-" (map=-0.4,0.6); the mask is a flag
+            args.append("--mask" if key == "mask" else f"--{key}={value}")
+        return shlex.join(args + ["-o", output])
+
+    def protocol_item(self) -> str:
+        """A ``[[stimuli.blocks.items]]`` table (TOML) for a ``design = "list"`` block."""
+        f, o = self.face, self.options
+
+        def q(text: str) -> str:
+            return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+        lines = ["[[stimuli.blocks.items]]"]
+        if f.expression is not None:
+            name, _, level = f.expression.partition(":")
+            lines.append(f"expression = {q(name)}")
+            if level:
+                lines.append(f"intensity = {level if not level.isalpha() else q(level)}")
+        if f.map_point is not None:
+            lines.append(f"map = [{', '.join(_number_text(c) for c in f.map_point)}]")
+            lines.append(f"poles = [{', '.join(q(p) for p in f.poles)}]")
+        if f.aus:
+            lines.append(f"aus = [{', '.join(q(t) for t in f.aus)}]")
+        lines += [f"recipes = {q(f.recipes)}", f"view = {q(o.view)}", f"light = {q(o.light)}",
+                  f"size = {o.size}", f"background = {q(self._background_hex())}", f"mask = {str(o.mask).lower()}"]
+        if o.skin is not None:
+            lines.append(f"skin = {q(o.skin)}")
+        if o.tints:
+            lines.append(f"tints = [{', '.join(q(t) for t in o.tints)}]")
+        return "\n".join(lines) + "\n"
+
+    def _background_hex(self) -> str:
+        text = self.background_text.strip().lower()
+        if text.startswith("#"):
+            return text
+        level = int(text)
+        return "#" + f"{level:02x}" * 3

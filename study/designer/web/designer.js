@@ -1,0 +1,419 @@
+// The facsim designer page: the domain control map, AU sliders and look controls, drawn live by the server.
+//
+// Every change updates the page's URL (the same keys as `facsim render`) and asks the server for a frame.
+// At most MAX_INFLIGHT requests are on their way at once; changes made meanwhile are folded into the next
+// request, and the server skips a request when a newer one from this page is waiting, so the renderer is
+// always drawing the newest face: when the browser or the renderer falls behind, intermediate faces are
+// dropped, never queued. window.facsimDesigner.stats records frames, drops and the time from each input to
+// the frame that shows it. For benchmarks only, the URL's fragment can set "#inflight=N" or "#queue" (every
+// input gets its own frame, in order: the naive design this page avoids).
+"use strict";
+(() => {
+  const FRAGMENT = new URLSearchParams(location.hash.slice(1));
+  const QUEUE = FRAGMENT.has("queue");
+  const MAX_INFLIGHT = QUEUE ? 1e9 : Number(FRAGMENT.get("inflight") || 3);
+  const DEFAULT_RECIPES = "alkawaz2015";
+  const DEFAULT_BACKGROUND = "188";
+  const $ = (id) => document.getElementById(id);
+  const face = $("face");
+  const faceCtx = face.getContext("2d");
+  const pad = $("pad");
+  const padCtx = pad.getContext("2d");
+
+  let options = null;
+  const state = { recipes: DEFAULT_RECIPES, mode: "map", map: [0, 0], poles: null, expression: null, intensity: 1,
+    aus: new Map(), view: "frontal", light: "neutral", skin: "", skinCustom: "", tints: "", size: 512,
+    background: DEFAULT_BACKGROUND, mask: false };
+
+  const page = Math.random().toString(36).slice(2, 12);
+  let seq = 0, inflight = 0, dirty = false, lastDrawn = 0, urlTimer = null;
+  let pendingInputs = [];           // input times not yet sent
+  let awaiting = [];                // {seq, t}: inputs sent, waiting for a frame at least that new
+  const stats = { inputs: 0, requests: 0, frames: 0, skipped: 0, stale: 0, errors: 0, latencies: [],
+    renderMs: [], frameTimes: [] };
+  const api = { stats, ready: false, lastSeq: () => lastDrawn, query: () => buildQuery(), message: () =>
+    ($("message").hidden ? "" : $("message").textContent) };
+  window.facsimDesigner = api;
+
+  // ------------------------------------------------------------------ the query (the page's state)
+  const enc = (v) => encodeURIComponent(v).replace(/%3A/gi, ":").replace(/%2C/gi, ",").replace(/%3B/gi, ";");
+  const num = (x) => String(Math.round(x * 1000) / 1000);
+
+  function auTokens() {
+    const out = [];
+    [...state.aus.entries()].sort((a, b) => a[0] - b[0]).forEach(([code, a]) => {
+      if (a.weight > 0) out.push(`${a.side}${code}:${a.weight.toFixed(3)}`);
+    });
+    return out;
+  }
+
+  function tintList() {
+    return state.tints.split(";").map((t) => t.trim()).filter((t) => t);
+  }
+
+  function buildQuery() {
+    const p = [];
+    if (state.recipes !== DEFAULT_RECIPES) p.push(["recipes", state.recipes]);
+    if (state.mode === "map" && (state.map[0] !== 0 || state.map[1] !== 0)) p.push(["map", state.map.map(num).join(",")]);
+    if (state.poles && state.poles.join(",") !== options.poles.join(",")) p.push(["poles", state.poles.join(",")]);
+    if (state.mode === "expression" && state.expression) {
+      p.push(["expression", `${state.expression}:${state.intensity.toFixed(2)}`]);
+    }
+    auTokens().forEach((t) => p.push(["au", t]));
+    if (state.view !== "frontal") p.push(["view", state.view]);
+    if (state.light !== "neutral") p.push(["light", state.light]);
+    const skin = state.skinCustom.trim() || state.skin;
+    if (skin) p.push(["skin", skin]);
+    tintList().forEach((t) => p.push(["tint", t]));
+    if (state.size !== 512) p.push(["size", String(state.size)]);
+    if (state.background.trim() !== DEFAULT_BACKGROUND) p.push(["background", state.background.trim()]);
+    if (state.mask) p.push(["mask", "1"]);
+    return p.map(([k, v]) => `${k}=${enc(v)}`).join("&");
+  }
+
+  function letterFor(w) {
+    if (!(w > 0)) return "–";
+    const { names, upper } = options.letters;
+    for (let i = 0; i < names.length; i++) if (w <= upper[i] + 1e-9) return names[i];
+    return names[names.length - 1];
+  }
+
+  // ------------------------------------------------------------------ frames
+  function changed() {
+    stats.inputs++;
+    pendingInputs.push(performance.now());
+    dirty = true;
+    if (QUEUE && api.ready) { send(); return; }
+    scheduleUrl();
+    pump();
+  }
+
+  function pump() {
+    while (dirty && inflight < MAX_INFLIGHT && api.ready) send();
+  }
+
+  function send() {
+    dirty = false;
+    const my = ++seq;
+    pendingInputs.forEach((t) => awaiting.push({ seq: my, t }));
+    pendingInputs = [];
+    inflight++;
+    stats.requests++;
+    // in queue mode every request has its own page id, so the server draws each one
+    const id = QUEUE ? `${page}-${my}` : page;
+    fetch(`api/frame?${buildQuery()}`, { cache: "no-store", headers: { "x-facsim-page": id, "x-facsim-seq": String(my) } })
+      .then(async (r) => {
+        if (r.status === 204) { stats.skipped++; return; }
+        if (!r.ok) {
+          const body = await r.json().catch(() => ({ error: `HTTP ${r.status}` }));
+          stats.errors++;
+          showMessage(body.error || `HTTP ${r.status}`);
+          return;
+        }
+        const buf = await r.arrayBuffer();
+        if (my < lastDrawn) { stats.stale++; return; }
+        const size = Number(r.headers.get("x-facsim-size"));
+        if (face.width !== size) { face.width = size; face.height = size; }
+        faceCtx.putImageData(new ImageData(new Uint8ClampedArray(buf), size, size), 0, 0);
+        lastDrawn = my;
+        stats.frames++;
+        stats.renderMs.push(Number(r.headers.get("x-facsim-render-ms")));
+        clearMessageIfFrameError();
+        requestAnimationFrame(() => {
+          const now = performance.now();
+          stats.frameTimes.push(now);
+          awaiting = awaiting.filter((a) => {
+            if (a.seq > my) return true;
+            stats.latencies.push(now - a.t);
+            return false;
+          });
+        });
+      })
+      .catch((e) => { stats.errors++; showMessage(`the server did not answer (${e.message}); change anything to retry`); })
+      .finally(() => { inflight--; pump(); });
+  }
+
+  function scheduleUrl() {
+    if (urlTimer) return;
+    urlTimer = setTimeout(() => {
+      urlTimer = null;
+      const q = buildQuery();
+      history.replaceState(null, "", q ? `?${q}` : location.pathname);
+    }, 200);
+  }
+
+  let frameError = false;
+  function showMessage(text, fromFrame = true) {
+    const m = $("message");
+    m.textContent = text;
+    m.hidden = false;
+    frameError = fromFrame;
+  }
+  function clearMessageIfFrameError() {
+    if (frameError) { $("message").hidden = true; frameError = false; }
+  }
+
+  function showStats() {
+    const now = performance.now();
+    const recent = stats.frameTimes.filter((t) => t > now - 2000).length / 2;
+    const lat = stats.latencies.slice(-40).sort((a, b) => a - b);
+    const p95 = lat.length ? lat[Math.min(lat.length - 1, Math.floor(0.95 * lat.length))] : NaN;
+    const dropped = stats.inputs - stats.frames;
+    $("stats").textContent = `${recent.toFixed(1)} frames/s · input→image p95 ${isNaN(p95) ? "–" : p95.toFixed(0)} ms` +
+      ` · ${stats.frames} frames · ${Math.max(0, dropped)} inputs folded`;
+  }
+
+  // ------------------------------------------------------------------ the domain control map
+  function drawPad() {
+    const w = pad.width, h = pad.height;
+    padCtx.clearRect(0, 0, w, h);
+    padCtx.fillStyle = "#f7f7f7";
+    padCtx.fillRect(0, 0, w, h);
+    padCtx.strokeStyle = "#ccc";
+    for (let i = 1; i < 8; i++) {
+      padCtx.beginPath(); padCtx.moveTo((i * w) / 8, 0); padCtx.lineTo((i * w) / 8, h); padCtx.stroke();
+      padCtx.beginPath(); padCtx.moveTo(0, (i * h) / 8); padCtx.lineTo(w, (i * h) / 8); padCtx.stroke();
+    }
+    padCtx.strokeStyle = "#888";
+    padCtx.beginPath(); padCtx.moveTo(w / 2, 0); padCtx.lineTo(w / 2, h); padCtx.moveTo(0, h / 2); padCtx.lineTo(w, h / 2); padCtx.stroke();
+    const poles = state.poles || options.poles;
+    padCtx.fillStyle = "#333";
+    padCtx.font = "12px system-ui, sans-serif";
+    padCtx.textAlign = "center";
+    padCtx.fillText(poles[0], w / 2, 13);
+    padCtx.fillText(poles[1], w / 2, h - 5);
+    padCtx.save(); padCtx.translate(w - 6, h / 2); padCtx.rotate(Math.PI / 2); padCtx.fillText(poles[2], 0, 0); padCtx.restore();
+    padCtx.save(); padCtx.translate(12, h / 2); padCtx.rotate(-Math.PI / 2); padCtx.fillText(poles[3], 0, 0); padCtx.restore();
+    padCtx.fillText("neutral", w / 2 + 26, h / 2 - 5);
+    const active = state.mode === "map";
+    const [x, y] = state.map;
+    padCtx.fillStyle = active ? "#0b5cad" : "#aaa";
+    padCtx.beginPath();
+    padCtx.arc(((x + 1) / 2) * w, ((1 - y) / 2) * h, 7, 0, 2 * Math.PI);
+    padCtx.fill();
+    $("map-out").textContent = `x ${x.toFixed(3)}, y ${y.toFixed(3)}`;
+  }
+
+  function padPoint(ev) {
+    const r = pad.getBoundingClientRect();
+    const clamp = (v) => Math.max(-1, Math.min(1, v));
+    const x = clamp(((ev.clientX - r.left) / r.width) * 2 - 1);
+    const y = clamp(1 - ((ev.clientY - r.top) / r.height) * 2);
+    return [Math.round(x * 1000) / 1000, Math.round(y * 1000) / 1000];
+  }
+
+  function setMap(point) {
+    if (state.mode !== "map") setMode("map");
+    state.map = point;
+    drawPad();
+    changed();
+  }
+
+  pad.tabIndex = 0;
+  pad.addEventListener("pointerdown", (ev) => { pad.setPointerCapture(ev.pointerId); setMap(padPoint(ev)); });
+  pad.addEventListener("pointermove", (ev) => { if (pad.hasPointerCapture(ev.pointerId)) setMap(padPoint(ev)); });
+  pad.addEventListener("keydown", (ev) => {
+    const step = ev.shiftKey ? 0.2 : 0.05;
+    const d = { ArrowLeft: [-step, 0], ArrowRight: [step, 0], ArrowUp: [0, step], ArrowDown: [0, -step] }[ev.key];
+    if (!d) return;
+    ev.preventDefault();
+    const c = (v) => Math.round(Math.max(-1, Math.min(1, v)) * 1000) / 1000;
+    setMap([c(state.map[0] + d[0]), c(state.map[1] + d[1])]);
+  });
+
+  function setMode(mode) {
+    state.mode = mode;
+    document.querySelectorAll("input[name=mode]").forEach((r) => { r.checked = r.value === mode; });
+    $("map-box").hidden = mode !== "map";
+    $("expression-box").hidden = mode !== "expression";
+    if (mode === "expression" && !state.expression) state.expression = $("expression").value;
+    drawPad();
+  }
+
+  // ------------------------------------------------------------------ controls
+  function fill(select, values, labels = null) {
+    select.replaceChildren(...values.map((v, i) => {
+      const o = document.createElement("option");
+      o.value = v;
+      o.textContent = labels ? labels[i] : v;
+      return o;
+    }));
+  }
+
+  function fillRecipeControls() {
+    const names = options.recipes[state.recipes];
+    fill($("expression"), names);
+    if (state.expression && names.includes(state.expression)) $("expression").value = state.expression;
+    else state.expression = names.includes("happiness") ? "happiness" : names[0];
+    $("expression").value = state.expression;
+    const poles = state.poles || options.poles;
+    for (let i = 0; i < 4; i++) { fill($(`pole${i}`), names); $(`pole${i}`).value = poles[i]; }
+  }
+
+  function auRow(au) {
+    const row = document.createElement("div");
+    row.className = "au";
+    row.dataset.code = au.code;
+    row.dataset.search = `${au.code} au${au.code} ${au.name}`.toLowerCase();
+    const code = document.createElement("span");
+    code.className = "code";
+    code.textContent = `AU${au.code}`;
+    const name = document.createElement("span");
+    name.className = "name";
+    name.textContent = au.name;
+    name.title = au.name;
+    const side = document.createElement("select");
+    const sides = au.laterality === "required" ? ["L", "R"] : au.laterality === "optional" ? ["", "L", "R"] : [""];
+    fill(side, sides, sides.map((s) => (s === "" ? "both" : s)));
+    side.disabled = sides.length === 1;
+    side.setAttribute("aria-label", `AU${au.code} side`);
+    const range = document.createElement("input");
+    range.type = "range"; range.min = "0"; range.max = "1"; range.step = "0.01"; range.value = "0";
+    range.setAttribute("aria-label", `AU${au.code} ${au.name}`);
+    range.id = `au-${au.code}`;
+    const letter = document.createElement("output");
+    letter.className = "letter";
+    letter.textContent = "–";
+    const update = () => {
+      const w = Number(range.value);
+      state.aus.set(au.code, { side: side.value, weight: w });
+      letter.textContent = w > 0 ? `${letterFor(w)} ${w.toFixed(2)}` : "–";
+      row.classList.toggle("on", w > 0);
+    };
+    range.addEventListener("input", () => { update(); changed(); });
+    side.addEventListener("change", () => { update(); if (Number(range.value) > 0) changed(); });
+    row.append(code, name, side, range, letter);
+    row.set = (s, w) => { side.value = s || side.options[0].value; range.value = String(w); update(); };
+    update();
+    return row;
+  }
+
+  function buildControls() {
+    fill($("recipes"), Object.keys(options.recipes));
+    $("recipes").value = state.recipes;
+    fillRecipeControls();
+    $("aus").replaceChildren(...options.aus.map(auRow));
+    fill($("view"), options.views);
+    fill($("light"), Object.keys(options.lights));
+    const skins = Object.keys(options.skins);
+    fill($("skin"), ["", ...skins.map((s) => `preset:${s}`)],
+      ["default", ...skins.map((s) => `${s} (ITA ${options.skins[s].ita}°)`)]);
+    fill($("size"), options.sizes.map(String));
+    $("size").value = "512";
+
+    $("recipes").addEventListener("change", () => { state.recipes = $("recipes").value; state.poles = null; fillRecipeControls(); drawPad(); changed(); });
+    document.querySelectorAll("input[name=mode]").forEach((r) => r.addEventListener("change", () => { setMode(r.value); changed(); }));
+    $("expression").addEventListener("change", () => { state.expression = $("expression").value; changed(); });
+    $("intensity").addEventListener("input", () => { state.intensity = Number($("intensity").value); showIntensity(); changed(); });
+    for (let i = 0; i < 4; i++) {
+      $(`pole${i}`).addEventListener("change", () => {
+        state.poles = [0, 1, 2, 3].map((j) => $(`pole${j}`).value);
+        drawPad();
+        if (state.mode === "map") changed();
+      });
+    }
+    $("au-filter").addEventListener("input", () => {
+      const f = $("au-filter").value.trim().toLowerCase();
+      document.querySelectorAll(".au").forEach((row) => { row.hidden = f !== "" && !row.dataset.search.includes(f); });
+    });
+    $("au-reset").addEventListener("click", () => { document.querySelectorAll(".au").forEach((row) => row.set("", 0)); changed(); });
+    for (const [id, key, ev] of [["view", "view", "change"], ["light", "light", "change"], ["skin", "skin", "change"],
+      ["skin-custom", "skinCustom", "change"], ["tints", "tints", "change"], ["background", "background", "change"]]) {
+      $(id).addEventListener(ev, () => { state[key] = $(id).value; changed(); });
+    }
+    $("size").addEventListener("change", () => { state.size = Number($("size").value); changed(); });
+    $("mask").addEventListener("change", () => { state.mask = $("mask").checked; changed(); });
+    $("save-button").addEventListener("click", save);
+    $("link-button").addEventListener("click", () => {
+      const q = buildQuery();
+      history.replaceState(null, "", q ? `?${q}` : location.pathname);
+      if (navigator.clipboard) navigator.clipboard.writeText(location.href).catch(() => {});
+    });
+  }
+
+  function showIntensity() {
+    $("intensity-out").textContent = `${state.intensity.toFixed(2)} ${letterFor(state.intensity)}`;
+  }
+
+  async function save() {
+    const q = buildQuery();
+    history.replaceState(null, "", q ? `?${q}` : location.pathname);
+    const r = await fetch(`api/state?${q}`, { cache: "no-store" });
+    const body = await r.json();
+    if (!r.ok) { showMessage(body.error, false); return; }
+    $("protocol-item").value = body.protocol_item;
+    $("command").value = body.command;
+    $("download").href = `api/image.png?${q}`;
+    $("saved").hidden = false;
+  }
+
+  // ------------------------------------------------------------------ the state from a link
+  function weightOf(level) {
+    if (/^[A-Ea-e]$/.test(level)) return options.letters.weights[options.letters.names.indexOf(level.toUpperCase())];
+    return level === "" ? 1 : Number(level);
+  }
+
+  function applyFields(f) {
+    state.recipes = f.recipes;
+    $("recipes").value = f.recipes;
+    state.poles = f.poles.join(",") === options.poles.join(",") ? null : f.poles;
+    if (f.expression) {
+      const [name, level = ""] = f.expression.split(":");
+      state.expression = name;
+      state.intensity = weightOf(level);
+    }
+    fillRecipeControls();
+    $("intensity").value = String(state.intensity);
+    showIntensity();
+    state.map = f.map ? f.map.map(Number) : [0, 0];
+    setMode(f.expression ? "expression" : "map");
+    const rows = new Map([...document.querySelectorAll(".au")].map((row) => [Number(row.dataset.code), row]));
+    rows.forEach((row) => row.set("", 0));
+    for (const token of f.au) {
+      const m = /^([LR]?)(\d+)(?:([A-E])|:([0-9.]+))?$/.exec(token);
+      if (m && rows.has(Number(m[2]))) rows.get(Number(m[2])).set(m[1], weightOf(m[3] || m[4] || ""));
+    }
+    state.view = f.view; $("view").value = f.view;
+    state.light = f.light; $("light").value = f.light;
+    const preset = f.skin && [...$("skin").options].some((o) => o.value === f.skin);
+    state.skin = preset ? f.skin : ""; $("skin").value = state.skin;
+    state.skinCustom = f.skin && !preset ? f.skin : ""; $("skin-custom").value = state.skinCustom;
+    state.tints = f.tint.join("; "); $("tints").value = state.tints;
+    state.size = f.size;
+    if (![...$("size").options].some((o) => o.value === String(f.size))) {
+      const o = document.createElement("option"); o.value = String(f.size); o.textContent = String(f.size); $("size").append(o);
+    }
+    $("size").value = String(f.size);
+    state.background = f.background; $("background").value = f.background;
+    state.mask = f.mask; $("mask").checked = f.mask;
+    drawPad();
+  }
+
+  async function start() {
+    try {
+      options = await (await fetch("api/options", { cache: "no-store" })).json();
+    } catch (e) {
+      showMessage(`the designer's server did not answer (${e.message})`, false);
+      return;
+    }
+    buildControls();
+    // a bad value in the link is left out (with a message naming its key), the rest of the link is kept
+    const given = new URLSearchParams(location.search);
+    const problems = [];
+    let body = null;
+    for (let tries = 0; tries < 30; tries++) {
+      const r = await fetch(`api/state?${given.toString()}`, { cache: "no-store" });
+      body = await r.json();
+      if (r.ok) break;
+      problems.push(`This link's value for "${body.key}" cannot be used: ${body.error}.`);
+      given.delete(body.key);
+    }
+    if (problems.length) showMessage(`${problems.join(" ")} It was left out; the rest of the link is shown.`, false);
+    applyFields(body.fields);
+    api.ready = true;
+    setInterval(showStats, 500);
+    changed();
+  }
+
+  start();
+})();

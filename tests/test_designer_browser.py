@@ -1,0 +1,195 @@
+"""The expression designer in real headless Chromium against the real ``facsim design`` server: dragging on the
+map and moving AU sliders change the face, a saved face rendered by ``facsim render`` gives the pixels the
+page showed, a bad link gives a clear message, and stale frames are dropped rather than queued."""
+
+from __future__ import annotations
+
+import base64
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+import pytest
+
+from stimuli.output.images import read_image
+
+from .study_browser import CHROMIUM, REPO, Console, free_port, launch
+
+pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    pytest.importorskip("playwright.sync_api", reason="the browser tests need Playwright (pip install playwright)")
+    if not Path(CHROMIUM).exists():
+        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium, or set FACSIM_CHROMIUM)")
+    from study.commands import wait_until_up
+
+    port = free_port()
+    log = tmp_path_factory.mktemp("designer") / "server.log"
+    with open(log, "wb") as out:
+        proc = subprocess.Popen([sys.executable, "-m", "stimuli.cli", "design", "--no-browser", "--port", str(port)],
+                                cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    url = f"http://127.0.0.1:{port}"
+    if wait_until_up(url, 60, proc) != "up":
+        proc.kill()
+        pytest.fail(f"facsim design did not start:\n{log.read_text()[-3000:]}")
+    yield url
+    proc.terminate()
+    proc.wait(timeout=20)
+
+
+@pytest.fixture(scope="module")
+def browser(server):
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = launch(p)
+        yield b
+        b.close()
+
+
+@pytest.fixture
+def page(browser):
+    page = browser.new_page(viewport={"width": 1300, "height": 950})
+    page.console = Console(page)
+    yield page
+    page.close()
+
+
+def open_page(page, server, query: str = "", frames: int = 1):
+    page.goto(f"{server}/?{query}")
+    wait_frames(page, frames)
+
+
+def wait_frames(page, n: int, timeout: float = 60.0):
+    page.wait_for_function("(n) => window.facsimDesigner && window.facsimDesigner.stats.frames >= n", arg=n,
+                           timeout=timeout * 1000)
+
+
+def settle(page, timeout: float = 30.0):
+    """Until every input has been shown (no request in flight, nothing pending)."""
+    page.wait_for_function("() => { const d = window.facsimDesigner; return d.ready && d.stats.latencies.length"
+                           " >= d.stats.inputs; }", timeout=timeout * 1000)
+
+
+def shown(page) -> np.ndarray:
+    """The canvas's pixels, exactly as put there."""
+    data = page.evaluate("""() => { const c = document.getElementById('face');
+        const d = c.getContext('2d').getImageData(0, 0, c.width, c.height).data;
+        let s = ''; for (let i = 0; i < d.length; i += 8192) s += String.fromCharCode(...d.subarray(i, i + 8192));
+        return [c.width, btoa(s)]; }""")
+    size, b64 = data
+    return np.frombuffer(base64.b64decode(b64), np.uint8).reshape(size, size, 4)
+
+
+def url_state(page) -> dict:
+    return parse_qs(urlparse(page.url).query)
+
+
+def drag(page, points):
+    box = page.locator("#pad").bounding_box()
+    at = [(box["x"] + box["width"] * (x + 1) / 2, box["y"] + box["height"] * (1 - y) / 2) for x, y in points]
+    page.mouse.move(*at[0])
+    page.mouse.down()
+    for p in at[1:]:
+        page.mouse.move(*p)
+    page.mouse.up()
+
+
+def test_dragging_on_the_map_changes_the_face_and_the_link(page, server):
+    open_page(page, server, "size=128")
+    neutral = shown(page)
+    drag(page, [(0.0, 0.0), (0.2, 0.4), (0.0, 0.9)])  # toward happiness (+y)
+    settle(page)
+    page.wait_for_function("() => location.search.includes('map=')")
+    happy = shown(page)
+    assert np.abs(happy.astype(int) - neutral.astype(int)).max() > 30
+    x, y = (float(c) for c in url_state(page)["map"][0].split(","))
+    assert abs(x) < 0.02 and abs(y - 0.9) < 0.02
+    assert page.locator("#map-out").inner_text().startswith("x 0.0")
+    assert page.console.errors == []
+
+
+def test_an_au_slider_changes_the_face(page, server):
+    open_page(page, server, "size=128")
+    before = shown(page)
+    slider = page.locator("#au-4")  # Brow Lowerer
+    slider.focus()
+    for _ in range(60):
+        page.keyboard.press("ArrowRight")
+    settle(page)
+    page.wait_for_function("() => location.search.includes('au=4')")
+    after = shown(page)
+    assert (after != before).any()
+    assert url_state(page)["au"] == ["4:0.600"] or url_state(page)["au"][0].startswith("4")
+    assert "0.60" in page.locator(".au[data-code='4'] .letter").inner_text()
+    assert page.console.errors == []
+
+
+def test_a_saved_face_rendered_by_facsim_render_gives_the_pixels_shown(page, server, tmp_path):
+    open_page(page, server, "size=128&map=-0.5,0.3&au=R12:0.35&view=three-quarter-left&light=studio&mask=1"
+                            "&skin=preset:ita-brown&tint=anger-flush:0.5")
+    settle(page)
+    page.click("#save-button")
+    page.wait_for_selector("#saved:not([hidden])")
+    command = page.locator("#command").input_value()
+    item = page.locator("#protocol-item").input_value()
+    assert "[[stimuli.blocks.items]]" in item and "map = [-0.5, 0.3]" in item
+    argv = shlex.split(command)
+    assert argv[:2] == ["facsim", "render"]
+    out = tmp_path / "face.png"
+    done = subprocess.run([sys.executable, "-m", "stimuli.cli", "render", *argv[2:-2], "-o", str(out)], cwd=REPO,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    written, meta = read_image(out)
+    on_page = shown(page)
+    assert written.shape[:2] == on_page.shape[:2] == (128, 128)
+    assert (written[..., :3] == on_page[..., :3]).all()
+    assert meta["render"]["skin"] == "preset:ita-brown"
+    href = page.locator("#download").get_attribute("href")
+    assert href.startswith("api/image.png?") and "map=-0.5,0.3" in href
+
+
+@pytest.mark.parametrize("query, key", [("au=99", "au"), ("map=3,0", "map"), ("view=sideways", "view"),
+                                        ("expression=joy", "expression"), ("bogus=1", "bogus")])
+def test_a_bad_link_gives_a_clear_message_and_a_working_page(page, server, query, key):
+    open_page(page, server, f"size=64&{query}")
+    message = page.locator("#message")
+    assert message.is_visible()
+    text = message.inner_text()
+    assert f'"{key}"' in text and "left out" in text
+    assert shown(page).shape == (64, 64, 4)  # the rest of the link was kept
+    drag(page, [(0, 0), (0.5, 0.5)])
+    settle(page)
+    page.wait_for_function("() => location.search.includes('map=')")
+    assert "size" in url_state(page)
+    # the browser logs the refused check of the bad link (a 400), and nothing else
+    assert [e for e in page.console.errors if "status of 400" not in e] == []
+
+
+def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, server):
+    open_page(page, server, "size=256")
+    points = [(0.9 * np.sin(i / 8), 0.9 * np.cos(i / 5)) for i in range(120)]
+    drag(page, points)  # as fast as Playwright can move the mouse: far faster than frames can be drawn
+    settle(page)
+    page.wait_for_timeout(300)  # the link follows the state within 200 ms
+    st = page.evaluate("() => window.facsimDesigner.stats")
+    assert st["inputs"] >= 100
+    assert st["frames"] < st["inputs"] / 2  # intermediate faces were dropped...
+    assert st["stale"] == 0
+    assert len(st["latencies"]) == st["inputs"]  # ...but every input was answered by a newer face
+    x, y = (float(c) for c in url_state(page)["map"][0].split(","))
+    assert abs(x - points[-1][0]) < 0.02 and abs(y - points[-1][1]) < 0.02
+    # the last face shown is the last cursor position's
+    page.goto(f"{server}/?{urlparse(page.url).query}")
+    wait_frames(page, 1)
+    settle(page)
+    final = shown(page)
+    page.goto(f"{server}/?size=256")
+    wait_frames(page, 1)
+    assert (shown(page) != final).any()

@@ -1,0 +1,116 @@
+"""The designer's routes over HTTP (Starlette's test client, the real renderer on Mesa through EGL)."""
+
+from __future__ import annotations
+
+import shlex
+
+import numpy as np
+import pytest
+from starlette.testclient import TestClient
+
+from stimuli.output.images import read_image
+from study.designer.app import create_design_app
+
+
+@pytest.fixture(scope="module")
+def client():
+    with TestClient(create_design_app()) as c:
+        yield c
+
+
+def frame(client, query: str, seq: int = 0, page: str = "t") -> np.ndarray:
+    r = client.get(f"/api/frame?{query}", headers={"x-facsim-seq": str(seq), "x-facsim-page": page})
+    assert r.status_code == 200, r.text
+    size = int(r.headers["x-facsim-size"])
+    return np.frombuffer(r.content, np.uint8).reshape(size, size, 4)
+
+
+def test_the_page_and_its_files_are_served_with_the_security_headers(client):
+    r = client.get("/")
+    assert r.status_code == 200 and "facsim designer" in r.text
+    assert "script-src 'self'" in r.headers["content-security-policy"]
+    assert client.get("/static/designer.js").headers["content-type"].startswith("text/javascript")
+    assert client.get("/static/../state.py").status_code == 404
+    assert client.get("/static/nothing.js").status_code == 404
+
+
+def test_options_list_what_the_rig_can_show(client):
+    o = client.get("/api/options").json()
+    codes = {a["code"]: a for a in o["aus"]}
+    assert 12 in codes and codes[12]["name"] == "Lip Corner Puller" and codes[12]["laterality"] != "none"
+    assert 31 not in codes  # declared unsupported on the default rig
+    assert o["poles"] == ["happiness", "anger", "sadness", "fear"]
+    assert "fear" in o["recipes"]["alkawaz2015"] and o["letters"]["names"] == ["A", "B", "C", "D", "E"]
+
+
+def test_frames_change_with_the_map_point_and_the_aus(client):
+    neutral = frame(client, "size=64")
+    happy = frame(client, "size=64&map=0,1")
+    assert neutral.shape == (64, 64, 4) and (neutral[..., 3] == 255).all()
+    assert np.abs(neutral.astype(int) - happy.astype(int)).max() > 40
+    brow = frame(client, "size=64&au=4E")
+    assert (brow != neutral).any()
+    assert (frame(client, "size=64&map=0,1") == happy).all()  # deterministic
+
+
+def test_a_frame_is_the_picture_facsim_render_writes(client, tmp_path):
+    from stimuli.cli import main
+
+    query = "size=64&map=-0.4,0.6&au=L12:0.3&view=three-quarter-right&light=studio&background=100&mask=1"
+    shown = frame(client, query)
+    s = client.get(f"/api/state?{query}").json()
+    argv = shlex.split(s["command"])[2:-1] + [str(tmp_path / "face.png")]
+    assert main(["render", *argv]) == 0
+    pixels, meta = read_image(tmp_path / "face.png")
+    assert (pixels[..., :3] == shown[..., :3]).all()
+    assert meta["face"]["spec"]["map_point"] == [-0.4, 0.6]
+
+
+def test_the_download_is_the_png_with_its_metadata(client, tmp_path):
+    r = client.get("/api/image.png?size=64&expression=fear:C")
+    assert r.status_code == 200 and r.headers["content-type"] == "image/png"
+    assert r.headers["content-disposition"].startswith('attachment; filename="face-')
+    (tmp_path / "d.png").write_bytes(r.content)
+    pixels, meta = read_image(tmp_path / "d.png")
+    assert pixels.shape[:2] == (64, 64)
+    assert meta["face"]["spec"]["expression"] == "fear:C" and "versions" in meta
+    assert (pixels[..., :3] == frame(client, "size=64&expression=fear:C")[..., :3]).all()
+
+
+def test_bad_values_answer_400_naming_the_key(client):
+    for route in ("frame", "state", "image.png"):
+        r = client.get(f"/api/{route}?au=99&size=64")
+        assert r.status_code == 400 and r.json()["key"] == "au" and "99" in r.json()["error"]
+    r = client.get("/api/frame?size=64", headers={"x-facsim-seq": "x"})
+    assert r.status_code == 400 and r.json()["key"] == "x-facsim-seq"
+
+
+def test_a_request_older_than_the_pages_newest_is_dropped(client):
+    assert frame(client, "size=64&map=0.5,0", seq=10, page="drop").shape == (64, 64, 4)
+    r = client.get("/api/frame?size=64&map=0.2,0", headers={"x-facsim-seq": "9", "x-facsim-page": "drop"})
+    assert r.status_code == 204
+    assert frame(client, "size=64&map=0.2,0", seq=3, page="another").shape == (64, 64, 4)  # pages are separate
+    assert client.app.app.state.designer.frames.frames_skipped >= 1
+
+
+def test_serve_offers_the_designer_behind_the_experimenter_token(tmp_path):
+    from study.server import create_app
+    from study.server.security import token_hash
+
+    from .study_set import make_study
+
+    protocol, folder = make_study(tmp_path / "set")
+    token = "designer-test-token-0123456789"
+    app = create_app(protocol, folder, db_url=f"sqlite:///{tmp_path / 'study.db'}", cache_dir=tmp_path / "served",
+                     token_hash_value=token_hash(token))
+    with TestClient(app) as c:
+        assert c.get("/experimenter/design/api/options").status_code == 401
+        page = c.get("/experimenter/design/", headers={"accept": "text/html"})
+        assert page.status_code == 401 and "token" in page.text  # the login form
+        auth = {"authorization": f"Bearer {token}"}
+        assert "facsim designer" in c.get("/experimenter/design/", headers=auth).text
+        r = c.get("/experimenter/design", headers=auth, follow_redirects=False)
+        assert r.status_code == 307 and r.headers["location"] == "/experimenter/design/"
+        r = c.get("/experimenter/design/api/frame?size=64", headers=auth)
+        assert r.status_code == 200 and len(r.content) == 64 * 64 * 4
+        assert "/experimenter/design/" in c.get("/experimenter", headers=auth).text
