@@ -18,9 +18,10 @@ from .errors import FacsimError
 __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 # Other parts of facsim add their sub-commands through a module with ``register(subparsers)``, listed here.
-COMMAND_MODULES: tuple[str, ...] = ("stimuli.sets.commands", "stimuli.protocol.commands", "study.commands",
-                                     "analysis.simulate.commands", "analysis.demo", "analysis.commands",
-                                     "study.designer.commands")
+COMMAND_MODULES: tuple[str, ...] = ("stimuli.sets.commands", "stimuli.protocol.commands", "stimuli.identity.commands",
+                                     "study.commands", "analysis.simulate.commands", "analysis.demo",
+                                     "analysis.commands",
+                                     "study.designer.commands", "stimuli.rig.commands")
 
 
 def _map_point(text: str) -> tuple[float, float]:
@@ -81,6 +82,11 @@ def _add_face_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--poles", type=_poles, metavar="E1,E2,E3,E4",
                    help="the map's pole expressions at +y, -y, +x, -x (default happiness,anger,sadness,fear)")
     g.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
+    g.add_argument("--identity", metavar="NAME", default="base",
+                   help="a face identity (see 'facsim identities list'; default base, the rig's own neutral)")
+    g.add_argument("--calibrate-intensity", action="store_true",
+                   help="scale AU weights per identity so that an AU moves every identity's face by the same "
+                        "relative amount as the base face (see README, Identities)")
 
 
 def _face_spec(args):
@@ -126,7 +132,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("au", help="the action units")
     s = p.add_subparsers(dest="au_command", required=True)
-    s.add_parser("list", help="every FACS code with its name, laterality and the rig's shapes").set_defaults(func=_cmd_au_list)
+    q = s.add_parser("list", help="every FACS code with its name, laterality and the rig's shapes")
+    q.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
+    q.set_defaults(func=_cmd_au_list)
 
     p = sub.add_parser("expressions", help="the expression recipes")
     s = p.add_subparsers(dest="expr_command", required=True)
@@ -146,7 +154,12 @@ def build_parser() -> argparse.ArgumentParser:
 def _rig(args):
     from .rig import FaceRig
 
-    return FaceRig.load(args.rig) if args.rig else FaceRig.default()
+    rig = FaceRig.load(args.rig) if args.rig else FaceRig.default()
+    if args.identity.strip().lower() == "base" and not args.calibrate_intensity:
+        return rig
+    from .identity import identity_rig
+
+    return identity_rig(rig, args.identity, calibrate=args.calibrate_intensity)
 
 
 def _render_options(args):
@@ -179,8 +192,9 @@ def _cmd_mesh(args) -> int:
 
 def _cmd_au_list(args) -> int:
     from .facs import AUMapping, format_au_table
+    from .rig import FaceRig
 
-    print(format_au_table(AUMapping.default()))
+    print(format_au_table(AUMapping.for_rig(FaceRig.load(args.rig) if args.rig else FaceRig.default())))
     return 0
 
 

@@ -66,10 +66,11 @@ class ResolvedFace:
     head_pose: dict
     warnings: list[str] = field(default_factory=list)
     expression_weights: dict[str, float] = field(default_factory=dict)
+    intensity_calibration: dict | None = None  # the per-identity AU factors used (stimuli.identity.calibration)
 
     def record(self, target_names) -> dict:
         """A JSON-ready description for image metadata (non-zero shape weights only, by name)."""
-        return {
+        out = {
             "spec": self.spec.as_dict(),
             "au": [format_au(a) for a in self.activations],
             "au_weights": {format_au(AUSpec(a.code, a.side, 1.0)).split(":")[0]: round(float(a.weight), 6)
@@ -79,6 +80,9 @@ class ResolvedFace:
             "head_pose": self.head_pose,
             "warnings": list(self.warnings),
         }
+        if self.intensity_calibration is not None:  # only when used: other records stay as they were
+            out["intensity_calibration"] = self.intensity_calibration
+        return out
 
 
 def _expression_activations(spec: FaceSpec) -> tuple[tuple[AUSpec, ...], dict[str, float]]:
@@ -90,23 +94,43 @@ def _expression_activations(spec: FaceSpec) -> tuple[tuple[AUSpec, ...], dict[st
 
 def domain_map(rig, recipes: str = "alkawaz2015", poles=DEFAULT_POLES, mapping: AUMapping | None = None) -> DomainMap:
     """The domain control map over ``rig``'s shape weights, its poles the full-intensity recipes."""
-    mapping = mapping or AUMapping.default()
+    mapping = mapping or AUMapping.for_rig(rig)
     rows = []
     for pole in poles:
-        w, _ = mapping.shape_weights(recipe_activations(recipes, pole, 1.0), rig.target_names)
+        w, _ = _shape_weights(mapping, recipe_activations(recipes, pole, 1.0), rig)
         rows.append(w)
     return DomainMap(tuple(poles), np.asarray(rows, np.float32))
+
+
+def _calibration(rig) -> dict | None:
+    """The intensity calibration an identity rig carries (:func:`stimuli.identity.identity_rig`), or None."""
+    provenance = getattr(rig, "provenance", None) or {}
+    return (provenance.get("identity") or {}).get("calibration")
+
+
+def _shape_weights(mapping: AUMapping, acts, rig) -> tuple[np.ndarray, list[str]]:
+    """``mapping.shape_weights`` on ``rig``, with the AU weights scaled by the rig's intensity calibration
+    (``{code: factor}``; see :mod:`stimuli.identity.calibration`) where it has one."""
+    calibration = _calibration(rig)
+    if calibration is None:
+        return mapping.shape_weights(acts, rig.target_names)
+    from .identity.calibration import scaled_activations
+
+    scaled, clamped = scaled_activations(tuple(parse_au(a) if isinstance(a, str) else a for a in acts),
+                                         calibration["factors"])
+    weights, warnings = mapping.shape_weights(scaled, rig.target_names)
+    return weights, list(warnings) + clamped
 
 
 def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None) -> ResolvedFace:
     """Resolve a :class:`FaceSpec` on ``rig``; raises :class:`~stimuli.errors.FACSError` (or a subclass)
     naming the bad token before any rendering."""
-    mapping = mapping or AUMapping.default()
+    mapping = mapping or AUMapping.for_rig(rig)
     mapping.validate(rig.target_names)
     expr_aus, expr_weights = _expression_activations(spec)
     extra = tuple(parse_au(tok) for tok in spec.aus)
     acts = expr_aus + extra
-    weights, warnings = mapping.shape_weights(acts, rig.target_names)
+    weights, warnings = _shape_weights(mapping, acts, rig)
     weights = np.asarray(weights, np.float32)
     if spec.map_point is not None:
         x, y = (float(c) for c in spec.map_point)
@@ -118,7 +142,7 @@ def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None) -> ResolvedFa
         expr_weights.update({k: v for k, v in dm.expression_weights(x, y).items()})
         for pole, w in dm.expression_weights(x, y).items():
             if w:
-                _, pole_warn = mapping.shape_weights(recipe_activations(spec.recipes, pole, 1.0), rig.target_names)
+                _, pole_warn = _shape_weights(mapping, recipe_activations(spec.recipes, pole, 1.0), rig)
                 warnings.extend(pole_warn)
         # the map is Algorithm 1 verbatim; extra AUs add on top, then the usual clamp to 0..1
         weights = np.clip(weights + map_w, 0.0, 1.0) if acts else map_w
@@ -130,7 +154,7 @@ def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None) -> ResolvedFa
         ends = []
         for token in (a, b):
             name, intensity = parse_expression_token(token)
-            w, warn = mapping.shape_weights(recipe_activations(spec.recipes, name, intensity), rig.target_names)
+            w, warn = _shape_weights(mapping, recipe_activations(spec.recipes, name, intensity), rig)
             ends.append(np.asarray(w, np.float32))
             warnings.extend(warn)
         morph_w = np.float32(1.0 - t) * ends[0] + np.float32(t) * ends[1]
@@ -139,4 +163,5 @@ def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None) -> ResolvedFa
     if not np.isfinite(weights).all():
         raise FACSError("resolved shape weights are not finite")
     pose = mapping.head_pose(acts)
-    return ResolvedFace(spec, acts, weights.astype(np.float32), dict(pose), sorted(set(warnings)), expr_weights)
+    return ResolvedFace(spec, acts, weights.astype(np.float32), dict(pose), sorted(set(warnings)), expr_weights,
+                        _calibration(rig))

@@ -8,7 +8,8 @@ import importlib
 import pytest
 
 MODULES = ["stimuli", "stimuli.rig.facerig", "stimuli.blend.interpolation", "stimuli.render.renderer",
-           "stimuli.facs.notation", "stimuli.facs.recipes", "stimuli.facs.mapping", "stimuli.output.images"]
+           "stimuli.facs.notation", "stimuli.facs.recipes", "stimuli.facs.mapping", "stimuli.output.images",
+           "stimuli.identity.macro", "stimuli.identity.commands"]
 
 
 @pytest.mark.parametrize("name", MODULES)

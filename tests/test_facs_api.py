@@ -8,7 +8,7 @@ EXPECTED = {
     "AU_TABLE", "KINDS", "LATERALITIES", "ActionUnit", "au_codes", "au_info", "lateral_codes",
     "SIDES", "Registry", "IntensityScale", "DEFAULT_SCALE", "EQUAL_SCALE", "INTENSITY_SCALES", "AUSpec",
     "check_weight", "parse_au", "parse_aus", "format_au", "format_aus",
-    "AUMapping", "AUEntry", "MappedFace", "AU_MAPPINGS", "POSE_AXES", "POSE_KEYS", "target_side", "format_au_table",
+    "AUMapping", "AUEntry", "MappedFace", "AU_MAPPINGS", "ARKIT52_TARGETS", "POSE_AXES", "POSE_KEYS", "target_side", "format_au_table",
     "Recipe", "RecipeSet", "RECIPE_SETS", "recipe_set_names", "expression_names", "get_recipe",
     "recipe_activations", "parse_expression_token", "format_expressions",
 }

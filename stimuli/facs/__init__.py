@@ -2,7 +2,8 @@
 
 * :mod:`stimuli.facs.au_table` -- every FACS code with its FACS 2002 name, basis, kind and laterality;
 * :mod:`stimuli.facs.notation` -- AU tokens (``L12C``, ``12:0.7``), intensity letters, name registries;
-* :mod:`stimuli.facs.mapping` -- AU -> rig-target mapping per rig (``data/hm08.toml``), combining rule, head pose;
+* :mod:`stimuli.facs.mapping` -- AU -> rig-target mapping per rig (``data/hm08.toml``, ``data/arkit52.toml``),
+  combining rule, head pose;
 * :mod:`stimuli.facs.recipes` -- cited expression recipe sets (``alkawaz2015``, ``emfacs``).
 
 >>> from stimuli.facs import AUMapping, recipe_activations
@@ -13,6 +14,7 @@
 
 from stimuli.facs.au_table import AU_TABLE, KINDS, LATERALITIES, ActionUnit, au_codes, au_info, lateral_codes
 from stimuli.facs.mapping import (
+    ARKIT52_TARGETS,
     AU_MAPPINGS,
     POSE_AXES,
     POSE_KEYS,

@@ -23,6 +23,15 @@ renderer rotates or shifts the head mesh), or states why the rig cannot show the
     [au.37]
     unsupported = "a movement (the tongue wiping the lips): a still face cannot show it"
 
+Optional top-level key ``missing_targets``: ``"error"`` (the default: every target an entry names must exist in
+the rig) or ``"unsupported"`` (an entry naming a target the rig lacks becomes unsupported on that rig, saying
+which targets are missing). ``arkit52.toml`` uses ``"unsupported"``, so a rig with only some of the ARKit-52
+shapes shows the AUs it has the shapes for.
+
+**Which mapping a rig uses** (:meth:`AUMapping.for_rig`): the rig's own (``FaceRig.au_mapping_toml``, written
+by ``facsim rig import``); else ``hm08`` when the rig has every target it names (the default head); else
+``arkit52`` when every target name is an ARKit-52 name (:data:`ARKIT52_TARGETS`).
+
 Optional fields: ``approximation`` (text returned as a warning whenever the AU is used with weight > 0),
 ``unilateral_approximation`` (a warning for L/R use only), ``sources`` (keys of the file's ``[sources]``
 table), ``decision`` (why the entry is as it is), ``name`` (checked against the FACS table).
@@ -76,6 +85,7 @@ __all__ = [
     "AUMapping",
     "MappedFace",
     "AU_MAPPINGS",
+    "ARKIT52_TARGETS",
     "target_side",
     "format_au_table",
 ]
@@ -85,7 +95,22 @@ POSE_KEYS: Mapping[str, str] = {"yaw": "yaw_deg", "pitch": "pitch_deg", "roll": 
 POSE_AXES = tuple(POSE_KEYS)
 
 #: Mapping files shipped in ``stimuli/facs/data``, by rig name (case-insensitive).
-AU_MAPPINGS: Registry[str] = Registry("AU mapping", {"hm08": "hm08.toml"})
+AU_MAPPINGS: Registry[str] = Registry("AU mapping", {"hm08": "hm08.toml", "arkit52": "arkit52.toml"})
+
+#: The 52 blend-shape names of Apple ARKit (``ARFaceAnchor.BlendShapeLocation``, in its camelCase spelling with
+#: ``Left``/``Right`` suffixes: the subject's left and right). Rigs named this way need no mapping file.
+ARKIT52_TARGETS: tuple[str, ...] = (
+    "browDownLeft", "browDownRight", "browInnerUp", "browOuterUpLeft", "browOuterUpRight", "cheekPuff",
+    "cheekSquintLeft", "cheekSquintRight", "eyeBlinkLeft", "eyeBlinkRight", "eyeLookDownLeft", "eyeLookDownRight",
+    "eyeLookInLeft", "eyeLookInRight", "eyeLookOutLeft", "eyeLookOutRight", "eyeLookUpLeft", "eyeLookUpRight",
+    "eyeSquintLeft", "eyeSquintRight", "eyeWideLeft", "eyeWideRight", "jawForward", "jawLeft", "jawOpen", "jawRight",
+    "mouthClose", "mouthDimpleLeft", "mouthDimpleRight", "mouthFrownLeft", "mouthFrownRight", "mouthFunnel",
+    "mouthLeft", "mouthLowerDownLeft", "mouthLowerDownRight", "mouthPressLeft", "mouthPressRight", "mouthPucker",
+    "mouthRight", "mouthRollLower", "mouthRollUpper", "mouthShrugLower", "mouthShrugUpper", "mouthSmileLeft",
+    "mouthSmileRight", "mouthStretchLeft", "mouthStretchRight", "mouthUpperUpLeft", "mouthUpperUpRight",
+    "noseSneerLeft", "noseSneerRight", "tongueOut",
+)
+MISSING_TARGET_POLICIES = ("error", "unsupported")
 
 Activations = Union[Iterable[Union[AUSpec, str]], Mapping[Any, float]]
 
@@ -182,7 +207,7 @@ class MappedFace:
     warnings: tuple[str, ...] = field(default=())
 
 
-def _load_toml(path: Any) -> dict[str, Any]:
+def _tomllib():
     if sys.version_info >= (3, 11):
         import tomllib
     else:  # pragma: no cover - Python 3.10
@@ -190,6 +215,11 @@ def _load_toml(path: Any) -> dict[str, Any]:
             import tomli as tomllib
         except ModuleNotFoundError as exc:
             raise FACSError("reading AU mappings on Python 3.10 needs the 'tomli' package: pip install tomli") from exc
+    return tomllib
+
+
+def _load_toml(path: Any) -> dict[str, Any]:
+    tomllib = _tomllib()
     try:
         with open(path, "rb") as handle:
             return tomllib.load(handle)
@@ -313,8 +343,12 @@ class AUMapping:
         description: str = "",
         sources: Mapping[str, str] | None = None,
         origin: str = "<memory>",
+        missing_targets: str = "error",
     ) -> None:
+        if missing_targets not in MISSING_TARGET_POLICIES:
+            raise UnknownNameError("missing_targets policy", missing_targets, MISSING_TARGET_POLICIES)
         self._entries = dict(sorted(entries.items()))
+        self.missing_targets = missing_targets
         self.name = name
         self.description = description
         self.sources = dict(sources or {})
@@ -325,11 +359,15 @@ class AUMapping:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any], *, origin: str = "<dict>") -> "AUMapping":
         """Build a mapping from parsed TOML data; errors name ``origin`` and the offending ``au.N`` key."""
-        unknown = sorted(set(data) - {"schema", "name", "description", "sources", "au"})
+        unknown = sorted(set(data) - {"schema", "name", "description", "sources", "au", "missing_targets"})
         if unknown:
             raise FACSError(f"{origin}: unknown top-level key(s) {', '.join(unknown)}")
         if data.get("schema", 1) != 1:
             raise FACSError(f"{origin}: unsupported mapping schema {data.get('schema')!r} (this facsim reads 1)")
+        policy = data.get("missing_targets", "error")
+        if policy not in MISSING_TARGET_POLICIES:
+            raise FACSError(f"{origin}: 'missing_targets' must be one of {', '.join(MISSING_TARGET_POLICIES)}, "
+                            f"got {policy!r}")
         sources = data.get("sources", {})
         if not isinstance(sources, Mapping) or not all(isinstance(v, str) for v in sources.values()):
             raise FACSError(f"{origin}: [sources] must map keys to citation strings")
@@ -353,7 +391,13 @@ class AUMapping:
             description=" ".join(str(data.get("description", "")).split()),
             sources=sources,
             origin=origin,
+            missing_targets=policy,
         )
+
+    @classmethod
+    def from_toml(cls, text: str, *, origin: str = "<toml>") -> "AUMapping":
+        """Build a mapping from the text of a mapping file (a rig's ``au_mapping_toml``); errors name ``origin``."""
+        return _from_toml_cached(str(text), origin)
 
     @classmethod
     def load(cls, path: str | PathLike[str]) -> "AUMapping":
@@ -369,6 +413,47 @@ class AUMapping:
     def default(cls) -> "AUMapping":
         """The mapping of the default head, ``stimuli/facs/data/hm08.toml`` (loaded once, then shared)."""
         return _shipped("hm08")
+
+    @classmethod
+    def for_rig(cls, rig) -> "AUMapping":
+        """The mapping ``rig`` is shown with (see "Which mapping a rig uses" in the module docstring).
+
+        ``rig`` needs ``target_names`` and may carry ``au_mapping_toml`` (a :class:`~stimuli.rig.FaceRig`).
+        The result is ready for the rig's targets (:meth:`for_targets`). Raises :class:`FACSError` when the
+        rig has no mapping and its target names fit no shipped one, saying how to give it one.
+        """
+        names = tuple(rig.target_names)
+        text = getattr(rig, "au_mapping_toml", "") or ""
+        if text:
+            return cls.from_toml(text, origin=f"{getattr(rig, 'source', '<rig>')} [au_mapping_toml]").for_targets(names)
+        return _shipped_for(names)
+
+    def for_targets(self, target_names: Sequence[str]) -> "AUMapping":
+        """This mapping, ready for a rig with ``target_names``.
+
+        With ``missing_targets = "error"`` that is the mapping itself, after :meth:`validate` (which raises
+        listing the missing targets); with ``"unsupported"``, a copy whose entries naming a missing target are
+        unsupported (the reason lists the missing targets). Cached per target-name tuple.
+        """
+        names = tuple(target_names)
+        if self.missing_targets == "error":
+            self.validate(names)
+            return self
+        cache = self.__dict__.setdefault("_restricted", {})
+        if names not in cache:
+            present = set(names)
+            entries = {}
+            for code, e in self._entries.items():
+                missing = sorted(e.targets() - present)
+                if missing and e.supported:
+                    e = AUEntry(code, unsupported=f"the rig lacks the target(s) {', '.join(missing)}",
+                                sources=e.sources, decision=e.decision)
+                entries[code] = e
+            restricted = AUMapping(entries, name=self.name, description=self.description, sources=self.sources,
+                                   origin=self.origin)
+            restricted.validate(names)
+            cache[names] = restricted
+        return cache[names]
 
     # -- queries --------------------------------------------------------------------------------------------------
     def codes(self) -> tuple[int, ...]:
@@ -571,6 +656,32 @@ def _shipped(name: str) -> AUMapping:
     resource = resources.files("stimuli.facs").joinpath("data", AU_MAPPINGS[name])
     with resources.as_file(resource) as path:
         return AUMapping.load(path)
+
+
+@functools.lru_cache(maxsize=64)
+def _from_toml_cached(text: str, origin: str) -> AUMapping:
+    tomllib = _tomllib()
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise FACSError(f"AU mapping {origin} is not valid TOML: {exc}") from exc
+    return AUMapping.from_dict(data, origin=origin)
+
+
+@functools.lru_cache(maxsize=64)
+def _shipped_for(names: tuple[str, ...]) -> AUMapping:
+    hm08 = _shipped("hm08")
+    if hm08.targets() <= set(names):
+        return hm08
+    unknown = [n for n in names if n not in ARKIT52_TARGETS]
+    if not unknown:
+        return _shipped("arkit52").for_targets(names)
+    shown = ", ".join(unknown[:12]) + (f" and {len(unknown) - 12} more" if len(unknown) > 12 else "")
+    raise FACSError(
+        f"the rig carries no AU mapping and its targets are neither the default head's nor ARKit-52 names "
+        f"(not ARKit: {shown}); give it a mapping: 'facsim rig import PATH --write-mapping-template MAP.toml', "
+        "fill in MAP.toml, then 'facsim rig import PATH --mapping MAP.toml -o RIG.npz'"
+    )
 
 
 def _shapes_text(shapes: Shapes) -> str:

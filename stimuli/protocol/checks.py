@@ -73,7 +73,7 @@ class _Rig:
         if self._mapping is None:
             from stimuli.facs.mapping import AUMapping
 
-            self._mapping = AUMapping.default()
+            self._mapping = AUMapping.for_rig(self.rig)
         return self._mapping
 
     def au_problem(self, token: str) -> str | None:

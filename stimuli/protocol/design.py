@@ -6,13 +6,13 @@ nesting order (the last factor varies fastest):
 =============  =========================================================================================
 design         order
 =============  =========================================================================================
-factorial      recipe set, expression, intensity, AU combination, skin, tint combination, view, light, size,
+factorial      recipe set, expression, intensity, AU combination, identity, skin, tint combination, view, light, size,
                background, mask, repetition (``neutral`` once per AU combination x view x ... x repetition, not once per
                intensity or recipe set: see :class:`~stimuli.protocol.schema.FactorialBlock`)
 list           item, repetition
-domain-map     recipe set, point (grid row-major in y then x, or as listed), skin, tint combination, view,
-               ..., repetition
-continuum      recipe set, pair, step (t = 0 first), skin, tint combination, view, ..., repetition
+domain-map     recipe set, point (grid row-major in y then x, or as listed), identity, skin, tint combination,
+               view, ..., repetition
+continuum      recipe set, pair, step (t = 0 first), identity, skin, tint combination, view, ..., repetition
 =============  =========================================================================================
 
 Every request carries the same factor keys (:data:`FACTOR_KEYS`; ``None`` where a factor does not apply), so
@@ -30,7 +30,8 @@ AUs only) is :class:`~stimuli.face.FaceSpec`'s default, so one face has one id w
 The linear background enters ids rounded to 9 decimals, so a last-bit difference of ``pow`` between
 platforms cannot change an id. Skin and tints enter in their canonical spelling
 (:class:`~stimuli.protocol.schema.StimulusDefaults`), and only when not the default skin and no tints, so the
-ids of pictures that use neither are those they had before skin and tints existed.
+ids of pictures that use neither are those they had before skin and tints existed. The same holds for the
+identity (entered only when not ``base``) and the intensity calibration (only when on).
 
 **Seeds**: each request's seed is the first 32 bits of the sha256 of the canonical JSON of the protocol's
 ``[stimuli].seed``, the request's parameters (seed aside) and its repetition index.
@@ -65,7 +66,7 @@ __all__ = ["FACTOR_KEYS", "StimulusRequest", "expand", "expand_with_sources", "g
 #: The factor keys of every request, in this order.
 FACTOR_KEYS = ("block", "design", "recipes", "expression", "intensity", "aus", "map_x", "map_y", "poles",
                "morph_from", "morph_to", "morph_t", "view", "light", "size", "background", "mask", "repetition",
-               "skin", "tints")
+               "skin", "tints", "identity", "calibrate_intensity")
 
 _DEFAULT_RECIPES = FaceSpec().recipes
 
@@ -86,7 +87,9 @@ class StimulusRequest:
         "design": "factorial", "recipes": "emfacs", "expression": "fear", "intensity": 0.5, ..., "view":
         "frontal", ..., "repetition": 0, "skin": "preset:ita-intermediate", "tints": ""}``; ``background`` is the
         sRGB ``"#rrggbb"`` or ``"transparent"``; ``skin`` the canonical skin string (the default skin written
-        out); ``tints`` the canonical tint strings joined by ``;`` (``""`` for none).
+        out); ``tints`` the canonical tint strings joined by ``;`` (``""`` for none); ``identity`` the identity's
+        name (``base`` for the rig's own face); ``calibrate_intensity`` whether AU weights are normalised per
+        identity (the protocol's ``[stimuli].calibrate_intensity``).
     face : FaceSpec
         What :func:`stimuli.face.resolve` takes.
     options : RenderOptions
@@ -96,6 +99,10 @@ class StimulusRequest:
         ``"png"``, ``"tif"`` or ``"exr"``.
     seed : int or None
         The stimulus's seed (an int for every request :func:`expand` makes).
+    identity : str
+        The face identity (:func:`stimuli.identity.identity_rig`); ``"base"`` is the rig's own face.
+    calibrate_intensity : bool
+        Normalise AU weights per identity (:mod:`stimuli.identity.calibration`).
     """
 
     factors: dict = field(hash=False)
@@ -103,6 +110,8 @@ class StimulusRequest:
     options: "RenderOptions"
     image_format: str = "png"
     seed: int | None = None
+    identity: str = "base"
+    calibrate_intensity: bool = False
 
     def parameters(self) -> dict:
         """Everything that decides the picture, JSON-able: ``{"face", "options", "format", "seed"}``."""
@@ -116,12 +125,26 @@ class StimulusRequest:
             options["skin"] = skin
         if tints:
             options["tints"] = tints
-        return {
+        out = {
             "face": self.face.as_dict(),
             "options": options,
             "format": self.image_format,
             "seed": self.seed,
         }
+        # only when used, like skin and tints: the ids of base-identity pictures stay as they were
+        if self.identity != "base":
+            out["identity"] = self.identity
+        if self.calibrate_intensity:
+            out["calibrate_intensity"] = True
+        return out
+
+    def on_rig(self, rig):
+        """The rig this request is drawn on: ``rig`` with the request's identity (and calibration), cached."""
+        if self.identity == "base" and not self.calibrate_intensity:
+            return rig
+        from stimuli.identity import identity_rig
+
+        return identity_rig(rig, self.identity, calibrate=self.calibrate_intensity)
 
     def stimulus_id(self, rig_version: str, software_version: str) -> str:
         """``"s"`` + 16 hex digits: stable, opaque, the same for the same picture on the same rig and software."""
@@ -173,18 +196,25 @@ class _Maker:
         if bg not in self._bg:
             self._bg[bg] = _linear_background(bg)
         skin, tints = factors.pop("skin"), tuple(factors.pop("tints"))
+        identity = factors.pop("identity", None) or s.identity
         options = self.options_cls(size=factors["size"], samples=s.samples, view=factors["view"],
                                    light=factors["light"], background=self._bg[bg], mask=factors["mask"],
                                    dtype=s.dtype, skin=skin, tints=tints)
-        unseeded = StimulusRequest({}, face, options, s.format, None).parameters()
+        unseeded = StimulusRequest({}, face, options, s.format, None, identity, s.calibrate_intensity).parameters()
         digest = hashlib.sha256(canonical_json({"protocol_seed": s.seed, "parameters": unseeded,
                                                 "repetition": repetition}).encode("utf-8")).hexdigest()
         full = {k: None for k in FACTOR_KEYS}
-        full.update(factors, repetition=repetition, skin=skin or DEFAULT_SKIN, tints=";".join(tints))
-        return StimulusRequest(full, face, options, s.format, int(digest[:8], 16))
+        full.update(factors, repetition=repetition, skin=skin or DEFAULT_SKIN, tints=";".join(tints),
+                    identity=identity, calibrate_intensity=s.calibrate_intensity)
+        return StimulusRequest(full, face, options, s.format, int(digest[:8], 16), identity, s.calibrate_intensity)
 
 
 def _crossed(block) -> Iterator[dict]:
+    for identity in block.identities:
+        yield from _crossed_look(block, identity)
+
+
+def _crossed_look(block, identity: str) -> Iterator[dict]:
     for skin in block.skins:
         for tints in block.tints:
             for view in block.views:
@@ -192,8 +222,8 @@ def _crossed(block) -> Iterator[dict]:
                     for size in block.sizes:
                         for background in block.backgrounds:
                             for mask in block.masks:
-                                yield {"skin": skin, "tints": tints, "view": view, "light": light, "size": size,
-                                       "background": background, "mask": mask}
+                                yield {"identity": identity, "skin": skin, "tints": tints, "view": view,
+                                       "light": light, "size": size, "background": background, "mask": mask}
 
 
 def _factorial(block: FactorialBlock, path: tuple) -> Iterator[tuple[dict, FaceSpec, tuple]]:
@@ -244,7 +274,7 @@ def _item_factors(item: ListItem) -> dict:
         item.expression is not None and item.expression != "neutral")
     f = {"recipes": item.recipes if uses_set else None, "aus": "+".join(item.aus),
          "view": item.view, "light": item.light, "size": item.size, "background": item.background,
-         "mask": item.mask, "skin": item.skin, "tints": item.tints}
+         "mask": item.mask, "skin": item.skin, "tints": item.tints, "identity": item.identity}
     if item.expression is not None:
         f.update(expression=item.expression, intensity=0.0 if item.expression == "neutral" else intensity)
     elif item.map is not None:

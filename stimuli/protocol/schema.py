@@ -135,6 +135,16 @@ def _view(value: object) -> str:
     return "profile-left" if name == "profile" else name  # one spelling per picture: 'profile' is profile-left
 
 
+def _identity(value: object) -> str:
+    from stimuli.identity import identity_names
+
+    name = _name(value, "an identity").lower()
+    valid = identity_names()
+    if name not in valid:
+        raise _unknown("identity", name, valid)
+    return name
+
+
 def _light(value: object) -> str:
     from stimuli.render.lights import LIGHTS
 
@@ -331,6 +341,7 @@ RecipeSetName = Annotated[str, PlainValidator(_recipe_set)]
 ExpressionName = Annotated[str, PlainValidator(_expression)]
 ViewName = Annotated[str, PlainValidator(_view)]
 LightName = Annotated[str, PlainValidator(_light)]
+IdentityName = Annotated[str, PlainValidator(_identity)]
 AUToken = Annotated[str, PlainValidator(_au_token)]
 AUList = Annotated[list[AUToken], AfterValidator(_au_list)]
 Intensity = Annotated[float, PlainValidator(_intensity)]
@@ -360,6 +371,7 @@ class _Crossed(_Model):
     skins: Optional[Annotated[list[Skin], Field(min_length=1), _unique()]] = None
     tints: Optional[Annotated[list[Tints], BeforeValidator(_combinations), Field(min_length=1),
                               _unique(tuple)]] = None
+    identities: Optional[Annotated[list[IdentityName], Field(min_length=1), _unique()]] = None
     repetitions: Optional[Repetitions] = None
 
 
@@ -377,13 +389,16 @@ class FactorialBlock(_Crossed):
     * ``skins`` (crossed by every design but list): skin strings (``preset:ita-brown``, ``L=62,a=12,b=18``,
       ``melanin=0.1,haemoglobin=0.05``); default ``[stimuli].skin``;
     * ``tints`` (crossed by every design but list): tint combinations, each a list of at most 4 tint strings
-      (``[[], ["anger-flush:0.8@expression"]]``); default ``[stimuli].tints``.
+      (``[[], ["anger-flush:0.8@expression"]]``); default ``[stimuli].tints``;
+    * ``identities`` (crossed by every design but list): face identities (``facsim identities list``:
+      ``base``, ``f-young-a``, ...); default ``[stimuli].identity``. Crossed outside skins.
 
     **Neutral appears once**, not once per intensity or recipe set: ``neutral`` has no intensity (its factors
     record intensity 0 and no recipe set) and is the same base face in every set, so it is crossed with the AU
     combinations, views, lights, sizes, backgrounds, masks and repetitions only, at its place among the
     expressions of the first recipe set. A block with E non-neutral expressions, I intensities, S sets and
-    neutral makes ``(S*E*I + 1) * A * K * T * V * L * Z * B * M * R`` stimuli (K skins, T tint combinations).
+    neutral makes ``(S*E*I + 1) * A * N * K * T * V * L * Z * B * M * R`` stimuli (N identities, K skins, T tint
+    combinations).
     """
 
     design: Literal["factorial"]
@@ -411,9 +426,9 @@ class ListItem(_Model):
     The face is at most one of ``expression`` (with ``intensity``, default 1), ``map`` (a domain-map point
     ``[x, y]`` with the block's ``poles``) and ``morph`` (see :class:`MorphSpec`); ``aus`` are added on top of it
     (or make the whole face when none of the three is given). ``recipes``, ``view``, ``light``, ``size``,
-    ``background``, ``mask``, ``skin`` and ``tints`` (one combination) override the ``[stimuli]`` defaults for
-    this item; ``poles`` (only with
-    ``map``) overrides Algorithm 1's default poles (happiness, anger, sadness, fear at +y, -y, +x, -x).
+    ``background``, ``mask``, ``skin``, ``tints`` (one combination) and ``identity`` override the ``[stimuli]``
+    defaults for this item; ``poles`` (only with ``map``) overrides Algorithm 1's default poles (happiness,
+    anger, sadness, fear at +y, -y, +x, -x).
     """
 
     expression: Optional[ExpressionName] = None
@@ -430,6 +445,7 @@ class ListItem(_Model):
     mask: Optional[bool] = None
     skin: Skin = None
     tints: Optional[Tints] = None
+    identity: Optional[IdentityName] = None
 
 
 class ListBlock(_Model):
@@ -500,6 +516,9 @@ class StimulusDefaults(_Model):
                    ``melanin=..,haemoglobin=..``
     tints          at most 4 tint strings (``anger-flush:0.6``,          ``[]``
                    ``cheeks:da=+8``, ``fear-pallor:1@expression``)
+    identity       face identity (``facsim identities list``)            ``base``
+    calibrate_     scale AU weights per identity so an AU moves every    false
+    intensity      face by the base face's relative amount
     ============== ===================================================== ==============
 
     PNG holds uint8 and uint16, TIFF all three, EXR float only. Each stimulus's seed is derived from ``seed``,
@@ -526,11 +545,13 @@ class StimulusDefaults(_Model):
     seed: Annotated[int, Field(ge=0, le=2 ** 63 - 1)] = 0
     skin: Skin = None
     tints: Tints = Field(default_factory=list)
+    identity: IdentityName = "base"
+    calibrate_intensity: bool = False
 
 
 _CROSSED = (("views", "view"), ("lights", "light"), ("sizes", "size"), ("backgrounds", "background"),
-            ("masks", "mask"), ("skins", "skin"), ("tints", "tints"))
-_ITEM_DEFAULTS = ("recipes", "view", "light", "size", "background", "mask", "tints")
+            ("masks", "mask"), ("skins", "skin"), ("tints", "tints"), ("identities", "identity"))
+_ITEM_DEFAULTS = ("recipes", "view", "light", "size", "background", "mask", "tints", "identity")
 
 
 def fill_item(item: "ListItem", defaults: StimulusDefaults) -> "ListItem":
@@ -613,15 +634,16 @@ class ProtocolModel(_Model):
     def canonical(self) -> dict:
         """The JSON-able dict that the protocol hash covers: every field, defaults filled, keys as in the file.
 
-        Skin and tint keys at their no-skin-work values (the default skin, no tints) are left out, so a
-        protocol that uses neither has the hash it had before they existed."""
+        Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
+        intensity calibration) are left out, so a protocol that uses none has the hash it had before they
+        existed."""
         out = self.model_dump(mode="json", by_alias=True)
         stimuli = out["stimuli"]
-        _drop(stimuli, skin=None, tints=[])
+        _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False)
         for block in stimuli["blocks"]:
-            _drop(block, skins=[None], tints=[[]])
+            _drop(block, skins=[None], tints=[[]], identities=["base"])
             for item in block.get("items", []):
-                _drop(item, skin=None, tints=[])
+                _drop(item, skin=None, tints=[], identity="base")
         return out
 
 

@@ -401,6 +401,13 @@ def _inner_lip_pair(rig) -> tuple[int, int, float]:
         np.abs(p[:, 1] - seam[1]) < 0.04) & (p[:, 2] > seam[2] - 0.12)
     idx = np.flatnonzero(near)
     above, below = idx[p[idx, 1] > seam[1]], idx[p[idx, 1] <= seam[1]]
+    if "jawOpen" in rig.target_names and len(idx):
+        # upper lip = the vertices the jaw leaves in place, lower lip = those it carries: robust when an
+        # identity's thicker lips put inner upper-lip vertices below the seam estimate (stimuli.identity)
+        jaw = np.linalg.norm(rig.deltas[rig.target_index("jawOpen")][idx], axis=1)
+        moving = jaw > 0.5 * jaw.max()
+        if moving.any() and not moving.all():
+            above, below = idx[~moving], idx[moving]
     if not len(above) or not len(below):
         return 0, 0, 0.0
     up = int(above[np.argmin(p[above, 1])])

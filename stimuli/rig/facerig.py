@@ -68,7 +68,12 @@ class FaceRig:
     landmarks : dict str -> (3,) float32
         Eye centres, brow, nose tip, mouth centre, chin, ... on the neutral face.
     provenance : dict
-        Where the rig came from (source wheels and their sha256, build script version, licence).
+        Where the rig came from (source wheels and their sha256, build script version, licence; for an
+        imported rig the source file's sha256 and the importer version).
+    au_mapping_toml : str
+        The rig's own AU mapping (the text of a mapping file, see :mod:`stimuli.facs.mapping`), or ``""``
+        when the rig has none (then :meth:`~stimuli.facs.mapping.AUMapping.for_rig` picks a shipped one).
+        Stored as the optional array ``au_mapping_toml``; checked against ``target_names`` on load.
 
     Examples
     --------
@@ -92,6 +97,7 @@ class FaceRig:
     source: str = "?"
     cc0_notice: str = field(default="", repr=False)
     source_index: np.ndarray | None = field(default=None, repr=False)
+    au_mapping_toml: str = field(default="", repr=False)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -178,6 +184,16 @@ class FaceRig:
         for need in ("eye_l", "eye_r", "mouth_center", "chin", "head_top"):
             if need not in lm_names:
                 raise RigError(f"{where}: array 'landmark_names' lacks '{need}' (needed for camera framing)")
+        if not np.isfinite(a["landmarks"]).all():
+            raise RigError(f"{where}: array 'landmarks' holds NaN or infinite values")
+        mapping_text = ""
+        if "au_mapping_toml" in a:
+            arr = a["au_mapping_toml"]
+            if arr.dtype.kind != "U" or arr.ndim != 0:
+                raise RigError(f"{where}: array 'au_mapping_toml' must be one string (dtype {arr.dtype}, "
+                               f"{arr.ndim} dimensions)")
+            mapping_text = str(arr)
+            _check_mapping(where, mapping_text, names)
         return cls(
             neutral=np.ascontiguousarray(neutral, np.float32),
             triangles=np.ascontiguousarray(tri, np.uint32),
@@ -195,6 +211,7 @@ class FaceRig:
             source=source,
             cc0_notice=str(a["cc0_notice"]) if "cc0_notice" in a else "",
             source_index=a.get("source_index"),
+            au_mapping_toml=mapping_text,
         )
 
     # ------------------------------------------------------------------ derived data
@@ -238,7 +255,22 @@ class FaceRig:
         h = hashlib.sha256()
         for arr in (self.neutral, self.triangles, self.deltas):
             h.update(np.ascontiguousarray(arr).tobytes())
+        # a rig's own AU mapping changes its pictures too (the default rig has none: its version is unchanged)
+        if self.au_mapping_toml:
+            h.update(self.au_mapping_toml.encode("utf-8"))
         return h.hexdigest()[:16]
+
+
+def _check_mapping(where: str, text: str, target_names: tuple[str, ...]) -> None:
+    """The rig's own AU mapping must parse and name only targets the rig has (or declare missing ones
+    unsupported)."""
+    from ..errors import FACSError
+    from ..facs.mapping import AUMapping
+
+    try:
+        AUMapping.from_toml(text, origin=f"{where} [au_mapping_toml]").for_targets(target_names)
+    except FACSError as exc:
+        raise RigError(f"{where}: array 'au_mapping_toml' is not a usable AU mapping: {exc}") from exc
 
 
 def _check_shape(where: str, name: str, arr: np.ndarray, shape: tuple) -> None:

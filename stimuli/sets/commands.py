@@ -38,6 +38,8 @@ def register(subparsers) -> None:
     p.add_argument("--shard", metavar="I/N",
                    help="render part I of N (0 <= I < N: stimuli I, I+N, I+2N, ...); join the parts with "
                         "'facsim manifest merge'")
+    p.add_argument("--rig", type=Path, metavar="PATH",
+                   help="a rig .npz file (from 'facsim rig import'; default: the packaged CC0 head)")
     p.add_argument("--yes", action="store_true", help="render a design larger than --max-images without asking")
     p.add_argument("--max-images", type=int, default=DEFAULT_MAX_IMAGES, metavar="N",
                    help=f"ask for --yes above this many images (default {DEFAULT_MAX_IMAGES})")
@@ -105,8 +107,11 @@ def _cmd_stimuli(args) -> int:
     if args.max_images < 0:
         print(f"facsim: error: --max-images must be 0 or more, got {args.max_images}", file=sys.stderr)
         return 2
+    from ..rig import FaceRig
+
+    rig = FaceRig.load(args.rig) if args.rig else None
     try:
-        proto = load_protocol(args.protocol)
+        proto = load_protocol(args.protocol, rig=rig)
     except ProtocolError as exc:
         _print_problems(exc)
         return 2
@@ -115,7 +120,7 @@ def _cmd_stimuli(args) -> int:
         # SIGTERM (a batch scheduler's stop) is handled like Ctrl-C: finish the images in progress, stop
         result = render_set(requests, args.output, protocol_hash=proto.hash, jobs=jobs, shard=shard,
                             on_plan=lambda plan: _confirm(plan, args.max_images, args.yes),
-                            manifest_every=args.manifest_every,
+                            manifest_every=args.manifest_every, rig=rig,
                             stop_signals=(signal.SIGINT, signal.SIGTERM))
     except KeyboardInterrupt:  # before rendering began (planning, the question), or a second Ctrl-C
         print("facsim stimuli: interrupted; the manifest lists only complete images", file=sys.stderr)

@@ -30,8 +30,9 @@ How it stays consistent (the design in one paragraph):
 Workers: ``jobs=1`` renders in this process; ``jobs=N>1`` starts N processes from the ``spawn`` context, each
 with its own EGL context, ``OPENBLAS_NUM_THREADS=1`` (BLAS threads fight llvmpipe's on small machines) and
 ``LP_NUM_THREADS`` = cores / N (llvmpipe's rasterizer threads; unless set already).
-Each worker keeps one :class:`~stimuli.render.renderer.FaceRenderer` per (size, samples, background) and
-reuses it; requests are handed out sorted by that key, so a worker rarely switches.
+Each worker keeps one :class:`~stimuli.render.renderer.FaceRenderer` per (identity, size, samples, background)
+and reuses it (a renderer is bound to its rig, and an identity is a rig: :func:`stimuli.identity.identity_rig`,
+built once per process and cached); requests are handed out sorted by that key, so a worker rarely switches.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ __all__ = ["render_set", "plan_set", "SetPlan", "SetResult", "Task", "StimulusSe
 
 LOCK_NAME = ".facsim-stimuli.lock"
 _TEMP_PATTERN = re.compile(r"^\..+\.[0-9a-f]{32}\.(tmp|probe)$")
-_RENDERERS_PER_WORKER = 3  # distinct (size, samples, background) kept open per worker
+_RENDERERS_PER_WORKER = 3  # distinct (identity, size, samples, background) kept open per worker
 #: environment of the worker processes (read by OpenBLAS and OpenMP when numpy loads in the child)
 WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
@@ -148,6 +149,18 @@ def _renderer_key(options) -> tuple:
     return (int(options.size), int(options.samples), tuple(float(c) for c in options.background))
 
 
+def _request_rig(request, rig):
+    """The rig a request is drawn on: its identity's rig (:meth:`StimulusRequest.on_rig`), else ``rig``."""
+    on_rig = getattr(request, "on_rig", None)
+    return on_rig(rig) if on_rig is not None else rig
+
+
+def _request_key(request) -> tuple:
+    """What a renderer is bound to: the identity (its rig), then size, samples and background."""
+    return (str(getattr(request, "identity", "base")), bool(getattr(request, "calibrate_intensity", False)),
+            *_renderer_key(request.options))
+
+
 def _check_folder(folder: Path) -> None:
     """Create ``folder`` (and ``images/``, ``sidecars/``) and prove it writable, or raise :class:`OutputError`."""
     try:
@@ -179,10 +192,10 @@ def _validate_requests(requests: Sequence, rig) -> None:
                 raise ValueError("png cannot hold float samples; use tif or exr")
         except (ValueError, FacsimError) as exc:
             problems.append(f"stimulus {index}: {exc}")
-        key = repr(req.face)
+        key = repr((req.face, getattr(req, "identity", "base"), getattr(req, "calibrate_intensity", False)))
         if key not in seen:
             try:
-                resolve(req.face, rig)
+                resolve(req.face, _request_rig(req, rig))
                 seen[key] = None
             except (ValueError, FacsimError) as exc:
                 seen[key] = str(exc)
@@ -324,25 +337,26 @@ def rewrite_sidecar(folder: Path, row: dict) -> None:
 
 
 class _Renderer:
-    """Renders tasks into one folder, reusing a FaceRenderer per (size, samples, background)."""
+    """Renders tasks into one folder, reusing a FaceRenderer per (identity, size, samples, background)."""
 
-    def __init__(self, folder: Path, protocol_hash: str):
+    def __init__(self, folder: Path, protocol_hash: str, rig=None):
         from ..rig import FaceRig
 
         self.folder, self.protocol_hash = Path(folder), protocol_hash
-        self.rig = FaceRig.default()
+        # a worker process gets the rig's file name (a FaceRig does not cross processes cheaply)
+        self.rig = FaceRig.load(rig) if isinstance(rig, (str, Path)) else (rig or FaceRig.default())
         self._renderers: OrderedDict[tuple, Any] = OrderedDict()
 
-    def _renderer(self, options):
+    def _renderer(self, request):
         from ..render.renderer import FaceRenderer
 
-        key = _renderer_key(options)
+        key, options = _request_key(request), request.options
         r = self._renderers.get(key)
         if r is None:
             if len(self._renderers) >= _RENDERERS_PER_WORKER:
                 self._renderers.popitem(last=False)[1].close()
-            r = FaceRenderer(self.rig, size=options.size, samples=options.samples, view=options.view,
-                             light=options.light, background=options.background)
+            r = FaceRenderer(_request_rig(request, self.rig), size=options.size, samples=options.samples,
+                             view=options.view, light=options.light, background=options.background)
             self._renderers[key] = r
         else:
             self._renderers.move_to_end(key)
@@ -353,7 +367,7 @@ class _Renderer:
 
         req = task.request
         path = self.folder / task.file
-        record = render_image(req.face, path, req.options, renderer=self._renderer(req.options))
+        record = render_image(req.face, path, req.options, renderer=self._renderer(req))
         try:
             sha, size = file_sha256(path), path.stat().st_size
         except OSError as exc:
@@ -384,7 +398,7 @@ def _error_kind(exc: BaseException) -> str:
     return "output" if isinstance(exc, OSError) else ("facsim" if isinstance(exc, FacsimError) else "bug")
 
 
-def _worker_main(folder: str, protocol_hash: str, tasks, results, parent: int) -> None:
+def _worker_main(folder: str, protocol_hash: str, tasks, results, parent: int, rig_file: str | None = None) -> None:
     """A render worker: takes tasks until a ``None``, answers ``("ok", index, row)`` or ``("error", ...)``."""
     # the parent decides when to stop (a terminal's Ctrl-C and a scheduler's SIGTERM reach the whole group)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
@@ -394,7 +408,7 @@ def _worker_main(folder: str, protocol_hash: str, tasks, results, parent: int) -
         return
     worker = None
     try:
-        worker = _Renderer(Path(folder), protocol_hash)
+        worker = _Renderer(Path(folder), protocol_hash, rig_file)
         while True:
             try:
                 task = tasks.get(timeout=1.0)
@@ -596,6 +610,7 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
     t0 = time.monotonic()
     stamp = _manifest_stamp(folder)
     plan = plan_set(requests, folder, protocol_hash=protocol_hash, shard=shard, rig=rig)
+    plan_rig = rig
     if on_plan is not None:
         on_plan(plan)
     _check_folder(folder)
@@ -614,7 +629,7 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
         if progress is True:
             progress = Progress(plan.n_planned, done=len(plan.kept))
         bar = progress or None
-        todo = sorted(plan.todo, key=lambda t: (_renderer_key(t.request.options), t.index))
+        todo = sorted(plan.todo, key=lambda t: (_request_key(t.request), t.index))
         interrupted = False
         stop: _Stop | None = None
         try:
@@ -622,10 +637,10 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
                 if not todo:
                     pass
                 elif jobs == 1 or len(todo) == 1:
-                    interrupted = _run_here(todo, folder, protocol_hash, book, bar, stop_request)
+                    interrupted = _run_here(todo, folder, protocol_hash, book, bar, stop_request, plan_rig)
                 else:
                     interrupted = _run_workers(todo, folder, protocol_hash, book, bar, min(jobs, len(todo)),
-                                               stop_request)
+                                               stop_request, plan_rig)
         except _Stop as exc:
             stop = exc
         finally:
@@ -644,8 +659,9 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
                      time.monotonic() - t0, interrupted, plan.stale)
 
 
-def _run_here(todo: list[Task], folder: Path, protocol_hash: str, book: _Book, bar, stop: _StopRequest) -> bool:
-    worker = _Renderer(folder, protocol_hash)
+def _run_here(todo: list[Task], folder: Path, protocol_hash: str, book: _Book, bar, stop: _StopRequest,
+              rig=None) -> bool:
+    worker = _Renderer(folder, protocol_hash, rig)
     try:
         for task in todo:
             if stop.requested:
@@ -666,7 +682,12 @@ def _run_here(todo: list[Task], folder: Path, protocol_hash: str, book: _Book, b
 
 
 def _run_workers(todo: list[Task], folder: Path, protocol_hash: str, book: _Book, bar, jobs: int,
-                 stop: _StopRequest) -> bool:
+                 stop: _StopRequest, rig=None) -> bool:
+    from ..rig import DEFAULT_RIG_PATH
+
+    rig_file = None if rig is None or Path(rig.source) == DEFAULT_RIG_PATH else str(rig.source)
+    if rig_file is not None and not Path(rig_file).is_file():
+        raise _Stop("facsim", f"the rig {rig_file!r} is not a file, so worker processes cannot load it; use --jobs 1")
     ctx = multiprocessing.get_context("spawn")
     tasks, results = ctx.Queue(), ctx.Queue()
     env = dict(WORKER_ENV)
@@ -679,8 +700,8 @@ def _run_workers(todo: list[Task], folder: Path, protocol_hash: str, book: _Book
     procs = []
     try:
         for _ in range(jobs):
-            p = ctx.Process(target=_worker_main, args=(str(folder), protocol_hash, tasks, results, os.getpid()),
-                            daemon=True)
+            p = ctx.Process(target=_worker_main,
+                            args=(str(folder), protocol_hash, tasks, results, os.getpid(), rig_file), daemon=True)
             p.start()
             procs.append(p)
     finally:
