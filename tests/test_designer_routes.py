@@ -56,7 +56,8 @@ def test_frames_change_with_the_map_point_and_the_aus(client):
 def test_a_frame_is_the_picture_facsim_render_writes(client, tmp_path):
     from stimuli.cli import main
 
-    query = "size=64&map=-0.4,0.6&au=L12:0.3&view=three-quarter-right&light=studio&background=100&mask=1"
+    query = ("size=64&map=-0.4,0.6&au=L12:0.3&view=three-quarter-right&light=studio&background=100&mask=1"
+             "&identity=f-old-b&calibrate=1")
     shown = frame(client, query)
     s = client.get(f"/api/state?{query}").json()
     argv = shlex.split(s["command"])[2:-1] + [str(tmp_path / "face.png")]
@@ -64,6 +65,8 @@ def test_a_frame_is_the_picture_facsim_render_writes(client, tmp_path):
     pixels, meta = read_image(tmp_path / "face.png")
     assert (pixels[..., :3] == shown[..., :3]).all()
     assert meta["face"]["spec"]["map_point"] == [-0.4, 0.6]
+    assert meta["face"]["intensity_calibration"]  # the identity's factors, recorded
+    assert (shown != frame(client, query.replace("&identity=f-old-b&calibrate=1", ""))).any()
 
 
 def test_the_download_is_the_png_with_its_metadata(client, tmp_path):
@@ -114,3 +117,18 @@ def test_serve_offers_the_designer_behind_the_experimenter_token(tmp_path):
         r = c.get("/experimenter/design/api/frame?size=64", headers=auth)
         assert r.status_code == 200 and len(r.content) == 64 * 64 * 4
         assert "/experimenter/design/" in c.get("/experimenter", headers=auth).text
+
+
+def test_an_imported_rig_works_in_the_designer(tmp_path):
+    from stimuli.rig.importing import import_rig
+
+    from .test_rig_import import obj_rig
+
+    imported = import_rig(obj_rig(tmp_path / "head"))
+    with TestClient(create_design_app(imported.rig)) as c:
+        codes = {a["code"] for a in c.get("/api/options").json()["aus"]}
+        assert {12, 26, 45} <= codes and 4 not in codes  # only what its five ARKit targets can show
+        rest = frame(c, "size=64")
+        assert (frame(c, "size=64&au=26") != rest).sum() > 40  # the jaw drops
+        r = c.get("/api/frame?size=64&au=4")
+        assert r.status_code == 400 and r.json()["key"] == "au"

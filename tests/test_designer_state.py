@@ -86,9 +86,21 @@ def test_the_protocol_item_loads_as_the_same_stimulus(tmp_path):
     ("mask=yes", "mask", "yes"),
     ("view=frontal&view=profile-left", "view", "once"),
     ("expresion=fear", "expresion", "expression"),
+    ("identity=f-yung-a", "identity", "f-young-a"),
+    ("calibrate=2", "calibrate", "0 or 1"),
 ])
 def test_bad_values_name_the_key(query, key, words):
     with pytest.raises(StateError) as err:
         state(query)
     assert err.value.key == key
     assert words in str(err.value)
+
+
+def test_an_identity_is_part_of_the_link_the_command_and_the_item():
+    s = state("identity=m-old-c&calibrate=1&map=0,0.5")
+    assert s.query() == "map=0,0.5&identity=m-old-c&calibrate=1"
+    assert "--identity=m-old-c" in s.render_command() and "--calibrate-intensity" in s.render_command()
+    assert 'identity = "m-old-c"' in s.protocol_item()
+    assert s.protocol_item().startswith("# with calibrate_intensity = true in [stimuli]")
+    rig = s.rig_for()
+    assert rig.version != state("").rig_for().version or rig.provenance.get("identity")

@@ -27,7 +27,7 @@ from .state import DesignState
 
 __all__ = ["FrameMaker", "Frame"]
 
-_KEPT_RENDERERS = 1  # one GL context current on the worker; another size or background replaces it
+_KEPT_RENDERERS = 1  # one GL context current on the worker; another identity, size or background replaces it
 
 
 @dataclass(frozen=True)
@@ -77,23 +77,24 @@ class FrameMaker:
         from stimuli.picture import render_pixels
 
         t0 = time.perf_counter()
-        face = resolve(state.face, self.rig)
-        r = self._renderer(state)
+        rig = state.rig_for(self.rig)
+        face = resolve(state.face, rig)
+        r = self._renderer(state, rig)
         img, _ = render_pixels(face, state.options, r)
         rgba = np.ascontiguousarray(encode(img, "uint8"))
         self.frames_drawn += 1
         return Frame(rgba.tobytes(), state.options.size, (time.perf_counter() - t0) * 1e3)
 
-    def _renderer(self, state: DesignState):
+    def _renderer(self, state: DesignState, rig):
         from stimuli.render.renderer import FaceRenderer
 
         o = state.options
-        key = (o.size, o.samples, tuple(o.background))
+        key = (id(rig), o.size, o.samples, tuple(o.background))
         r = self._renderers.pop(key, None)
         if r is None:
             if len(self._renderers) >= _KEPT_RENDERERS:
                 self._renderers.pop(next(iter(self._renderers))).close()
-            r = FaceRenderer(self.rig, size=o.size, samples=o.samples, view=o.view, light=o.light,
+            r = FaceRenderer(rig, size=o.size, samples=o.samples, view=o.view, light=o.light,
                              background=o.background)
         self._renderers[key] = r  # most recently used last
         return r

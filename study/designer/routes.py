@@ -147,10 +147,11 @@ class DesignerRoutes:
 
         from stimuli.picture import render_image
 
-        renderer = self.frames._renderer(s)
+        rig = s.rig_for(self.rig)
+        renderer = self.frames._renderer(s, rig)
         with tempfile.TemporaryDirectory(prefix="facsim-design-") as folder:
             path = Path(folder) / "face.png"
-            render_image(s.face, path, s.options, rig=self.rig, renderer=renderer)
+            render_image(s.face, path, s.options, rig=rig, renderer=renderer)
             data = path.read_bytes()
         return data, f"face-{hashlib.sha256(s.query().encode()).hexdigest()[:10]}.png"
 
@@ -162,12 +163,13 @@ def design_options(rig) -> dict:
     from stimuli.colour.tints import tint_names
     from stimuli.facs.au_table import au_info
     from stimuli.facs.mapping import AUMapping
+    from stimuli.identity import identities
     from stimuli.facs.notation import DEFAULT_SCALE
     from stimuli.facs.recipes import expression_names, recipe_set_names
     from stimuli.render.camera import VIEWS
     from stimuli.render.lights import LIGHTS
 
-    mapping = AUMapping.default()
+    mapping = AUMapping.for_rig(rig)
     aus = []
     for code in mapping.supported_codes():
         info = au_info(code)
@@ -183,5 +185,6 @@ def design_options(rig) -> dict:
         "lights": {name: light.description for name, light in LIGHTS.items()},
         "skins": {name: {"ita": round(float(p.ita), 1)} for name, p in SKIN_PRESETS.items()},
         "tints": list(tint_names()),
+        "identities": {name: i.description for name, i in identities().items()},
         "sizes": [s for s in (128, 256, 384, 512, 768, 1024) if SIZE_RANGE[0] <= s <= SIZE_RANGE[1]],
     }

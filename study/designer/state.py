@@ -14,6 +14,8 @@ key            value
 ``poles``      the map's four pole expressions at +y, -y, +x, -x; default ``happiness,anger,sadness,fear``
 ``expression`` ``NAME[:INTENSITY]`` from the recipe set, instead of a map point (at most one of the two)
 ``au``         an extra action unit (``12C``, ``L14A``, ``25:0.400``), repeatable, added on top
+``identity``   a named identity (``facsim identities list``; default ``base``, the rig's own face);
+               ``calibrate`` ``1`` scales AU weights per identity (``--calibrate-intensity``)
 ``view``       one of the renderer's views; ``light`` one of its light presets
 ``skin``       ``preset:NAME``, ``L=..,a=..,b=..`` or ``melanin=..,haemoglobin=..``; default the default skin
 ``tint``       a regional tint (``anger-flush:0.6``, ``cheeks:da=+8``), repeatable
@@ -43,8 +45,8 @@ from stimuli.protocol.schema import canonical_au
 
 __all__ = ["DesignState", "StateError", "KEYS", "SIZE_RANGE"]
 
-KEYS = ("recipes", "map", "poles", "expression", "au", "view", "light", "skin", "tint", "size", "background",
-        "mask")
+KEYS = ("recipes", "map", "poles", "expression", "au", "identity", "calibrate", "view", "light", "skin", "tint",
+        "size", "background", "mask")
 _REPEATED = ("au", "tint")
 SIZE_RANGE = (64, 1024)
 _DEFAULT_BACKGROUND = "188"
@@ -85,6 +87,8 @@ class DesignState:
     face: FaceSpec
     options: RenderOptions
     background_text: str = _DEFAULT_BACKGROUND
+    identity: str = "base"
+    calibrate: bool = False
 
     # ------------------------------------------------------------------ reading
     @classmethod
@@ -140,9 +144,31 @@ class DesignState:
         # the protocol's spelling and order (AUs combine order-free), so a saved item loads as this very face
         face = replace(face, aus=tuple(t[-1] for t in sorted(tokens)))
         options = cls._options(params)
-        state = cls(face, options, _one(params, "background") or _DEFAULT_BACKGROUND)
+        identity = (_one(params, "identity") or "base").strip().lower()
+        from stimuli.identity import identity_names
+
+        if identity != "base" and identity not in identity_names():
+            from stimuli.protocol._base import did_you_mean
+
+            raise StateError("identity", f"unknown identity {identity!r}{did_you_mean(identity, identity_names())}; "
+                                         f"valid: base, {', '.join(identity_names())}")
+        calibrate = _one(params, "calibrate")
+        if calibrate not in (None, "0", "1"):
+            raise StateError("calibrate", f"must be 0 or 1, got {calibrate!r}")
+        state = cls(face, options, _one(params, "background") or _DEFAULT_BACKGROUND, identity, calibrate == "1")
         state.check(rig)
         return state
+
+    def rig_for(self, rig=None):
+        """The rig this state's face is drawn on: ``rig`` (default: the packaged head) with the identity."""
+        from stimuli.rig import FaceRig
+
+        rig = rig or FaceRig.default()
+        if self.identity == "base" and not self.calibrate:
+            return rig
+        from stimuli.identity import identity_rig
+
+        return identity_rig(rig, self.identity, calibrate=self.calibrate)
 
     @staticmethod
     def _options(params) -> RenderOptions:
@@ -190,10 +216,12 @@ class DesignState:
     def check(self, rig=None) -> None:
         """Resolve the face on ``rig`` (default: the packaged head), so an AU the rig cannot show is a
         :class:`StateError` now rather than a failed frame."""
-        from stimuli.rig import FaceRig
-
         try:
-            resolve(self.face, rig or FaceRig.default())
+            identity_rig = self.rig_for(rig)
+        except FacsimError as exc:
+            raise StateError("identity", str(exc)) from None
+        try:
+            resolve(self.face, identity_rig)
         except FacsimError as exc:
             raise StateError("au" if self.face.aus else "expression", str(exc)) from None
 
@@ -203,7 +231,8 @@ class DesignState:
         f = self.face
         o = self.options
         return {"recipes": f.recipes, "map": list(f.map_point) if f.map_point else None, "poles": list(f.poles),
-                "expression": f.expression, "au": list(f.aus), "view": o.view, "light": o.light, "skin": o.skin,
+                "expression": f.expression, "au": list(f.aus), "identity": self.identity,
+                "calibrate": self.calibrate, "view": o.view, "light": o.light, "skin": o.skin,
                 "tint": list(o.tints), "size": o.size, "background": self.background_text, "mask": o.mask}
 
     def pairs(self) -> list[tuple[str, str]]:
@@ -219,6 +248,10 @@ class DesignState:
         if f.expression is not None:
             out.append(("expression", f.expression))
         out += [("au", t) for t in f.aus]
+        if self.identity != "base":
+            out.append(("identity", self.identity))
+        if self.calibrate:
+            out.append(("calibrate", "1"))
         defaults = RenderOptions()
         for key in ("view", "light"):
             if getattr(o, key) != getattr(defaults, key):
@@ -246,8 +279,9 @@ class DesignState:
             # the page's default grey is the protocol's (#bcbcbc); `facsim render`'s own default is linear 0.5
             pairs.append(("background", self.background_text))
         for key, value in pairs:
-            # one word per option: a value may start with "-" (map=-0.4,0.6); the mask is a flag
-            args.append("--mask" if key == "mask" else f"--{key}={value}")
+            # one word per option: a value may start with "-" (map=-0.4,0.6); mask and calibrate are flags
+            flag = {"mask": "--mask", "calibrate": "--calibrate-intensity"}.get(key)
+            args.append(flag or f"--{key}={value}")
         return shlex.join(args + ["-o", output])
 
     def protocol_item(self) -> str:
@@ -264,17 +298,22 @@ class DesignState:
             if level:
                 lines.append(f"intensity = {level if not level.isalpha() else q(level)}")
         if f.map_point is not None:
-            lines.append(f"map = [{', '.join(_number_text(c) for c in f.map_point)}]")
+            lines.append(f"map = [{', '.join(repr(float(c)) for c in f.map_point)}]")
             lines.append(f"poles = [{', '.join(q(p) for p in f.poles)}]")
         if f.aus:
             lines.append(f"aus = [{', '.join(q(t) for t in f.aus)}]")
+        if self.identity != "base":
+            lines.append(f"identity = {q(self.identity)}")
         lines += [f"recipes = {q(f.recipes)}", f"view = {q(o.view)}", f"light = {q(o.light)}",
                   f"size = {o.size}", f"background = {q(self._background_hex())}", f"mask = {str(o.mask).lower()}"]
         if o.skin is not None:
             lines.append(f"skin = {q(o.skin)}")
         if o.tints:
             lines.append(f"tints = [{', '.join(q(t) for t in o.tints)}]")
-        return "\n".join(lines) + "\n"
+        text = "\n".join(lines) + "\n"
+        if self.calibrate:  # a setting of the whole stimulus set, not of one item
+            text = "# with calibrate_intensity = true in [stimuli]\n" + text
+        return text
 
     def _background_hex(self) -> str:
         text = self.background_text.strip().lower()

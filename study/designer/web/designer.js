@@ -22,7 +22,7 @@
 
   let options = null;
   const state = { recipes: DEFAULT_RECIPES, mode: "map", map: [0, 0], poles: null, expression: null, intensity: 1,
-    aus: new Map(), view: "frontal", light: "neutral", skin: "", skinCustom: "", tints: "", size: 512,
+    aus: new Map(), identity: "base", calibrate: false, view: "frontal", light: "neutral", skin: "", skinCustom: "", tints: "", size: 512,
     background: DEFAULT_BACKGROUND, mask: false };
 
   const page = Math.random().toString(36).slice(2, 12);
@@ -60,6 +60,8 @@
       p.push(["expression", `${state.expression}:${state.intensity.toFixed(2)}`]);
     }
     auTokens().forEach((t) => p.push(["au", t]));
+    if (state.identity !== "base") p.push(["identity", state.identity]);
+    if (state.calibrate) p.push(["calibrate", "1"]);
     if (state.view !== "frontal") p.push(["view", state.view]);
     if (state.light !== "neutral") p.push(["light", state.light]);
     const skin = state.skinCustom.trim() || state.skin;
@@ -293,6 +295,10 @@
     $("recipes").value = state.recipes;
     fillRecipeControls();
     $("aus").replaceChildren(...options.aus.map(auRow));
+    const ids = Object.keys(options.identities);
+    fill($("identity"), ids, ids.map((n) => (options.identities[n] ? `${n}: ${options.identities[n]}` : n)));
+    $("identity").addEventListener("change", () => { state.identity = $("identity").value; changed(); });
+    $("calibrate").addEventListener("change", () => { state.calibrate = $("calibrate").checked; changed(); });
     fill($("view"), options.views);
     fill($("light"), Object.keys(options.lights));
     const skins = Object.keys(options.skins);
@@ -373,6 +379,8 @@
       const m = /^([LR]?)(\d+)(?:([A-E])|:([0-9.]+))?$/.exec(token);
       if (m && rows.has(Number(m[2]))) rows.get(Number(m[2])).set(m[1], weightOf(m[3] || m[4] || ""));
     }
+    state.identity = f.identity; $("identity").value = f.identity;
+    state.calibrate = f.calibrate; $("calibrate").checked = f.calibrate;
     state.view = f.view; $("view").value = f.view;
     state.light = f.light; $("light").value = f.light;
     const preset = f.skin && [...$("skin").options].some((o) => o.value === f.skin);
