@@ -18,9 +18,11 @@ For each mode (interleaved, the order rotating from repeat to repeat):
    showing a state at least that new was put on the canvas (so a dropped state is charged until a newer face
    is shown); inputs folded into a later request; the server's time per frame.
 
-Modes: ``latest`` is the page as shipped (up to three requests in flight, inputs folded, the server skipping
-a request when a newer one from the page waits); ``one`` allows one request in flight; ``queue`` is the naive
-peer this design avoids: every input gets its own frame, drawn in order.
+Modes: ``latest`` is the page as shipped: up to three requests in flight, inputs folded, the server skipping
+a request when a newer one from the page waits, preview frames (no multisampling) while the cursor moves and
+the exact frame 120 ms after it rests (reported as ``settle``: last input to the exact frame on the canvas);
+``exact`` is the same with exact (4x MSAA) frames throughout; ``one`` is ``latest`` with one request in
+flight; ``queue`` is the naive peer this design avoids: every input gets its own exact frame, drawn in order.
 
 Targets (issue 7): at least 20 frames/s at 512 x 512, p95 input-to-image at most 100 ms, frames dropped not
 queued (``queue``'s latency grows with the path's length; ``latest``'s does not).
@@ -40,7 +42,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = os.environ.get("FACSIM_CHROMIUM", "/usr/bin/chromium")
-FRAGMENTS = {"latest": "", "one": "#inflight=1", "queue": "#queue"}
+FRAGMENTS = {"latest": "", "exact": "#exact", "one": "#inflight=1", "queue": "#queue"}
 
 
 def free_port() -> int:
@@ -75,7 +77,8 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
     page.wait_for_function("() => window.facsimDesigner && window.facsimDesigner.stats.frames >= 1", timeout=120000)
     page.wait_for_timeout(300)
     page.evaluate("() => { const s = window.facsimDesigner.stats; s.inputs = 0; s.frames = 0; s.latencies = [];"
-                  " s.renderMs = []; s.frameTimes = []; s.skipped = 0; s.stale = 0; }")
+                  " s.renderMs = []; s.frameTimes = []; s.skipped = 0; s.stale = 0; s.requests = 0; s.settle = [];"
+                  " s.exactFrames = 0; s.timeline = []; }")
     box = page.locator("#pad").bounding_box()
     cx, cy, r = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2, 0.46 * box["width"]
     page.mouse.move(cx, cy)
@@ -94,7 +97,8 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
     # wait for the last frames to land (bounded: queue mode may be far behind)
     deadline = time.perf_counter() + (120 if mode == "queue" else 10)
     while time.perf_counter() < deadline:
-        done = page.evaluate("() => { const s = window.facsimDesigner.stats; return s.latencies.length >= s.inputs; }")
+        done = page.evaluate("() => { const d = window.facsimDesigner; return d.stats.latencies.length >= d.stats.inputs"
+                             " && d.exact(); }")
         if done:
             break
         time.sleep(0.1)
@@ -107,7 +111,10 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
             "latency_ms": {"p50": round(percentile(lat, 0.5), 1), "p95": round(percentile(lat, 0.95), 1),
                            "p99": round(percentile(lat, 0.99), 1), "max": round(max(lat or [float("nan")]), 1),
                            "measured": len(lat)},
-            "inputs_folded": st["inputs"] - st["requests"] if "requests" in st else None,
+            "inputs_folded": st["inputs"] - st["requests"], "exact_frames": st["exactFrames"],
+            "settle_ms": [round(x, 1) for x in st["settle"]],
+            "frame_ms": {part: round(percentile([t[k] for t in st["timeline"]], 0.5), 1)
+                         for k, part in ((1, "server"), (2, "transfer"), (3, "draw"))},
             "server_skipped": st["skipped"], "render_ms_median": round(percentile(st["renderMs"], 0.5), 1),
             "page_errors": errors}
 
@@ -117,7 +124,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--modes", nargs="+", default=["latest", "one", "queue"], choices=list(FRAGMENTS))
+    ap.add_argument("--modes", nargs="+", default=["latest", "exact", "queue"], choices=list(FRAGMENTS))
     ap.add_argument("--rate", type=float, default=60.0, help="cursor moves per second (default 60)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
@@ -138,8 +145,9 @@ def main(argv=None) -> int:
                     lat = res["latency_ms"]
                     print(f"{mode:7s} {res['size']}px  {res['fps']:5.1f} frames/s  input->image p50 {lat['p50']:6.1f} "
                           f"p95 {lat['p95']:6.1f} p99 {lat['p99']:6.1f} max {lat['max']:7.1f} ms  "
-                          f"{res['inputs']} inputs, {res['frames']} frames, server {res['render_ms_median']} ms/frame",
-                          flush=True)
+                          f"{res['inputs']} inputs, {res['frames']} frames ({res['exact_frames']} exact), server "
+                          f"{res['render_ms_median']} ms/frame, settle {res['settle_ms'][-1:]} ms; median per frame "
+                          f"{res['frame_ms']}", flush=True)
             browser.close()
     finally:
         server.terminate()

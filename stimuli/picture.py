@@ -26,7 +26,7 @@ from .render.lights import get_light
 from .render.renderer import FaceRenderer
 from .rig.facerig import FaceRig
 
-__all__ = ["RenderOptions", "render_image", "render_pixels", "export_face_mesh", "software_versions", "oval_mask", "apply_mask"]
+__all__ = ["RenderOptions", "render_image", "render_pixels", "render_preview_pixels", "export_face_mesh", "software_versions", "oval_mask", "apply_mask"]
 
 
 def software_versions() -> dict:
@@ -120,19 +120,31 @@ def render_image(spec: FaceSpec, output: "str | Path", options: RenderOptions = 
     return record
 
 
+def _apply_look(face: ResolvedFace, options: RenderOptions, renderer: FaceRenderer):
+    look = resolve_look(options.skin, tuple(options.tints), renderer.rig, face)
+    renderer.set_appearance(look.appearance)
+    renderer.set_tints(look.tints)
+    return look
+
+
 def render_pixels(face: ResolvedFace, options: RenderOptions, renderer: FaceRenderer, *, measure: bool = False):
     """The picture of a resolved face as ``render_image`` makes it, before encoding: ``(img, look)`` with
     ``img`` the ``(size, size, 4)`` float32 linear RGBA frame (masked when ``options.mask``) and ``look`` the
     resolved skin and tints. The designer draws its frames with this too, so what it shows is what
     ``facsim render`` writes."""
-    look = resolve_look(options.skin, tuple(options.tints), renderer.rig, face)
-    renderer.set_appearance(look.appearance)
-    renderer.set_tints(look.tints)
+    look = _apply_look(face, options, renderer)
     img = renderer.render(face.shape_weights, view=options.view, light=options.light, pose=face.head_pose,
                           measure=measure)
     if options.mask:
         img = apply_mask(img, renderer.background)
     return img, look
+
+
+def render_preview_pixels(face: ResolvedFace, options: RenderOptions, renderer: FaceRenderer) -> np.ndarray:
+    """A quick look at the picture :func:`render_pixels` makes (no mask): ``(size, size, 4)`` sRGB uint8 from
+    :meth:`FaceRenderer.render_preview` (no multisampling; for interactive use, never for stimuli)."""
+    _apply_look(face, options, renderer)
+    return renderer.render_preview(face.shape_weights, view=options.view, light=options.light, pose=face.head_pose)
 
 
 def picture_record(face: ResolvedFace, r: FaceRenderer, options: RenderOptions) -> dict:

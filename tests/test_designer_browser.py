@@ -72,9 +72,9 @@ def wait_frames(page, n: int, timeout: float = 60.0):
 
 
 def settle(page, timeout: float = 30.0):
-    """Until every input has been shown (no request in flight, nothing pending)."""
+    """Until every input has been shown and the exact frame of the last one is on the canvas."""
     page.wait_for_function("() => { const d = window.facsimDesigner; return d.ready && d.stats.latencies.length"
-                           " >= d.stats.inputs; }", timeout=timeout * 1000)
+                           " >= d.stats.inputs && d.exact(); }", timeout=timeout * 1000)
 
 
 def shown(page) -> np.ndarray:
@@ -91,13 +91,15 @@ def url_state(page) -> dict:
     return parse_qs(urlparse(page.url).query)
 
 
-def drag(page, points):
+def drag(page, points, steps: int = 1):
+    """Press on the map at the first point, move through the others (``steps`` mouse events per segment,
+    sent without a round trip to Python in between), release."""
     box = page.locator("#pad").bounding_box()
     at = [(box["x"] + box["width"] * (x + 1) / 2, box["y"] + box["height"] * (1 - y) / 2) for x, y in points]
     page.mouse.move(*at[0])
     page.mouse.down()
     for p in at[1:]:
-        page.mouse.move(*p)
+        page.mouse.move(*p, steps=steps)
     page.mouse.up()
 
 
@@ -173,16 +175,25 @@ def test_a_bad_link_gives_a_clear_message_and_a_working_page(page, server, query
 
 
 def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, server):
-    open_page(page, server, "size=256")
-    points = [(0.9 * np.sin(i / 8), 0.9 * np.cos(i / 5)) for i in range(120)]
-    drag(page, points)  # as fast as Playwright can move the mouse: far faster than frames can be drawn
+    open_page(page, server, "size=512")
+    points = [(0.9 * np.sin(i / 20), 0.9 * np.cos(i / 13)) for i in range(300)] + [(0.3, -0.6)]
+    # 300 moves within one task of the page: far faster than frames can be drawn
+    page.evaluate("""(points) => { const pad = document.getElementById('pad'), r = pad.getBoundingClientRect();
+        const at = ([x, y]) => ({clientX: r.left + r.width * (x + 1) / 2, clientY: r.top + r.height * (1 - y) / 2,
+                                 pointerId: 7, bubbles: true});
+        pad.dispatchEvent(new PointerEvent('pointerdown', at(points[0])));
+        for (const p of points.slice(1)) pad.dispatchEvent(new PointerEvent('pointermove', at(p)));
+        pad.dispatchEvent(new PointerEvent('pointerup', at(points[points.length - 1]))); }""", points)
     settle(page)
     page.wait_for_timeout(300)  # the link follows the state within 200 ms
     st = page.evaluate("() => window.facsimDesigner.stats")
-    assert st["inputs"] >= 100
-    assert st["frames"] < st["inputs"] / 2  # intermediate faces were dropped...
+    assert st["inputs"] >= 300
+    assert st["requests"] <= 10 and st["frames"] <= 10  # intermediate faces were dropped...
+    # ...so no backlog builds: queued, 120 frames of 512 px would take seconds after the last move
+    assert max(st["latencies"]) < 1500 and st["settle"] and st["settle"][-1] < 1500
     assert st["stale"] == 0
     assert len(st["latencies"]) == st["inputs"]  # ...but every input was answered by a newer face
+    assert st["exactFrames"] >= 1 and page.locator("#quality").inner_text().startswith("exact")
     x, y = (float(c) for c in url_state(page)["map"][0].split(","))
     assert abs(x - points[-1][0]) < 0.02 and abs(y - points[-1][1]) < 0.02
     # the last face shown is the last cursor position's
@@ -190,6 +201,6 @@ def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, serve
     wait_frames(page, 1)
     settle(page)
     final = shown(page)
-    page.goto(f"{server}/?size=256")
+    page.goto(f"{server}/?size=512")
     wait_frames(page, 1)
     assert (shown(page) != final).any()

@@ -132,3 +132,49 @@ def test_an_imported_rig_works_in_the_designer(tmp_path):
         assert (frame(c, "size=64&au=26") != rest).sum() > 40  # the jaw drops
         r = c.get("/api/frame?size=64&au=4")
         assert r.status_code == 400 and r.json()["key"] == "au"
+
+
+def test_a_preview_is_the_same_picture_without_multisampling(client):
+    r = client.get("/api/frame?size=64&map=0.6,0.6", headers={"x-facsim-quality": "preview"})
+    assert r.status_code == 200 and r.headers["x-facsim-quality"] == "preview"
+    preview = np.frombuffer(r.content, np.uint8).reshape(64, 64, 4).astype(int)
+    exact = frame(client, "size=64&map=0.6,0.6").astype(int)
+    diff = np.abs(preview - exact).max(axis=2)
+    assert diff.max() > 0  # edges differ...
+    assert (diff > 8).mean() < 0.15 and np.abs(preview - exact).mean() < 3  # ...the picture does not
+    r = client.get("/api/frame?size=64", headers={"x-facsim-quality": "draft"})
+    assert r.status_code == 400 and r.json()["key"] == "x-facsim-quality"
+
+
+def test_a_waiting_request_is_answered_at_once_when_a_newer_one_arrives():
+    import asyncio
+    import time
+    from urllib.parse import parse_qs
+
+    from stimuli.rig import FaceRig
+    from study.designer.frames import FrameMaker
+    from study.designer.state import DesignState
+
+    maker = FrameMaker(FaceRig.default())
+    states = [DesignState.from_query(parse_qs(f"size=256&map=0,0.{i}")) for i in range(3)]
+
+    async def timed(i):
+        t = time.perf_counter()
+        f = await maker.frame(states[i], "p", seq=i + 1)
+        return f, time.perf_counter() - t
+
+    async def scene():
+        first = asyncio.create_task(timed(0))  # being drawn
+        await asyncio.sleep(0.005)
+        second = asyncio.create_task(timed(1))  # waits for the worker...
+        await asyncio.sleep(0.005)
+        third = asyncio.create_task(timed(2))  # ...and is superseded by this one
+        return await asyncio.gather(first, second, third)
+
+    try:
+        (f1, t1), (f2, t2), (f3, t3) = asyncio.run(scene())
+    finally:
+        maker.close()
+    assert f1 is not None and f3 is not None and f2 is None
+    assert t2 < t1  # answered before the frame in progress was done, not after its turn
+    assert maker.frames_drawn == 2

@@ -33,6 +33,7 @@ Errors name the bad part of the string and list the valid names or keys.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -138,6 +139,13 @@ def _pairs(body: str, whole: str, what: str) -> list[tuple[str, str]]:
     return pairs
 
 
+@functools.lru_cache(maxsize=256)
+def _model_distance(lab: tuple[float, float, float]) -> float:
+    """CIEDE2000 from ``lab`` to the nearest skin the model makes: a fit of about 20 ms, so it is done once per
+    colour (every picture of a stimulus set parses its skin again)."""
+    return fit_skin_parameters(np.array(lab))[2]
+
+
 def _checked_lab_skin(lab: np.ndarray, whole: str) -> tuple[float, tuple[str, ...]]:
     if not 0.0 <= lab[0] <= 100.0:
         raise ColourError(f"skin {whole!r}: L* must be in 0..100, got {lab[0]:g}")
@@ -150,7 +158,7 @@ def _checked_lab_skin(lab: np.ndarray, whole: str) -> tuple[float, tuple[str, ..
         raise ColourError(f"skin {whole!r}: not a skin colour: skin has a* > 0 and b* > 0 (a yellowish red) and "
                           f"chroma of at least {MIN_SKIN_CHROMA:g}; got a* {lab[1]:g}, b* {lab[2]:g}, "
                           f"chroma {chroma:.1f}")
-    _, _, de = fit_skin_parameters(lab)
+    de = _model_distance(tuple(float(c) for c in lab))
     if de > MAX_SKIN_DELTA_E:
         raise ColourError(f"skin {whole!r}: not a skin colour: the nearest skin the model can make is CIEDE2000 "
                           f"{de:.1f} away (at most {MAX_SKIN_DELTA_E:g} accepted)")

@@ -40,6 +40,8 @@ def _program(ctx, fragment: str, region_pass: bool = False):
 MEASURED_REGIONS = ("brows", "upper_lids", "lower_lids", "lips", "cheeks", "forehead", "nose", "chin", "jaw", "neck",
                     "face")
 MAX_TINTS = 4
+_GL_SRGB8_ALPHA8 = 0x8C43
+_GL_FRAMEBUFFER_SRGB = 0x8DB9
 
 
 class Appearance:
@@ -265,6 +267,18 @@ class FaceRenderer:
         vertices = blend(self.rig, weights)
         return self.render_vertices(vertices, view=view, light=light, pose=pose, dtype=dtype, measure=measure)
 
+    def render_preview(self, weights, *, view: str | None = None, light: "str | Light | None" = None,
+                       pose: dict | None = None) -> np.ndarray:
+        """A quick look at ``weights``: ``(size, size, 4)`` sRGB ``uint8``, drawn without multisampling into an
+        sRGB framebuffer (GL encodes, within one code value of :meth:`render`'s encoding). The same shading,
+        geometry and colours as :meth:`render`, in about half the time on llvmpipe; edges are aliased. For
+        interactive use (the designer while its cursor moves), never for stimuli."""
+        v = np.asarray(blend(self.rig, weights), np.float32)
+        if self.ctx is None:
+            raise RenderError("this renderer has been closed")
+        with self.ctx:
+            return self._draw(v, view, light, pose, "uint8", False, preview=True)
+
     def render_vertices(self, vertices: np.ndarray, *, view=None, light=None, pose=None, dtype="float",
                         measure: bool = False) -> np.ndarray:
         """Render already-blended vertices ``(n, 3) float32`` (normals are recomputed here)."""
@@ -276,7 +290,15 @@ class FaceRenderer:
         with self.ctx:
             return self._draw(v, view, light, pose, dtype, measure)
 
-    def _draw(self, v, view, light, pose, dtype, measure) -> np.ndarray:
+    def _preview_fbo(self):
+        if getattr(self, "_preview", None) is None:
+            s = self.size
+            colour = self._keep(self.ctx.texture((s, s), 4, dtype="f1", internal_format=_GL_SRGB8_ALPHA8))
+            depth = self._keep(self.ctx.depth_renderbuffer((s, s)))
+            self._preview = self._keep(self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth))
+        return self._preview
+
+    def _draw(self, v, view, light, pose, dtype, measure, preview: bool = False) -> np.ndarray:
         normals = vertex_normals(v, self.rig.triangles)
         self.vbo_dynamic.write(np.concatenate([v, normals], axis=1).tobytes())
         if measure and self.region_prog is None:
@@ -288,12 +310,22 @@ class FaceRenderer:
         self._uniform("u_model", data=model.T.astype("f4").tobytes())
         self._uniform("u_model_rotation", data=np.ascontiguousarray(model[:3, :3].T, np.float32).tobytes())
         ctx = self.ctx
-        self.fbo.use()
+        (self._preview_fbo() if preview else self.fbo).use()
         ctx.enable(moderngl.DEPTH_TEST)
         # back faces are never seen on a valid face (the head is closed, the mouth cavity faces inward);
         # culling them halves the shading work on llvmpipe
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
+        if preview:
+            ctx.enable_direct(_GL_FRAMEBUFFER_SRGB)  # the clear colour and every fragment encoded by GL
+            ctx.clear(*self.background, depth=1.0)
+            self.vao.render(moderngl.TRIANGLES)
+            ctx.disable_direct(_GL_FRAMEBUFFER_SRGB)
+            raw = self._preview.read(components=4, dtype="f1")
+            if light is not None:
+                self._apply_light(self.light)
+            check_gl(ctx, "drawing the face (preview)")
+            return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size, 4)[::-1])
         ctx.clear(*self.background, depth=1.0)
         self.vao.render(moderngl.TRIANGLES)
         if self.samples:

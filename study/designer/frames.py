@@ -1,22 +1,32 @@
-"""Where a designer state becomes a frame: one render thread with its own EGL context, latest frame wins.
+"""Where a designer state becomes a frame: a render process of its own, latest frame wins.
 
-The GL context belongs to the thread that made it, so every frame is drawn on one worker thread
-(:class:`FrameMaker`); the web handlers await it. Each page sends at most a frame or two ahead, and the
-worker skips a request when a newer one from the same page is already waiting, so a slow browser or a burst
-of input never builds a queue: stale frames are dropped, never drawn late.
+moderngl holds Python's GIL while Mesa rasterises (15-40 ms a frame on llvmpipe), which would stall the web
+server's event loop for as long; so frames are drawn in a separate process (spawned, with its own EGL
+context: :class:`_Drawer`), and one dispatcher thread of the server waits for it without holding the GIL.
+Each page may have several requests on their way; a request still waiting when a newer one from the same
+page arrives is answered at once with nothing (204), so a slow browser or a burst of input never builds a
+queue: stale frames are dropped, never drawn late.
 
 Frames are the picture :func:`stimuli.picture.render_pixels` makes (the renderer and the settings of
 ``facsim render``), encoded to 8-bit sRGB by the same :func:`~stimuli.output.colour_encoding.encode`, and sent
-as raw RGBA bytes, so the page shows exactly the pixels a stimulus file holds.
+as raw RGBA bytes, so an *exact* frame holds exactly the pixels a stimulus file holds. A *preview* frame is the
+same picture drawn without multisampling and sRGB-encoded by GL (:meth:`FaceRenderer.render_preview`: edges
+aliased, colours within one code value; shapes and light unchanged): on Mesa's llvmpipe an exact frame costs
+about twice the CPU time, too much for a frame rate that follows the cursor on two cores. The page asks for
+previews while the cursor moves and for the exact frame once it rests.
 """
 
 from __future__ import annotations
 
 import asyncio
+import hashlib
+import multiprocessing
+import tempfile
 import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -27,65 +37,148 @@ from .state import DesignState
 
 __all__ = ["FrameMaker", "Frame"]
 
-_KEPT_RENDERERS = 1  # one GL context current on the worker; another identity, size or background replaces it
+_KEPT_RENDERERS = 1  # one GL context in the render process; another identity, size or background replaces it
 
 
 @dataclass(frozen=True)
 class Frame:
     """One drawn frame: ``rgba`` the ``size * size * 4`` bytes, top row first; ``render_ms`` the time on the
-    worker (resolve, draw, read back, encode)."""
+    worker (resolve, draw, read back, encode); ``exact`` False for a preview (no multisampling)."""
 
     rgba: bytes
     size: int
     render_ms: float
+    exact: bool = True
+
+
+class _Job:
+    """A frame request waiting for the worker: superseded (answered ``None`` at once) if a newer request from
+    the same page arrives before the worker starts it."""
+
+    __slots__ = ("seq", "started", "cancelled", "superseded")
+
+    def __init__(self, seq: int, superseded: asyncio.Future):
+        self.seq, self.started, self.cancelled, self.superseded = seq, False, False, superseded
 
 
 class FrameMaker:
-    """Draws designer frames for one rig on a private thread."""
+    """Draws designer frames for one rig, each page's newest request first.
 
-    def __init__(self, rig):
+    ``process=True`` (the default) draws in a spawned render process; ``False`` draws on the dispatcher
+    thread of this process (for scripts that want no second process; the GIL is then held while drawing)."""
+
+    def __init__(self, rig, *, process: bool = True):
         self.rig = rig
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="facsim-design")
-        self._renderers: dict[tuple, object] = {}
+        self._process = (ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                             initializer=_child_start, initargs=(rig,)) if process else None)
+        self._local = None if process else _Drawer(rig)
         self._latest: dict[str, int] = {}
+        self._waiting: dict[str, _Job] = {}
         self._lock = threading.Lock()
         self.frames_drawn = 0
         self.frames_skipped = 0
 
-    async def frame(self, state: DesignState, page: str = "", seq: int = 0) -> Frame | None:
-        """The frame for ``state``; ``None`` when page ``page`` asked for a newer frame (``seq``) before this
-        one was started."""
+    async def frame(self, state: DesignState, page: str = "", seq: int = 0, preview: bool = False) -> Frame | None:
+        """The frame for ``state`` (a preview without multisampling when ``preview``); ``None`` when page
+        ``page`` asks for a newer frame (a higher ``seq``) before this one is started: then at once, so the
+        page can send its newest state without waiting for the stale one's turn."""
+        loop = asyncio.get_running_loop()
         with self._lock:
             if seq < self._latest.get(page, -1):
                 self.frames_skipped += 1
                 return None
             self._latest[page] = seq
-            if len(self._latest) > 1000:  # pages come and go; forget the oldest
-                self._latest.pop(next(iter(self._latest)))
-        loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._pool, self._draw_latest, state, page, seq)
-
-    def _draw_latest(self, state: DesignState, page: str, seq: int) -> Frame | None:
-        with self._lock:
-            if seq < self._latest.get(page, -1):
+            older = self._waiting.get(page)
+            if older is not None and not older.started:
+                older.cancelled = True
+                older.superseded.set_result(None)
                 self.frames_skipped += 1
-                return None
-        return self.draw(state)
+            job = self._waiting[page] = _Job(seq, loop.create_future())
+            if len(self._latest) > 1000:  # pages come and go; forget the oldest
+                gone = next(iter(self._latest))
+                self._latest.pop(gone)
+                self._waiting.pop(gone, None)
+        work = loop.run_in_executor(self._pool, self._run, job, page, state, preview)
+        await asyncio.wait({work, job.superseded}, return_when=asyncio.FIRST_COMPLETED)
+        if job.superseded.done():
+            work.add_done_callback(lambda f: f.exception())  # runs later, returns None; nothing to wait for
+            return None
+        return work.result()
 
-    def draw(self, state: DesignState) -> Frame:
-        """Draw ``state`` now, on the calling thread (the worker's, or a script's that owns this maker alone)."""
-        from stimuli.picture import render_pixels
+    def _run(self, job: _Job, page: str, state: DesignState, preview: bool) -> Frame | None:
+        with self._lock:
+            if job.cancelled:
+                return None
+            job.started = True
+            if self._waiting.get(page) is job:
+                del self._waiting[page]
+        return self.draw(state, preview)
+
+    def draw(self, state: DesignState, preview: bool = False) -> Frame:
+        """Draw ``state`` now (blocking; from the dispatcher thread, or a script that owns this maker)."""
+        frame = self._call(_child_draw, state, preview)
+        self.frames_drawn += 1
+        return frame
+
+    async def png(self, state: DesignState) -> tuple[bytes, str]:
+        """``(bytes, file name)`` of the picture as ``facsim render`` writes it, metadata embedded."""
+        return await asyncio.get_running_loop().run_in_executor(self._pool, self._call, _child_png, state)
+
+    def _call(self, fn, *args):
+        if self._process is not None:
+            return self._process.submit(fn, *args).result()
+        global _DRAWER
+        _DRAWER = self._local
+        return fn(*args)
+
+    def close(self) -> None:
+        """Release the renderers and stop the render process and the dispatcher."""
+        try:
+            if self._process is not None:
+                self._process.submit(_child_close).result(timeout=30)
+            elif self._local is not None:
+                self._local.close()
+        finally:
+            if self._process is not None:
+                self._process.shutdown(wait=True)
+            self._pool.shutdown(wait=True)
+
+
+class _Drawer:
+    """The renderers of the render process (or of the dispatcher thread, without one)."""
+
+    def __init__(self, rig):
+        self.rig = rig
+        self._renderers: dict[tuple, object] = {}
+
+    def draw(self, state: DesignState, preview: bool) -> Frame:
+        from stimuli.picture import render_pixels, render_preview_pixels
 
         t0 = time.perf_counter()
         rig = state.rig_for(self.rig)
         face = resolve(state.face, rig)
         r = self._renderer(state, rig)
-        img, _ = render_pixels(face, state.options, r)
-        rgba = np.ascontiguousarray(encode(img, "uint8"))
-        self.frames_drawn += 1
-        return Frame(rgba.tobytes(), state.options.size, (time.perf_counter() - t0) * 1e3)
+        if preview and not state.options.mask:
+            rgba = render_preview_pixels(face, state.options, r)
+        else:
+            img, _ = render_pixels(face, state.options, r)
+            rgba = np.ascontiguousarray(encode(img, "uint8"))
+        return Frame(rgba.tobytes(), state.options.size, (time.perf_counter() - t0) * 1e3, exact=not preview)
+
+    def png(self, state: DesignState) -> tuple[bytes, str]:
+        from stimuli.picture import render_image
+
+        rig = state.rig_for(self.rig)
+        renderer = self._renderer(state, rig)
+        with tempfile.TemporaryDirectory(prefix="facsim-design-") as folder:
+            path = Path(folder) / "face.png"
+            render_image(state.face, path, state.options, rig=rig, renderer=renderer)
+            data = path.read_bytes()
+        return data, f"face-{hashlib.sha256(state.query().encode()).hexdigest()[:10]}.png"
 
     def _renderer(self, state: DesignState, rig):
+        """The renderer for ``state`` on ``rig`` (it draws the previews too)."""
         from stimuli.render.renderer import FaceRenderer
 
         o = state.options
@@ -100,11 +193,28 @@ class FrameMaker:
         return r
 
     def close(self) -> None:
-        """Release the renderers (on their thread) and stop the worker."""
-        def release():
-            for r in self._renderers.values():
-                r.close()
-            self._renderers.clear()
+        for r in self._renderers.values():
+            r.close()
+        self._renderers.clear()
 
-        self._pool.submit(release).result()
-        self._pool.shutdown(wait=True)
+
+# ---------------------------------------------------------------------- in the render process
+_DRAWER: _Drawer | None = None
+
+
+def _child_start(rig) -> None:
+    global _DRAWER
+    _DRAWER = _Drawer(rig)
+
+
+def _child_draw(state: DesignState, preview: bool) -> Frame:
+    return _DRAWER.draw(state, preview)
+
+
+def _child_png(state: DesignState) -> tuple[bytes, str]:
+    return _DRAWER.png(state)
+
+
+def _child_close() -> None:
+    if _DRAWER is not None:
+        _DRAWER.close()

@@ -11,7 +11,8 @@ route (under the prefix)    answer
                             protocol item; 400 ``{"error", "key"}`` for a bad value
 ``/api/frame?QUERY``        the frame as raw RGBA bytes (``x-facsim-size`` wide and high); headers ``x-facsim-page``
                             and ``x-facsim-seq`` (a page id and a rising counter) let a newer request from the same
-                            page make an older, not yet started one answer 204 (dropped); 400 as above
+                            page make an older, not yet started one answer 204 (dropped); ``x-facsim-quality:
+                            preview`` asks for the frame without multisampling (default ``exact``); 400 as above
 ``/api/image.png?QUERY``    the picture as ``facsim render`` writes it, metadata embedded, as a download
 ==========================  ==========================================================================================
 
@@ -23,7 +24,6 @@ from __future__ import annotations
 
 import asyncio
 import json
-import tempfile
 from pathlib import Path
 from typing import Awaitable, Callable, Optional
 from urllib.parse import parse_qs
@@ -121,14 +121,18 @@ class DesignerRoutes:
         except ValueError:
             return _json({"error": "x-facsim-seq must be a whole number", "key": "x-facsim-seq"}, 400)
         page = request.headers.get("x-facsim-page", "")[:64]
+        quality = request.headers.get("x-facsim-quality", "exact")
+        if quality not in ("exact", "preview"):
+            return _json({"error": "x-facsim-quality must be exact or preview", "key": "x-facsim-quality"}, 400)
         try:
-            frame = await self.frames.frame(s, page, seq)
+            frame = await self.frames.frame(s, page, seq, preview=quality == "preview")
         except FacsimError as exc:  # e.g. a skin whose calibration fails
             return _json({"error": str(exc), "key": "skin"}, 400)
         if frame is None:
             return Response(status_code=204, headers={**_NO_STORE, "x-facsim-seq": str(seq)})
         return Response(frame.rgba, media_type="application/octet-stream",
                         headers={**_NO_STORE, "x-facsim-size": str(frame.size), "x-facsim-seq": str(seq),
+                                 "x-facsim-quality": "exact" if frame.exact else "preview",
                                  "x-facsim-render-ms": f"{frame.render_ms:.1f}"})
 
     async def image(self, request: Request) -> Response:
@@ -136,24 +140,9 @@ class DesignerRoutes:
             s = self._state(request)
         except StateError as exc:
             return _bad_state(exc)
-        loop = asyncio.get_running_loop()
-        data, name = await loop.run_in_executor(self.frames._pool, self._write_png, s)
+        data, name = await self.frames.png(s)
         return Response(data, media_type="image/png",
                         headers={**_NO_STORE, "content-disposition": f'attachment; filename="{name}"'})
-
-    def _write_png(self, s: DesignState) -> tuple[bytes, str]:
-        # on the frame worker: the renderer's GL context is current there
-        import hashlib
-
-        from stimuli.picture import render_image
-
-        rig = s.rig_for(self.rig)
-        renderer = self.frames._renderer(s, rig)
-        with tempfile.TemporaryDirectory(prefix="facsim-design-") as folder:
-            path = Path(folder) / "face.png"
-            render_image(s.face, path, s.options, rig=rig, renderer=renderer)
-            data = path.read_bytes()
-        return data, f"face-{hashlib.sha256(s.query().encode()).hexdigest()[:10]}.png"
 
 
 def design_options(rig) -> dict:

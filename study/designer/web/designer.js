@@ -5,13 +5,20 @@
 // request, and the server skips a request when a newer one from this page is waiting, so the renderer is
 // always drawing the newest face: when the browser or the renderer falls behind, intermediate faces are
 // dropped, never queued. window.facsimDesigner.stats records frames, drops and the time from each input to
-// the frame that shows it. For benchmarks only, the URL's fragment can set "#inflight=N" or "#queue" (every
-// input gets its own frame, in order: the naive design this page avoids).
+// the frame that shows it.
+//
+// While the cursor keeps moving (inputs less than REST_MS apart) the page asks for preview frames: the same
+// picture without multisampling, a third of the CPU time on llvmpipe. REST_MS after the last input it asks for
+// the exact frame, the pixels `facsim render` writes; the label beside the face says which one is shown.
+// For benchmarks only, the URL's fragment can set "#exact" (exact frames throughout), "#inflight=N" or
+// "#queue" (every input gets its own exact frame, in order: the naive design this page avoids).
 "use strict";
 (() => {
   const FRAGMENT = new URLSearchParams(location.hash.slice(1));
   const QUEUE = FRAGMENT.has("queue");
+  const EXACT_ONLY = QUEUE || FRAGMENT.has("exact");
   const MAX_INFLIGHT = QUEUE ? 1e9 : Number(FRAGMENT.get("inflight") || 3);
+  const REST_MS = 120;
   const DEFAULT_RECIPES = "alkawaz2015";
   const DEFAULT_BACKGROUND = "188";
   const $ = (id) => document.getElementById(id);
@@ -27,12 +34,14 @@
 
   const page = Math.random().toString(36).slice(2, 12);
   let seq = 0, inflight = 0, dirty = false, lastDrawn = 0, urlTimer = null;
+  let lastInputAt = -1e9, moving = false, lastQuality = "", refineTimer = null;
   let pendingInputs = [];           // input times not yet sent
   let awaiting = [];                // {seq, t}: inputs sent, waiting for a frame at least that new
-  const stats = { inputs: 0, requests: 0, frames: 0, skipped: 0, stale: 0, errors: 0, latencies: [],
-    renderMs: [], frameTimes: [] };
+  const stats = { inputs: 0, requests: 0, frames: 0, exactFrames: 0, skipped: 0, stale: 0, errors: 0,
+    latencies: [], settle: [], renderMs: [], frameTimes: [], timeline: [] };
   const api = { stats, ready: false, lastSeq: () => lastDrawn, query: () => buildQuery(), message: () =>
-    ($("message").hidden ? "" : $("message").textContent) };
+    ($("message").hidden ? "" : $("message").textContent),
+    exact: () => lastQuality === "exact" && !dirty && inflight === 0 && pendingInputs.length === 0 };
   window.facsimDesigner = api;
 
   // ------------------------------------------------------------------ the query (the page's state)
@@ -83,7 +92,11 @@
   // ------------------------------------------------------------------ frames
   function changed() {
     stats.inputs++;
-    pendingInputs.push(performance.now());
+    const now = performance.now();
+    // inputs close together are a moving cursor (or slider): previews until it rests
+    moving = moving || now - lastInputAt < REST_MS;
+    lastInputAt = now;
+    pendingInputs.push(now);
     dirty = true;
     if (QUEUE && api.ready) { send(); return; }
     scheduleUrl();
@@ -94,16 +107,20 @@
     while (dirty && inflight < MAX_INFLIGHT && api.ready) send();
   }
 
-  function send() {
+  function send(refine = false) {
     dirty = false;
+    const quality = !EXACT_ONLY && moving && !refine ? "preview" : "exact";
+    moving = false;
     const my = ++seq;
     pendingInputs.forEach((t) => awaiting.push({ seq: my, t }));
     pendingInputs = [];
     inflight++;
     stats.requests++;
+    const sentAt = performance.now();
     // in queue mode every request has its own page id, so the server draws each one
     const id = QUEUE ? `${page}-${my}` : page;
-    fetch(`api/frame?${buildQuery()}`, { cache: "no-store", headers: { "x-facsim-page": id, "x-facsim-seq": String(my) } })
+    fetch(`api/frame?${buildQuery()}`, { cache: "no-store",
+      headers: { "x-facsim-page": id, "x-facsim-seq": String(my), "x-facsim-quality": quality } })
       .then(async (r) => {
         if (r.status === 204) { stats.skipped++; return; }
         if (!r.ok) {
@@ -112,18 +129,31 @@
           showMessage(body.error || `HTTP ${r.status}`);
           return;
         }
+        const headersAt = performance.now();
         const buf = await r.arrayBuffer();
+        const bodyAt = performance.now();
         if (my < lastDrawn) { stats.stale++; return; }
         const size = Number(r.headers.get("x-facsim-size"));
         if (face.width !== size) { face.width = size; face.height = size; }
         faceCtx.putImageData(new ImageData(new Uint8ClampedArray(buf), size, size), 0, 0);
         lastDrawn = my;
+        lastQuality = r.headers.get("x-facsim-quality");
         stats.frames++;
+        if (lastQuality === "exact") stats.exactFrames++;
         stats.renderMs.push(Number(r.headers.get("x-facsim-render-ms")));
+        $("quality").textContent = lastQuality === "exact" ? "exact: the stimulus's pixels"
+          : "preview while moving (no anti-aliasing)";
+        $("quality").className = lastQuality;
         clearMessageIfFrameError();
+        if (lastQuality === "preview") scheduleRefine();
+        const settled = lastQuality === "exact" && my === seq && !dirty;
         requestAnimationFrame(() => {
           const now = performance.now();
           stats.frameTimes.push(now);
+          if (settled) stats.settle.push(now - lastInputAt);
+          // where a frame's time went: sent -> headers (server) -> body (transfer) -> shown
+          stats.timeline.push([sentAt, headersAt - sentAt, bodyAt - headersAt, now - bodyAt]);
+          if (stats.timeline.length > 2000) stats.timeline.shift();
           awaiting = awaiting.filter((a) => {
             if (a.seq > my) return true;
             stats.latencies.push(now - a.t);
@@ -133,6 +163,15 @@
       })
       .catch((e) => { stats.errors++; showMessage(`the server did not answer (${e.message}); change anything to retry`); })
       .finally(() => { inflight--; pump(); });
+  }
+
+  function scheduleRefine() {
+    clearTimeout(refineTimer);
+    refineTimer = setTimeout(() => {
+      refineTimer = null;
+      if (performance.now() - lastInputAt < REST_MS || dirty || inflight > 0) { scheduleRefine(); return; }
+      if (lastQuality === "preview") send(true);
+    }, REST_MS);
   }
 
   function scheduleUrl() {
@@ -166,27 +205,26 @@
   }
 
   // ------------------------------------------------------------------ the domain control map
+  // The pad's grid and labels change only with the poles: drawn once into an offscreen canvas; a cursor move
+  // redraws at most once per animation frame (pointer events can come faster than the screen refreshes).
+  let padBackground = null, padPoles = "", padQueued = false;
+
   function drawPad() {
+    if (padQueued) return;
+    padQueued = true;
+    requestAnimationFrame(() => { padQueued = false; paintPad(); });
+  }
+
+  function paintPad() {
     const w = pad.width, h = pad.height;
-    padCtx.clearRect(0, 0, w, h);
-    padCtx.fillStyle = "#f7f7f7";
-    padCtx.fillRect(0, 0, w, h);
-    padCtx.strokeStyle = "#ccc";
-    for (let i = 1; i < 8; i++) {
-      padCtx.beginPath(); padCtx.moveTo((i * w) / 8, 0); padCtx.lineTo((i * w) / 8, h); padCtx.stroke();
-      padCtx.beginPath(); padCtx.moveTo(0, (i * h) / 8); padCtx.lineTo(w, (i * h) / 8); padCtx.stroke();
-    }
-    padCtx.strokeStyle = "#888";
-    padCtx.beginPath(); padCtx.moveTo(w / 2, 0); padCtx.lineTo(w / 2, h); padCtx.moveTo(0, h / 2); padCtx.lineTo(w, h / 2); padCtx.stroke();
     const poles = state.poles || options.poles;
-    padCtx.fillStyle = "#333";
-    padCtx.font = "12px system-ui, sans-serif";
-    padCtx.textAlign = "center";
-    padCtx.fillText(poles[0], w / 2, 13);
-    padCtx.fillText(poles[1], w / 2, h - 5);
-    padCtx.save(); padCtx.translate(w - 6, h / 2); padCtx.rotate(Math.PI / 2); padCtx.fillText(poles[2], 0, 0); padCtx.restore();
-    padCtx.save(); padCtx.translate(12, h / 2); padCtx.rotate(-Math.PI / 2); padCtx.fillText(poles[3], 0, 0); padCtx.restore();
-    padCtx.fillText("neutral", w / 2 + 26, h / 2 - 5);
+    if (!padBackground || padPoles !== poles.join(",")) {
+      padBackground = document.createElement("canvas");
+      padBackground.width = w; padBackground.height = h;
+      paintPadBackground(padBackground.getContext("2d"), w, h, poles);
+      padPoles = poles.join(",");
+    }
+    padCtx.drawImage(padBackground, 0, 0);
     const active = state.mode === "map";
     const [x, y] = state.map;
     padCtx.fillStyle = active ? "#0b5cad" : "#aaa";
@@ -196,8 +234,30 @@
     $("map-out").textContent = `x ${x.toFixed(3)}, y ${y.toFixed(3)}`;
   }
 
+  function paintPadBackground(padCtx, w, h, poles) {
+    padCtx.fillStyle = "#f7f7f7";
+    padCtx.fillRect(0, 0, w, h);
+    padCtx.strokeStyle = "#ccc";
+    for (let i = 1; i < 8; i++) {
+      padCtx.beginPath(); padCtx.moveTo((i * w) / 8, 0); padCtx.lineTo((i * w) / 8, h); padCtx.stroke();
+      padCtx.beginPath(); padCtx.moveTo(0, (i * h) / 8); padCtx.lineTo(w, (i * h) / 8); padCtx.stroke();
+    }
+    padCtx.strokeStyle = "#888";
+    padCtx.beginPath(); padCtx.moveTo(w / 2, 0); padCtx.lineTo(w / 2, h); padCtx.moveTo(0, h / 2); padCtx.lineTo(w, h / 2); padCtx.stroke();
+    padCtx.fillStyle = "#333";
+    padCtx.font = "12px system-ui, sans-serif";
+    padCtx.textAlign = "center";
+    padCtx.fillText(poles[0], w / 2, 13);
+    padCtx.fillText(poles[1], w / 2, h - 5);
+    padCtx.save(); padCtx.translate(w - 6, h / 2); padCtx.rotate(Math.PI / 2); padCtx.fillText(poles[2], 0, 0); padCtx.restore();
+    padCtx.save(); padCtx.translate(12, h / 2); padCtx.rotate(-Math.PI / 2); padCtx.fillText(poles[3], 0, 0); padCtx.restore();
+    padCtx.fillText("neutral", w / 2 + 26, h / 2 - 5);
+  }
+
+  let padRect = null;  // measured when a drag starts: reading it on every move would force a layout
+
   function padPoint(ev) {
-    const r = pad.getBoundingClientRect();
+    const r = padRect || pad.getBoundingClientRect();
     const clamp = (v) => Math.max(-1, Math.min(1, v));
     const x = clamp(((ev.clientX - r.left) / r.width) * 2 - 1);
     const y = clamp(1 - ((ev.clientY - r.top) / r.height) * 2);
@@ -212,8 +272,17 @@
   }
 
   pad.tabIndex = 0;
-  pad.addEventListener("pointerdown", (ev) => { pad.setPointerCapture(ev.pointerId); setMap(padPoint(ev)); });
-  pad.addEventListener("pointermove", (ev) => { if (pad.hasPointerCapture(ev.pointerId)) setMap(padPoint(ev)); });
+  pad.addEventListener("pointerdown", (ev) => {
+    ev.preventDefault();  // no text selection following the drag across the page (costly re-paints)
+    pad.focus();
+    try { pad.setPointerCapture(ev.pointerId); } catch (e) { /* a synthetic pointer (tests) has none */ }
+    padRect = pad.getBoundingClientRect();
+    setMap(padPoint(ev));
+  });
+  pad.addEventListener("pointermove", (ev) => { if (padRect) setMap(padPoint(ev)); });
+  const endDrag = () => { padRect = null; };
+  pad.addEventListener("pointerup", endDrag);
+  pad.addEventListener("lostpointercapture", endDrag);
   pad.addEventListener("keydown", (ev) => {
     const step = ev.shiftKey ? 0.2 : 0.05;
     const d = { ArrowLeft: [-step, 0], ArrowRight: [step, 0], ArrowUp: [0, step], ArrowDown: [0, -step] }[ev.key];
