@@ -103,10 +103,17 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
             break
         time.sleep(0.1)
     st = page.evaluate("() => window.facsimDesigner.stats")
-    page.close()
     in_path = [t for t in st["frameTimes"] if start <= t <= start + path_s * 1000]
+    if os.environ.get("FACSIM_BENCH_DEBUG"):
+        ft = st["frameTimes"]
+        print("debug: frames", len(ft), "first", round(ft[0] - start), "last", round(ft[-1] - start), "path ms",
+              round(path_s * 1000), "in path", len(in_path), "transport", page.evaluate("() => window.facsimDesigner.transport"))
+    page.close()
     lat = st["latencies"]
+    shown = [t[1] + t[2] + t[3] for t in st["timeline"]]  # a drawn frame's request sent -> shown
     return {"mode": mode, "size": size, "path_s": round(path_s, 2), "inputs": st["inputs"],
+            "input_rate": round(st["inputs"] / path_s, 1),
+            "request_to_shown_ms": {"p50": round(percentile(shown, 0.5), 1), "p95": round(percentile(shown, 0.95), 1)},
             "frames": st["frames"], "fps": round(len(in_path) / path_s, 2),
             "latency_ms": {"p50": round(percentile(lat, 0.5), 1), "p95": round(percentile(lat, 0.95), 1),
                            "p99": round(percentile(lat, 0.99), 1), "max": round(max(lat or [float("nan")]), 1),
@@ -114,7 +121,8 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
             "inputs_folded": st["inputs"] - st["requests"], "exact_frames": st["exactFrames"],
             "settle_ms": [round(x, 1) for x in st["settle"]],
             "frame_ms": {part: round(percentile([t[k] for t in st["timeline"]], 0.5), 1)
-                         for k, part in ((1, "server"), (2, "transfer"), (3, "draw"))},
+                         for k, part in ((1, "to_headers"), (4, "server_wait"), (5, "server_total"), (2, "transfer"),
+                                         (3, "draw"))},
             "server_skipped": st["skipped"], "render_ms_median": round(percentile(st["renderMs"], 0.5), 1),
             "page_errors": errors}
 
@@ -143,11 +151,12 @@ def main(argv=None) -> int:
                     res["repeat"] = rep
                     results.append(res)
                     lat = res["latency_ms"]
-                    print(f"{mode:7s} {res['size']}px  {res['fps']:5.1f} frames/s  input->image p50 {lat['p50']:6.1f} "
+                    print(f"{mode:7s} {res['size']}px  {res['input_rate']:5.1f} moves/s  {res['fps']:5.1f} frames/s  "
+                          f"input->image p50 {lat['p50']:6.1f} "
                           f"p95 {lat['p95']:6.1f} p99 {lat['p99']:6.1f} max {lat['max']:7.1f} ms  "
                           f"{res['inputs']} inputs, {res['frames']} frames ({res['exact_frames']} exact), server "
-                          f"{res['render_ms_median']} ms/frame, settle {res['settle_ms'][-1:]} ms; median per frame "
-                          f"{res['frame_ms']}", flush=True)
+                          f"{res['render_ms_median']} ms/frame, settle {res['settle_ms'][-1:]} ms; request->shown "
+                          f"{res['request_to_shown_ms']}; median per frame {res['frame_ms']}", flush=True)
             browser.close()
     finally:
         server.terminate()

@@ -19,12 +19,14 @@ previews while the cursor moves and for the exact frame once it rests.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import hashlib
 import multiprocessing
 import tempfile
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from multiprocessing import resource_tracker, shared_memory
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,28 +39,33 @@ from .state import DesignState
 
 __all__ = ["FrameMaker", "Frame"]
 
+_MAX_FRAME_BYTES = 1024 * 1024 * 4  # the designer's largest size (SIZE_RANGE), RGBA
 _KEPT_RENDERERS = 1  # one GL context in the render process; another identity, size or background replaces it
 
 
 @dataclass(frozen=True)
 class Frame:
-    """One drawn frame: ``rgba`` the ``size * size * 4`` bytes, top row first; ``render_ms`` the time on the
-    worker (resolve, draw, read back, encode); ``exact`` False for a preview (no multisampling)."""
+    """One drawn frame: ``rgba`` the ``size * size * 4`` bytes, top row first; ``render_ms`` the time in the
+    render process (resolve, draw, read back, encode); ``exact`` False for a preview (no multisampling);
+    ``wait_ms`` from the request's arrival to the start of its frame, ``total_ms`` to the frame's return."""
 
-    rgba: bytes
+    rgba: bytes | None
     size: int
     render_ms: float
     exact: bool = True
+    wait_ms: float = 0.0
+    total_ms: float = 0.0
 
 
 class _Job:
     """A frame request waiting for the worker: superseded (answered ``None`` at once) if a newer request from
     the same page arrives before the worker starts it."""
 
-    __slots__ = ("seq", "started", "cancelled", "superseded")
+    __slots__ = ("seq", "started", "cancelled", "superseded", "arrived")
 
     def __init__(self, seq: int, superseded: asyncio.Future):
         self.seq, self.started, self.cancelled, self.superseded = seq, False, False, superseded
+        self.arrived = time.perf_counter()
 
 
 class FrameMaker:
@@ -70,8 +77,12 @@ class FrameMaker:
     def __init__(self, rig, *, process: bool = True):
         self.rig = rig
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="facsim-design")
+        # frames come back through shared memory (one frame at a time: one dispatcher thread), not a pipe:
+        # pickling a 1 MB frame through the pool's pipe cost about 4 ms
+        self._shared = shared_memory.SharedMemory(create=True, size=_MAX_FRAME_BYTES) if process else None
         self._process = (ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_child_start, initargs=(rig,)) if process else None)
+                                             initializer=_child_start, initargs=(rig, self._shared.name))
+                         if process else None)
         self._local = None if process else _Drawer(rig)
         self._latest: dict[str, int] = {}
         self._waiting: dict[str, _Job] = {}
@@ -113,11 +124,16 @@ class FrameMaker:
             job.started = True
             if self._waiting.get(page) is job:
                 del self._waiting[page]
-        return self.draw(state, preview)
+        waited = (time.perf_counter() - job.arrived) * 1e3
+        frame = self.draw(state, preview)
+        return dataclasses.replace(frame, wait_ms=waited, total_ms=(time.perf_counter() - job.arrived) * 1e3)
 
     def draw(self, state: DesignState, preview: bool = False) -> Frame:
         """Draw ``state`` now (blocking; from the dispatcher thread, or a script that owns this maker)."""
         frame = self._call(_child_draw, state, preview)
+        if frame.rgba is None:  # in the shared block: copy it out before the next frame overwrites it
+            n = frame.size * frame.size * 4
+            frame = dataclasses.replace(frame, rgba=bytes(self._shared.buf[:n]))
         self.frames_drawn += 1
         return frame
 
@@ -142,6 +158,8 @@ class FrameMaker:
         finally:
             if self._process is not None:
                 self._process.shutdown(wait=True)
+                self._shared.close()
+                self._shared.unlink()
             self._pool.shutdown(wait=True)
 
 
@@ -200,15 +218,21 @@ class _Drawer:
 
 # ---------------------------------------------------------------------- in the render process
 _DRAWER: _Drawer | None = None
+_SHARED: shared_memory.SharedMemory | None = None
 
 
-def _child_start(rig) -> None:
-    global _DRAWER
+def _child_start(rig, shared_name: str) -> None:
+    global _DRAWER, _SHARED
     _DRAWER = _Drawer(rig)
+    _SHARED = shared_memory.SharedMemory(name=shared_name)
+    # the server made the block and unlinks it; attaching must not make this process its owner too
+    resource_tracker.unregister(_SHARED._name, "shared_memory")
 
 
 def _child_draw(state: DesignState, preview: bool) -> Frame:
-    return _DRAWER.draw(state, preview)
+    frame = _DRAWER.draw(state, preview)
+    _SHARED.buf[:len(frame.rgba)] = frame.rgba
+    return dataclasses.replace(frame, rgba=None)
 
 
 def _child_png(state: DesignState) -> tuple[bytes, str]:

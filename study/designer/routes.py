@@ -133,7 +133,8 @@ class DesignerRoutes:
         return Response(frame.rgba, media_type="application/octet-stream",
                         headers={**_NO_STORE, "x-facsim-size": str(frame.size), "x-facsim-seq": str(seq),
                                  "x-facsim-quality": "exact" if frame.exact else "preview",
-                                 "x-facsim-render-ms": f"{frame.render_ms:.1f}"})
+                                 "x-facsim-render-ms": f"{frame.render_ms:.1f}",
+                                 "x-facsim-wait-ms": f"{frame.wait_ms:.1f}", "x-facsim-total-ms": f"{frame.total_ms:.1f}"})
 
     async def image(self, request: Request) -> Response:
         try:

@@ -152,7 +152,8 @@
           stats.frameTimes.push(now);
           if (settled) stats.settle.push(now - lastInputAt);
           // where a frame's time went: sent -> headers (server) -> body (transfer) -> shown
-          stats.timeline.push([sentAt, headersAt - sentAt, bodyAt - headersAt, now - bodyAt]);
+          stats.timeline.push([sentAt, headersAt - sentAt, bodyAt - headersAt, now - bodyAt,
+            Number(r.headers.get("x-facsim-wait-ms")), Number(r.headers.get("x-facsim-total-ms"))]);
           if (stats.timeline.length > 2000) stats.timeline.shift();
           awaiting = awaiting.filter((a) => {
             if (a.seq > my) return true;
