@@ -1,5 +1,5 @@
 """The identity asset (stimuli/identity/data/hm08_identity.npz): contents, provenance, and a bit-identical
-rebuild from the cached makehuman wheel (skipped, saying why, when the wheel is not cached)."""
+rebuild from the makehuman wheel (downloaded into the wheel cache when missing, never installed)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,15 @@ from stimuli.identity.macro import macro_weights
 from stimuli.rig import FaceRig
 
 CACHE = Path(os.environ.get("FACSIM_WHEEL_CACHE", Path.home() / ".cache" / "facsim" / "wheels"))
-WHEEL = CACHE / "makehuman-1.3.2-py3-none-any.whl"
+
+
+@pytest.fixture(scope="module")
+def wheel() -> Path:
+    """The CC0 makehuman wheel: downloaded (pip download --no-deps, never installed) into the cache as the rig's
+    rebuild test does, so this comparison runs on a fresh machine too."""
+    from stimuli.rig.build_default import fetch_wheels
+
+    return fetch_wheels(CACHE)["makehuman"]
 
 
 def _arrays() -> dict:
@@ -61,10 +69,8 @@ def test_face_modifiers_pair_decr_and_incr():
     assert set(mods["cheek-bones"][0]) == {"cheek/l-cheek-bones-incr", "cheek/r-cheek-bones-incr"}
 
 
-@pytest.mark.skipif(not WHEEL.is_file(), reason=f"the makehuman wheel is not cached at {WHEEL} "
-                                                "(python -m stimuli.identity.build fetches it)")
-def test_rebuild_from_the_wheel_gives_the_same_arrays():
-    rebuilt = build({"makehuman": WHEEL})
+def test_rebuild_from_the_wheel_gives_the_same_arrays(wheel):
+    rebuilt = build({"makehuman": wheel})
     stored = _arrays()
     assert set(rebuilt) == set(stored)
     for name in stored:

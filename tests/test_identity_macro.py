@@ -1,5 +1,5 @@
 """MakeHuman's macro interpolation (stimuli.identity.macro): corners, in-between sums, domain checks, and a
-comparison with MakeHuman's own code read from the wheel (skipped when the wheel is not cached)."""
+comparison with MakeHuman's own code read from the wheel (downloaded into the wheel cache when missing)."""
 
 from __future__ import annotations
 
@@ -18,7 +18,15 @@ from stimuli.identity.macro import (AGES, GENDERS, LEVELS, RACES, age_value, age
                                     macro_weights, race_name, universal_name)
 
 CACHE = Path(os.environ.get("FACSIM_WHEEL_CACHE", Path.home() / ".cache" / "facsim" / "wheels"))
-WHEEL = CACHE / "makehuman-1.3.2-py3-none-any.whl"
+
+
+@pytest.fixture(scope="module")
+def wheel() -> Path:
+    """The CC0 makehuman wheel: downloaded (pip download --no-deps, never installed) into the cache as the rig's
+    rebuild test does, so this comparison runs on a fresh machine too."""
+    from stimuli.rig.build_default import fetch_wheels
+
+    return fetch_wheels(CACHE)["makehuman"]
 
 
 def _groups(w: dict) -> tuple[dict, dict]:
@@ -99,10 +107,10 @@ def test_names_cover_every_level():
 
 # -- MakeHuman's own code ----------------------------------------------------------------------------------------
 
-def _makehuman_functions():
+def _makehuman_functions(wheel: Path):
     """MakeHuman's value-splitting methods and getTargetWeights, compiled from the wheel's source (never imported
     as a package: it needs a GUI stack)."""
-    with zipfile.ZipFile(WHEEL) as z:
+    with zipfile.ZipFile(wheel) as z:
         human_src = z.read("makehuman/apps/human.py").decode("utf-8")
         modifier_src = z.read("makehuman/apps/humanmodifier.py").decode("utf-8")
     with warnings.catch_warnings():  # MakeHuman's docstrings hold invalid escapes
@@ -120,12 +128,10 @@ def _makehuman_functions():
     return ns["MH"], ns["getTargetWeights"]
 
 
-@pytest.mark.skipif(not WHEEL.is_file(), reason=f"the makehuman wheel is not cached at {WHEEL} "
-                                                "(python -m stimuli.identity.build fetches it)")
 @pytest.mark.parametrize("g,a,m,wt", [(0.0, 0.5, 0.5, 0.5), (1.0, 1.0, 0.0, 1.0), (0.0, 0.0, 1.0, 0.0),
                                       (1.0, 0.1875, 0.5, 0.0), (0.3, 0.62, 0.71, 0.4), (0.5, 0.35, 0.2, 0.95)])
-def test_matches_makehumans_code(g, a, m, wt):
-    MH, get_target_weights = _makehuman_functions()
+def test_matches_makehumans_code(g, a, m, wt, wheel):
+    MH, get_target_weights = _makehuman_functions(wheel)
     h = MH()
     h.gender, h.age, h.muscle, h.weight = g, a, m, wt
     h._setGenderVals(); h._setAgeVals(); h._setMuscleVals(); h._setWeightVals()  # noqa: E702
