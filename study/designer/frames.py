@@ -26,7 +26,7 @@ import tempfile
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-from multiprocessing import resource_tracker, shared_memory
+from multiprocessing import shared_memory
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -224,9 +224,9 @@ _SHARED: shared_memory.SharedMemory | None = None
 def _child_start(rig, shared_name: str) -> None:
     global _DRAWER, _SHARED
     _DRAWER = _Drawer(rig)
+    # the server made the block and unlinks it (a spawned child shares the server's resource tracker, so the
+    # registration that attaching makes here is the same entry, removed by that unlink)
     _SHARED = shared_memory.SharedMemory(name=shared_name)
-    # the server made the block and unlinks it; attaching must not make this process its owner too
-    resource_tracker.unregister(_SHARED._name, "shared_memory")
 
 
 def _child_draw(state: DesignState, preview: bool) -> Frame:

@@ -136,6 +136,7 @@
         const size = Number(r.headers.get("x-facsim-size"));
         if (face.width !== size) { face.width = size; face.height = size; }
         faceCtx.putImageData(new ImageData(new Uint8ClampedArray(buf), size, size), 0, 0);
+        const first = lastDrawn === 0;
         lastDrawn = my;
         lastQuality = r.headers.get("x-facsim-quality");
         stats.frames++;
@@ -157,7 +158,9 @@
           if (stats.timeline.length > 2000) stats.timeline.shift();
           awaiting = awaiting.filter((a) => {
             if (a.seq > my) return true;
-            stats.latencies.push(now - a.t);
+            // the first frame waits for the render process to start: shown, not counted as the page's speed
+            if (!first) stats.latencies.push(now - a.t);
+            else stats.inputs--;
             return false;
           });
         });
@@ -366,8 +369,9 @@
     fillRecipeControls();
     $("aus").replaceChildren(...options.aus.map(auRow));
     const ids = Object.keys(options.identities);
-    fill($("identity"), ids, ids.map((n) => (options.identities[n] ? `${n}: ${options.identities[n]}` : n)));
-    $("identity").addEventListener("change", () => { state.identity = $("identity").value; changed(); });
+    fill($("identity"), ids);
+    const describe = () => { $("identity-about").textContent = options.identities[$("identity").value] || ""; };
+    $("identity").addEventListener("change", () => { state.identity = $("identity").value; describe(); changed(); });
     $("calibrate").addEventListener("change", () => { state.calibrate = $("calibrate").checked; changed(); });
     fill($("view"), options.views);
     fill($("light"), Object.keys(options.lights));
@@ -450,6 +454,7 @@
       if (m && rows.has(Number(m[2]))) rows.get(Number(m[2])).set(m[1], weightOf(m[3] || m[4] || ""));
     }
     state.identity = f.identity; $("identity").value = f.identity;
+    $("identity-about").textContent = options.identities[f.identity] || "";
     state.calibrate = f.calibrate; $("calibrate").checked = f.calibrate;
     state.view = f.view; $("view").value = f.view;
     state.light = f.light; $("light").value = f.light;
