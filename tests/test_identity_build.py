@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +15,7 @@ from stimuli.identity.identities import IDENTITY_ASSET_PATH, face_modifiers, loa
 from stimuli.identity.macro import macro_weights
 from stimuli.rig import FaceRig
 
-CACHE = Path(os.environ.get("FACSIM_WHEEL_CACHE", Path.home() / ".cache" / "facsim" / "wheels"))
+from .asset_checks import WHEEL_CACHE, assert_same_arrays
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +24,7 @@ def wheel() -> Path:
     rebuild test does, so this comparison runs on a fresh machine too."""
     from stimuli.rig.build_default import fetch_wheels
 
-    return fetch_wheels(CACHE)["makehuman"]
+    return fetch_wheels(WHEEL_CACHE)["makehuman"]
 
 
 def _arrays() -> dict:
@@ -70,12 +69,4 @@ def test_face_modifiers_pair_decr_and_incr():
 
 
 def test_rebuild_from_the_wheel_gives_the_same_arrays(wheel):
-    rebuilt = build({"makehuman": wheel})
-    stored = _arrays()
-    assert set(rebuilt) == set(stored)
-    for name in stored:
-        if name == "provenance_json":
-            assert json.loads(str(rebuilt[name])) == json.loads(str(stored[name]))
-            continue
-        assert rebuilt[name].dtype == stored[name].dtype, name
-        np.testing.assert_array_equal(rebuilt[name], stored[name], err_msg=name)
+    assert_same_arrays(build({"makehuman": wheel}), _arrays())

@@ -7,7 +7,6 @@ import ast
 import functools
 import itertools
 import operator
-import os
 import warnings
 import zipfile
 from pathlib import Path
@@ -17,7 +16,7 @@ import pytest
 from stimuli.identity.macro import (AGES, GENDERS, LEVELS, RACES, age_value, age_years, macro_values,
                                     macro_weights, race_name, universal_name)
 
-CACHE = Path(os.environ.get("FACSIM_WHEEL_CACHE", Path.home() / ".cache" / "facsim" / "wheels"))
+from .asset_checks import WHEEL_CACHE
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +25,7 @@ def wheel() -> Path:
     rebuild test does, so this comparison runs on a fresh machine too."""
     from stimuli.rig.build_default import fetch_wheels
 
-    return fetch_wheels(CACHE)["makehuman"]
+    return fetch_wheels(WHEEL_CACHE)["makehuman"]
 
 
 def _groups(w: dict) -> tuple[dict, dict]:

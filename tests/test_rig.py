@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -13,6 +11,8 @@ import pytest
 from stimuli.errors import RigError
 from stimuli.rig import DEFAULT_RIG_PATH, FaceRig
 from stimuli.rig.build_default import BUILD_SCRIPT_VERSION, WHEELS, build, fetch_wheels
+
+from .asset_checks import WHEEL_CACHE, assert_same_arrays
 
 
 def _arrays(path=DEFAULT_RIG_PATH) -> dict:
@@ -104,13 +104,4 @@ def test_unreadable_rig_files(tmp_path):
 
 def test_rebuild_from_the_wheels_gives_the_same_arrays():
     """Downloads the two CC0 source wheels (pip download --no-deps; cached) and rebuilds the asset."""
-    cache = Path(os.environ.get("FACSIM_WHEEL_CACHE", Path.home() / ".cache" / "facsim" / "wheels"))
-    rebuilt = build(fetch_wheels(cache))
-    stored = _arrays()
-    assert set(rebuilt) == set(stored)
-    for name in stored:
-        if name == "provenance_json":
-            assert json.loads(str(rebuilt[name])) == json.loads(str(stored[name]))
-            continue
-        assert rebuilt[name].dtype == stored[name].dtype, name
-        np.testing.assert_array_equal(rebuilt[name], stored[name], err_msg=name)
+    assert_same_arrays(build(fetch_wheels(WHEEL_CACHE)), _arrays())

@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..output.files import file_sha256
-from ..rig.build_default import MH_NPZ, NECK_CUT, WHEELS, _mh_license, fetch_wheels
+from ..rig.build_default import MH_NPZ, NECK_CUT, WHEELS, _mh_license, fetch_wheels, save
 from ..rig.facerig import FaceRig
 from .macro import GENDERS, LEVELS, RACES, race_name, universal_name
 
@@ -131,14 +131,6 @@ def build(wheels: dict[str, Path], rig: FaceRig | None = None) -> dict[str, np.n
     arrays["provenance_json"] = np.asarray(json.dumps(provenance, sort_keys=True))
     arrays["cc0_notice"] = np.asarray(rig.cc0_notice)
     return arrays
-
-
-def save(arrays: dict[str, np.ndarray], out: Path) -> None:
-    """Write the asset as a compressed npz (written atomically)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(out)
 
 
 def main(argv: list[str] | None = None) -> int:
