@@ -178,3 +178,16 @@ def test_a_waiting_request_is_answered_at_once_when_a_newer_one_arrives():
     assert f1 is not None and f3 is not None and f2 is None
     assert t2 < t1  # answered before the frame in progress was done, not after its turn
     assert maker.frames_drawn == 2
+
+
+def test_a_render_process_that_dies_is_replaced(client):
+    import os
+    import signal
+
+    frame(client, "size=64&map=0.1,0")
+    maker = client.app.app.state.designer.frames
+    (pid,) = [p.pid for p in maker._process._processes.values()]
+    os.kill(pid, signal.SIGKILL)
+    again = frame(client, "size=64&map=0.1,0")  # answered by a new render process
+    assert again.shape == (64, 64, 4)
+    assert [p.pid for p in maker._process._processes.values()] != [pid]

@@ -21,11 +21,13 @@ from __future__ import annotations
 import asyncio
 import dataclasses
 import hashlib
+import logging
 import multiprocessing
 import tempfile
 import threading
 import time
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import shared_memory
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,6 +40,8 @@ from stimuli.output.colour_encoding import encode
 from .state import DesignState
 
 __all__ = ["FrameMaker", "Frame"]
+
+log = logging.getLogger("facsim.design")
 
 _MAX_FRAME_BYTES = 1024 * 1024 * 4  # the designer's largest size (SIZE_RANGE), RGBA
 _KEPT_RENDERERS = 1  # one GL context in the render process; another identity, size or background replaces it
@@ -80,9 +84,7 @@ class FrameMaker:
         # frames come back through shared memory (one frame at a time: one dispatcher thread), not a pipe:
         # pickling a 1 MB frame through the pool's pipe cost about 4 ms
         self._shared = shared_memory.SharedMemory(create=True, size=_MAX_FRAME_BYTES) if process else None
-        self._process = (ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                             initializer=_child_start, initargs=(rig, self._shared.name))
-                         if process else None)
+        self._process = self._start_process() if process else None
         self._local = None if process else _Drawer(rig)
         self._latest: dict[str, int] = {}
         self._waiting: dict[str, _Job] = {}
@@ -141,9 +143,20 @@ class FrameMaker:
         """``(bytes, file name)`` of the picture as ``facsim render`` writes it, metadata embedded."""
         return await asyncio.get_running_loop().run_in_executor(self._pool, self._call, _child_png, state)
 
+    def _start_process(self) -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
+                                   initializer=_child_start, initargs=(self.rig, self._shared.name))
+
     def _call(self, fn, *args):
         if self._process is not None:
-            return self._process.submit(fn, *args).result()
+            try:
+                return self._process.submit(fn, *args).result()
+            except BrokenProcessPool:
+                # the render process died (killed, out of memory, a driver crash): start a new one, try once more
+                log.warning("facsim design: the render process ended unexpectedly; starting a new one")
+                self._process.shutdown(wait=False)
+                self._process = self._start_process()
+                return self._process.submit(fn, *args).result()
         global _DRAWER
         _DRAWER = self._local
         return fn(*args)
