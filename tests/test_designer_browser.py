@@ -204,3 +204,24 @@ def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, serve
     page.goto(f"{server}/?size=512")
     wait_frames(page, 1)
     assert (shown(page) != final).any()
+
+
+def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(browser, tmp_path):
+    from .study_browser import LAB, StudyServer, make_study, require_browser
+
+    require_browser()
+    study = make_study(tmp_path / "lab", LAB)
+    with StudyServer(study, tmp_path / "lab.db") as server:
+        page = browser.new_page(viewport={"width": 1300, "height": 950})
+        console = Console(page)
+        page.goto(f"{server.url}/experimenter/design/?map=0,0.8&size=128")
+        assert "Experimenter login" in page.content()  # the token is needed
+        page.fill("input[name=token]", "browser-tests-token-0123456789")
+        page.click("button[type=submit]")
+        page.wait_for_url(f"{server.url}/experimenter/design/")  # back where the experimenter was going
+        wait_frames(page, 1)
+        drag(page, [(0, 0), (-0.6, -0.4)])
+        settle(page)
+        assert shown(page).shape == (512, 512, 4)
+        assert [e for e in console.errors if "status of 401" not in e] == []  # only the page before the login
+        page.close()

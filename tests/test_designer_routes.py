@@ -191,3 +191,14 @@ def test_a_render_process_that_dies_is_replaced(client):
     again = frame(client, "size=64&map=0.1,0")  # answered by a new render process
     assert again.shape == (64, 64, 4)
     assert [p.pid for p in maker._process._processes.values()] != [pid]
+
+
+def test_the_login_returns_to_the_experimenter_page_asked_for_and_nowhere_else():
+    from study.server.experimenter import _login_form, _return_path
+
+    assert _return_path("/experimenter/design/") == "/experimenter/design/"
+    for elsewhere in ("https://evil.example/", "//evil.example", "/study", "/experimenter/../study",
+                      "/experimenter/design/?x=1", "/experimenter/login", ""):
+        assert _return_path(elsewhere) == "/experimenter"
+    assert 'name="next" value="/experimenter/design/"' in _login_form("/experimenter/design/")
+    assert 'name="next"' not in _login_form("/experimenter")

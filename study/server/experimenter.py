@@ -31,7 +31,8 @@ _STYLE = ("body{font:15px/1.45 system-ui,sans-serif;margin:2rem auto;max-width:6
 def _page(title: str, body: str, status: int = 200, refresh: int | None = None) -> HTMLResponse:
     meta = f'<meta http-equiv="refresh" content="{refresh}">' if refresh else ""
     return HTMLResponse(f'<!doctype html><html lang="en"><head><meta charset="utf-8">{meta}<title>'
-                        f'{html.escape(title)}</title><link rel="stylesheet" href="/experimenter/style.css">'
+                        f'{html.escape(title)}</title><link rel="icon" href="data:,">'
+                        '<link rel="stylesheet" href="/experimenter/style.css">'
                         f'</head><body>{body}</body></html>', status_code=status,
                         headers={"cache-control": "no-store"})
 
@@ -51,7 +52,7 @@ class ExperimenterPages:
 
     def _denied(self, request: Request) -> Response:
         if "text/html" in request.headers.get("accept", ""):
-            return _page("facsim: experimenter login", _LOGIN_FORM, status=401)
+            return _page("facsim: experimenter login", _login_form(request.url.path), status=401)
         return Response('{"error":"the experimenter token is required"}', status_code=401,
                         media_type="application/json", headers={"www-authenticate": "Bearer"})
 
@@ -61,12 +62,13 @@ class ExperimenterPages:
     async def login(self, request: Request) -> Response:
         # a urlencoded one-field form: parsed here rather than through python-multipart
         if request.headers.get("content-type", "").split(";")[0].strip() != "application/x-www-form-urlencoded":
-            return _page("facsim: experimenter login", _LOGIN_FORM, status=415)
+            return _page("facsim: experimenter login", _login_form(), status=415)
         fields = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=5)
         token = (fields.get("token") or [""])[0]
+        back = _return_path((fields.get("next") or [""])[0])
         if not token_matches(token, self.state.token_hash):
-            return _page("facsim: experimenter login", "<p>Wrong token.</p>" + _LOGIN_FORM, status=401)
-        response = RedirectResponse("/experimenter", status_code=303)
+            return _page("facsim: experimenter login", "<p>Wrong token.</p>" + _login_form(back), status=401)
+        response = RedirectResponse(back, status_code=303)
         response.set_cookie(COOKIE, token, httponly=True, samesite="strict", path="/experimenter",
                             secure=request.url.scheme == "https")
         return response
@@ -141,6 +143,19 @@ def _download(name: str) -> dict:
 
 _LOGIN_FORM = ('<h1>Experimenter login</h1><form method="post" action="/experimenter/login">'
                '<label>Token <input type="password" name="token" autocomplete="current-password" size="48">'
-               '</label> <button type="submit">Log in</button></form>'
+               '</label>{next} <button type="submit">Log in</button></form>'
                '<p class="muted">The token is printed when <code>facsim serve</code> first runs, or set in '
                '<code>FACSIM_TOKEN</code>.</p>')
+
+
+def _return_path(path: str) -> str:
+    """Where a login goes back to: an experimenter page's path, nothing else (no other site, no query)."""
+    ok = (path.startswith("/experimenter") and all(c.isalnum() or c in "/-_." for c in path) and "//" not in path
+          and ".." not in path)
+    return path if ok and not path.startswith("/experimenter/login") else "/experimenter"
+
+
+def _login_form(back: str = "/experimenter") -> str:
+    back = _return_path(back)
+    hidden = f'<input type="hidden" name="next" value="{html.escape(back)}">' if back != "/experimenter" else ""
+    return _LOGIN_FORM.format(next=hidden)
