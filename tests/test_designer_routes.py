@@ -186,11 +186,12 @@ def test_a_render_process_that_dies_is_replaced(client):
 
     frame(client, "size=64&map=0.1,0")
     maker = client.app.app.state.designer.frames
-    (pid,) = [p.pid for p in maker._process._processes.values()]
+    pid = maker._process.proc.pid
     os.kill(pid, signal.SIGKILL)
+    maker._process.proc.join()
     again = frame(client, "size=64&map=0.1,0")  # answered by a new render process
     assert again.shape == (64, 64, 4)
-    assert [p.pid for p in maker._process._processes.values()] != [pid]
+    assert maker._process.proc.pid != pid
 
 
 def test_the_login_returns_to_the_experimenter_page_asked_for_and_nowhere_else():
@@ -202,3 +203,14 @@ def test_the_login_returns_to_the_experimenter_page_asked_for_and_nowhere_else()
         assert _return_path(elsewhere) == "/experimenter"
     assert 'name="next" value="/experimenter/design/"' in _login_form("/experimenter/design/")
     assert 'name="next"' not in _login_form("/experimenter")
+
+
+def test_an_error_in_the_render_process_comes_back_with_its_message(client):
+    from stimuli.errors import FacsimError
+    from stimuli.facs.recipes import get_recipe
+
+    frame(client, "size=64")
+    maker = client.app.app.state.designer.frames
+    with pytest.raises(FacsimError, match="joy"):  # UnknownNameError takes other arguments than its message
+        maker._process.call(get_recipe, "alkawaz2015", "joy")
+    assert frame(client, "size=64").shape == (64, 64, 4)  # and the render process carries on

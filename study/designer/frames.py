@@ -23,11 +23,11 @@ import dataclasses
 import hashlib
 import logging
 import multiprocessing
+import pickle
 import tempfile
 import threading
 import time
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
+from concurrent.futures import ThreadPoolExecutor
 from multiprocessing import shared_memory
 from dataclasses import dataclass
 from pathlib import Path
@@ -143,20 +143,19 @@ class FrameMaker:
         """``(bytes, file name)`` of the picture as ``facsim render`` writes it, metadata embedded."""
         return await asyncio.get_running_loop().run_in_executor(self._pool, self._call, _child_png, state)
 
-    def _start_process(self) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=_child_start, initargs=(self.rig, self._shared.name))
+    def _start_process(self) -> "_RenderProcess":
+        return _RenderProcess(self.rig, self._shared.name)
 
     def _call(self, fn, *args):
         if self._process is not None:
             try:
-                return self._process.submit(fn, *args).result()
-            except BrokenProcessPool:
+                return self._process.call(fn, *args)
+            except _ProcessGone:
                 # the render process died (killed, out of memory, a driver crash): start a new one, try once more
                 log.warning("facsim design: the render process ended unexpectedly; starting a new one")
-                self._process.shutdown(wait=False)
+                self._process.close()
                 self._process = self._start_process()
-                return self._process.submit(fn, *args).result()
+                return self._process.call(fn, *args)
         global _DRAWER
         _DRAWER = self._local
         return fn(*args)
@@ -165,15 +164,53 @@ class FrameMaker:
         """Release the renderers and stop the render process and the dispatcher."""
         try:
             if self._process is not None:
-                self._process.submit(_child_close).result(timeout=30)
+                self._process.close()
             elif self._local is not None:
                 self._local.close()
         finally:
             if self._process is not None:
-                self._process.shutdown(wait=True)
                 self._shared.close()
                 self._shared.unlink()
             self._pool.shutdown(wait=True)
+
+
+class _ProcessGone(Exception):
+    """The render process ended while a call was on its way."""
+
+
+class _RenderProcess:
+    """A spawned process running the ``_child_*`` functions one call at a time over a pipe (a plain pipe, not a
+    process pool: one thread hand-off less per frame, which shows on two busy cores)."""
+
+    def __init__(self, rig, shared_name: str):
+        ctx = multiprocessing.get_context("spawn")
+        self._conn, child = ctx.Pipe()
+        self.proc = ctx.Process(target=_child_main, args=(child, rig, shared_name), daemon=True,
+                                name="facsim-design-render")
+        self.proc.start()
+        child.close()
+
+    def call(self, fn, *args):
+        try:
+            self._conn.send((fn, args))
+            ok, value = self._conn.recv()
+        except (EOFError, OSError) as exc:
+            raise _ProcessGone(str(exc)) from None
+        if ok:
+            return value
+        raise value
+
+    def close(self, timeout: float = 30.0) -> None:
+        try:
+            self.call(_child_close)
+            self._conn.send(None)
+        except (_ProcessGone, OSError):
+            pass
+        self.proc.join(timeout)
+        if self.proc.is_alive():
+            self.proc.kill()
+            self.proc.join()
+        self._conn.close()
 
 
 class _Drawer:
@@ -255,3 +292,28 @@ def _child_png(state: DesignState) -> tuple[bytes, str]:
 def _child_close() -> None:
     if _DRAWER is not None:
         _DRAWER.close()
+
+
+def _child_main(conn, rig, shared_name: str) -> None:
+    _child_start(rig, shared_name)
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            break
+        if msg is None:
+            break
+        fn, args = msg
+        try:
+            reply = (True, fn(*args))
+        except Exception as exc:  # goes back to the server, which raises it there
+            try:
+                pickle.loads(pickle.dumps(exc))  # some error classes take other arguments than their message
+                reply = (False, exc)
+            except Exception:
+                from stimuli.errors import FacsimError
+
+                kind = FacsimError if isinstance(exc, FacsimError) else RuntimeError
+                reply = (False, kind(str(exc)))
+        conn.send(reply)
+    _child_close()
