@@ -214,3 +214,23 @@ def test_an_error_in_the_render_process_comes_back_with_its_message(client):
     with pytest.raises(FacsimError, match="joy"):  # UnknownNameError takes other arguments than its message
         maker._process.call(get_recipe, "alkawaz2015", "joy")
     assert frame(client, "size=64").shape == (64, 64, 4)  # and the render process carries on
+
+
+def test_without_a_render_process_the_same_frames_are_drawn_here(client):
+    import asyncio
+    from urllib.parse import parse_qs
+
+    from stimuli.rig import FaceRig
+    from study.designer.frames import FrameMaker
+    from study.designer.state import DesignState
+
+    maker = FrameMaker(FaceRig.default(), process=False)
+    try:
+        s = DesignState.from_query(parse_qs("size=64&map=0.2,0.7"))
+        here = asyncio.run(maker.frame(s, "p", 1))
+        png, name = asyncio.run(maker.png(s))
+    finally:
+        maker.close()
+    there = frame(client, "size=64&map=0.2,0.7")
+    assert np.frombuffer(here.rgba, np.uint8).reshape(64, 64, 4).tolist() == there.tolist()
+    assert png.startswith(b"\x89PNG") and name.endswith(".png")

@@ -81,8 +81,8 @@ class FrameMaker:
     def __init__(self, rig, *, process: bool = True):
         self.rig = rig
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="facsim-design")
-        # frames come back through shared memory (one frame at a time: one dispatcher thread), not a pipe:
-        # pickling a 1 MB frame through the pool's pipe cost about 4 ms
+        # frames come back through shared memory (one frame at a time: one dispatcher thread), not through the
+        # pipe: pickling a 1 MB frame through a pipe cost about 4 ms
         self._shared = shared_memory.SharedMemory(create=True, size=_MAX_FRAME_BYTES) if process else None
         self._process = self._start_process() if process else None
         self._local = None if process else _Drawer(rig)
@@ -132,7 +132,10 @@ class FrameMaker:
 
     def draw(self, state: DesignState, preview: bool = False) -> Frame:
         """Draw ``state`` now (blocking; from the dispatcher thread, or a script that owns this maker)."""
-        frame = self._call(_child_draw, state, preview)
+        if self._process is None:
+            frame = self._local.draw(state, preview)
+        else:
+            frame = self._call(_child_draw, state, preview)
         if frame.rgba is None:  # in the shared block: copy it out before the next frame overwrites it
             n = frame.size * frame.size * 4
             frame = dataclasses.replace(frame, rgba=bytes(self._shared.buf[:n]))
@@ -141,24 +144,22 @@ class FrameMaker:
 
     async def png(self, state: DesignState) -> tuple[bytes, str]:
         """``(bytes, file name)`` of the picture as ``facsim render`` writes it, metadata embedded."""
+        if self._process is None:
+            return await asyncio.get_running_loop().run_in_executor(self._pool, self._local.png, state)
         return await asyncio.get_running_loop().run_in_executor(self._pool, self._call, _child_png, state)
 
     def _start_process(self) -> "_RenderProcess":
         return _RenderProcess(self.rig, self._shared.name)
 
     def _call(self, fn, *args):
-        if self._process is not None:
-            try:
-                return self._process.call(fn, *args)
-            except _ProcessGone:
-                # the render process died (killed, out of memory, a driver crash): start a new one, try once more
-                log.warning("facsim design: the render process ended unexpectedly; starting a new one")
-                self._process.close()
-                self._process = self._start_process()
-                return self._process.call(fn, *args)
-        global _DRAWER
-        _DRAWER = self._local
-        return fn(*args)
+        try:
+            return self._process.call(fn, *args)
+        except _ProcessGone:
+            # the render process died (killed, out of memory, a driver crash): start a new one, try once more
+            log.warning("facsim design: the render process ended unexpectedly; starting a new one")
+            self._process.close()
+            self._process = self._start_process()
+            return self._process.call(fn, *args)
 
     def close(self) -> None:
         """Release the renderers and stop the render process and the dispatcher."""
