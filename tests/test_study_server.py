@@ -62,8 +62,11 @@ def data_for(node, choice=0):
         return {"rt": 1000.0}
     if kind == "demographics":
         return {"responses": {"age": 30}}
-    ratings = {r["name"]: {"value": r["start"] + 1 if r["scale"] == "slider" else 1, "start": r["start"],
-                           "moved": True, "rt": 500.0} for r in node["ratings"]}
+    def moved(r):  # a slider moved one step from its drawn start (down when it starts at the top)
+        return (r["start"] + 1 if r["start"] < r["max"] else r["start"] - 1) if r["scale"] == "slider" else 1
+
+    ratings = {r["name"]: {"value": moved(r), "start": r["start"], "moved": True, "rt": 500.0}
+               for r in node["ratings"]}
     return {"choice": choice, "rt": 700.0, "onset": 10.0, "offset": None, "duration": None, "frame_interval": 16.7,
             "ratings": ratings, "free_text": None, "fullscreen_exits": 0, "simulated": True}
 
