@@ -3,7 +3,7 @@
 
 Usage::
 
-    python bench/designer_speed.py [--seconds 8] [--size 512] [--repeats 2] [--modes latest one queue]
+    python bench/designer_speed.py [--seconds 8] [--size 512] [--repeats 2] [--modes latest exact queue]
                                    [--rate 60] [--json out.json]
 
 For each mode (interleaved, the order rotating from repeat to repeat):
@@ -104,10 +104,6 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
         time.sleep(0.1)
     st = page.evaluate("() => window.facsimDesigner.stats")
     in_path = [t for t in st["frameTimes"] if start <= t <= start + path_s * 1000]
-    if os.environ.get("FACSIM_BENCH_DEBUG"):
-        ft = st["frameTimes"]
-        print("debug: frames", len(ft), "first", round(ft[0] - start), "last", round(ft[-1] - start), "path ms",
-              round(path_s * 1000), "in path", len(in_path), "transport", page.evaluate("() => window.facsimDesigner.transport"))
     page.close()
     lat = st["latencies"]
     shown = [t[1] + t[2] + t[3] for t in st["timeline"]]  # a drawn frame's request sent -> shown

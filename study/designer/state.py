@@ -145,13 +145,12 @@ class DesignState:
         face = replace(face, aus=tuple(t[-1] for t in sorted(tokens)))
         options = cls._options(params)
         identity = (_one(params, "identity") or "base").strip().lower()
-        from stimuli.identity import identity_names
+        from stimuli.identity import get_identity
 
-        if identity != "base" and identity not in identity_names():
-            from stimuli.protocol._base import did_you_mean
-
-            raise StateError("identity", f"unknown identity {identity!r}{did_you_mean(identity, identity_names())}; "
-                                         f"valid: base, {', '.join(identity_names())}")
+        try:
+            identity = get_identity(identity).name  # the library's check: its message lists the valid names
+        except FacsimError as exc:
+            raise StateError("identity", str(exc)) from None
         calibrate = _one(params, "calibrate")
         if calibrate not in (None, "0", "1"):
             raise StateError("calibrate", f"must be 0 or 1, got {calibrate!r}")
