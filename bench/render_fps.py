@@ -62,6 +62,7 @@ for _p in (str(_HERE), str(_HERE.parent)):  # peer_pyrender next to us; stimuli 
     if _p not in sys.path:
         sys.path.append(_p)
 
+from floor_frame import FloorFrame  # noqa: E402
 from peer_pyrender import PYRENDER_MSAA_SAMPLES, PyrenderPeer  # noqa: E402
 
 
@@ -300,6 +301,14 @@ def bench_size(size, args, rig, blend_fn, normals_fn, FaceRenderer, write_image,
             r = stack.enter_context(make_face_renderer(FaceRenderer, rig, size, args.samples))
             rows += facsim_rows(r, write_image, tmp, last)
             extras["facsim_uint8"] = {"msaa_samples": getattr(r, "samples", None)}
+            if args.floor and hasattr(r, "camera"):
+                floor = FloorFrame(r, blend_fn)
+                stack.callback(floor.close)
+
+                def step_floor(i, w, floor=floor):
+                    last["floor_flat"] = floor.render(w)
+
+                rows.append(Row("floor_flat", step_floor, r.ctx))
         for name, peer in peers.items():
             rows.append(peer_row(name, peer, rig, blend_fn, normals_fn, last))
 
@@ -320,7 +329,7 @@ def bench_size(size, args, rig, blend_fn, normals_fn, FaceRenderer, write_image,
         for name, extra in extras.items():
             out[name].update(extra)
         for name, img in last.items():
-            if name in ("facsim_uint8", "facsim_float32") or name.startswith("pyrender_"):
+            if name in ("facsim_uint8", "facsim_float32", "floor_flat") or name.startswith("pyrender_"):
                 out[name]["coverage"] = coverage(img)
             if args.save_frames is not None and img.dtype == np.uint8:
                 _save_png(args.save_frames / f"{name}_{size}.png", img)
@@ -329,6 +338,8 @@ def bench_size(size, args, rig, blend_fn, normals_fn, FaceRenderer, write_image,
             if name.startswith("pyrender_"):
                 row["ratio_facsim_uint8"] = out["facsim_uint8"]["fps"] / row["fps"]
                 row["ratio_facsim_float32"] = out["facsim_float32"]["fps"] / row["fps"]
+                if "floor_flat" in out:
+                    row["ratio_floor_flat"] = out["floor_flat"]["fps"] / row["fps"]
     return out
 
 
@@ -361,6 +372,8 @@ def main(argv=None) -> int:
     ap.add_argument("--schedule", choices=("interleaved", "sequential"), default="interleaved",
                     help="interleaved: every frame goes through every row in turn (robust to the machine "
                          "slowing down or speeding up); sequential: row after row")
+    ap.add_argument("--no-floor", dest="floor", action="store_false",
+                    help="leave out the floor_flat row (the cheapest frame of this mesh: bench/floor_frame.py)")
     ap.add_argument("--json", type=Path, help="also write the results here")
     ap.add_argument("--save-frames", type=Path, help="write one PNG per renderer and size into this folder")
     ap.add_argument("--synthetic", action="store_true",
@@ -434,6 +447,8 @@ def print_table(report: dict) -> None:
             if "ratio_facsim_uint8" in r:
                 note = (f"facsim/pyrender = {r['ratio_facsim_uint8']:.2f} (uint8), "
                         f"{r['ratio_facsim_float32']:.2f} (float32)")
+                if "ratio_floor_flat" in r:
+                    note += f"; floor/pyrender = {r['ratio_floor_flat']:.2f}"
             if r.get("cull_faces") is False:
                 note += "  [both sides drawn: not like-for-like]"
             print(f"{size:>6}  {name:<24} {r['median_ms']:>10.2f} {r['p95_ms']:>8.2f} {fps:>7.1f} {cov:>9}  {note}")

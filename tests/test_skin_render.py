@@ -116,3 +116,37 @@ def test_every_region_is_measured(make_renderer, rig):
     # lips are redder than cheeks, brows darker than the forehead
     assert regions["lips"].lab[1] > regions["cheeks"].lab[1]
     assert regions["brows"].lab[0] < regions["forehead"].lab[0] - 5
+
+
+@pytest.mark.parametrize("layout", ["flipped view", "contiguous", "both axes flipped", "fortran"])
+def test_box_means_read_any_layout(layout):
+    """The box means the measurement gathers straight from the pixels' memory equal a plain 2-D average."""
+    from stimuli.render.measure import _box_means
+
+    rng = np.random.default_rng(5)
+    raw = rng.random((64, 64, 4), dtype=np.float32)
+    image = {"flipped view": raw[::-1], "contiguous": raw, "both axes flipped": raw[::-1, ::-1],
+             "fortran": np.asfortranarray(raw)}[layout]
+    rows, cols = rng.integers(0, 16, 200), rng.integers(0, 16, 200)
+    expect = np.stack([image[r * 4:r * 4 + 4, c * 4:c * 4 + 4].reshape(-1, 4).astype(np.float64).mean(axis=0)
+                       for r, c in zip(rows, cols)])
+    np.testing.assert_allclose(_box_means(image, rows, cols, 4), expect, rtol=0, atol=1e-12)
+
+
+def test_lean_and_tinted_region_passes_find_the_same_regions(make_renderer, rig):
+    """Untinted frames use a lean region pass (region bits only); tinted ones the pass that also shades the
+    tints' added colour: for the same frame both give the same bits, so a tint never moves a region."""
+    face = resolve(FaceSpec(expression="happiness"), rig)
+    look = resolve_look("preset:ita-light", ("cheeks:da=+10",), rig, face)
+    r = make_renderer(size=256)
+    r.render(face.shape_weights, measure=True)
+    with r.ctx:
+        lean_bits, lean_added, _ = r._read_region_pass()
+    assert lean_added is None
+    r.set_tints(look.tints)
+    r.render(face.shape_weights, measure=True)
+    with r.ctx:
+        bits, added, _ = r._read_region_pass()
+    assert (bits != 0).mean() > 0.2
+    np.testing.assert_array_equal(bits, lean_bits)
+    assert added is not None and added[..., 0].max() > 0.0

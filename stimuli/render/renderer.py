@@ -29,11 +29,13 @@ def _shader(name: str) -> str:
     return (resources.files("stimuli.render") / "shaders" / name).read_text(encoding="utf-8")
 
 
-def _program(ctx, fragment: str, region_pass: bool = False):
-    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended."""
+def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, ...] = ()):
+    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended (``defines``: names
+    #defined in the fragment stage)."""
     head = "#version 330 core\n" + ("#define REGION_PASS\n" if region_pass else "")
+    frag_head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in defines)
     return ctx.program(vertex_shader=head + _shader("face.vert.glsl"),
-                       fragment_shader="#version 330 core\n" + _shader("surface.glsl") + _shader(fragment))
+                       fragment_shader=frag_head + _shader("surface.glsl") + _shader(fragment))
 
 
 #: regions the region pass can report (bit order of regions.frag.glsl); the eyes come from their material
@@ -139,7 +141,7 @@ class FaceRenderer:
     def _build(self) -> None:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
-        self.region_prog = None  # built on the first measured frame
+        self.region_prog = self.region_lean = None  # built on the first measured frame
         inner = rig.region("lips_inner") if "lips_inner" in rig.region_names else np.zeros(n, np.float32)
         lid = rig.region("upper_lids") if "upper_lids" in rig.region_names else np.zeros(n, np.float32)
         # eyes, teeth and tongue are separate meshes, so their material is flat per vertex; the mouth cavity is
@@ -172,7 +174,7 @@ class FaceRenderer:
         check_gl(ctx, "renderer set-up")
 
     def _programs(self):
-        return [p for p in (self.prog, self.region_prog) if p is not None]
+        return [p for p in (self.prog, self.region_prog, self.region_lean) if p is not None]
 
     def _uniform(self, name: str, value=None, data: bytes | None = None) -> None:
         """Set a uniform on every program that uses it (the GLSL compiler drops unused ones)."""
@@ -333,7 +335,10 @@ class FaceRenderer:
         raw = self.resolve_fbo.read(components=4, dtype="f4")
         img = np.frombuffer(raw, np.float32).reshape(self.size, self.size, 4)[::-1]
         if measure:
-            self.last_measurement = measure_regions(*self._region_pass(img))
+            # (drawing the region pass before reading the colour, so that its vertex work overlaps llvmpipe's
+            # rasterising of the colour pass, measured no faster: 150 interleaved frames, within 1 %)
+            self._draw_region_pass()
+            self.last_measurement = measure_regions(img, *self._read_region_pass())
         if light is not None:
             self._apply_light(self.light)
         check_gl(ctx, "drawing the face")
@@ -342,7 +347,10 @@ class FaceRenderer:
     # ------------------------------------------------------------------ the region pass
     def _build_region_pass(self) -> None:
         ctx, rig, s = self.ctx, self.rig, self.size
-        self.region_prog = self._keep(_program(ctx, "regions.frag.glsl", region_pass=True))
+        # two programs: with the tints' added colour (tinted frames) and the lean one (region bits only)
+        self.region_prog = self._keep(_program(ctx, "regions.frag.glsl", region_pass=True,
+                                               defines=("MEASURE_TINT",)))
+        self.region_lean = self._keep(_program(ctx, "regions.frag.glsl", region_pass=True))
         regions = np.zeros((rig.n_vertices, 12), np.float32)
         for i, name in enumerate(MEASURED_REGIONS):
             if name in rig.region_names:
@@ -352,6 +360,8 @@ class FaceRenderer:
         # (the region pass does not read every attribute; the compiler drops those it ignores)
         self.region_vao = self._keep(ctx.vertex_array(self.region_prog, layout, index_buffer=self.ibo,
                                                       index_element_size=4, skip_errors=True))
+        self.region_lean_vao = self._keep(ctx.vertex_array(self.region_lean, layout, index_buffer=self.ibo,
+                                                           index_element_size=4, skip_errors=True))
         # the region pass runs at a quarter of the image's resolution from 512 px up (half from 256): a
         # region's mean over whole boxes of 4x4 (2x2) image pixels inside it is the same mean, far cheaper
         self.region_scale = 4 if s >= 512 else 2 if s >= 256 else 1
@@ -363,22 +373,22 @@ class FaceRenderer:
                                                      depth_attachment=self.region_depth))
         self._set_static_uniforms()
 
-    def _region_pass(self, image: np.ndarray) -> tuple:
-        """The image, its region bits ``(h, w) uint16`` at the region pass's size, the tints' added colour
-        ``(h, w, 3) float32`` (None when no tint is set), top row first, and the box size (image px)."""
-        f = self.region_scale
-        rs = self.size // f
-        tinted = self.tints != ()
-        self.region_prog["u_measure_tint"].value = tinted
+    def _draw_region_pass(self) -> None:
         self.region_fbo.use()
         self.region_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        self.region_vao.render(moderngl.TRIANGLES)
+        (self.region_vao if self.tints != () else self.region_lean_vao).render(moderngl.TRIANGLES)
+
+    def _read_region_pass(self) -> tuple:
+        """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 3) float32``
+        (None when no tint is set), top row first, and the box size in image pixels."""
+        f = self.region_scale
+        rs = self.size // f
         bits = np.frombuffer(self.region_fbo.read(components=1, dtype="u2", attachment=0), np.uint16)
         added = None
-        if tinted:
+        if self.tints != ():
             added = np.frombuffer(self.region_fbo.read(components=4, dtype="f4", attachment=1), np.float32)
             added = added.reshape(rs, rs, 4)[::-1, :, :3]
-        return image, bits.reshape(rs, rs)[::-1], added, f
+        return bits.reshape(rs, rs)[::-1], added, f
 
     def mouth_opening(self, vertices: np.ndarray) -> float:
         """0..1: how far the lips stand apart on the midline (0 closed as at rest, 1 at 0.15 units or more)."""
