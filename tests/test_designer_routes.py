@@ -21,8 +21,18 @@ def client():
 def frame(client, query: str, seq: int = 0, page: str = "t") -> np.ndarray:
     r = client.get(f"/api/frame?{query}", headers={"x-facsim-seq": str(seq), "x-facsim-page": page})
     assert r.status_code == 200, r.text
+    return whole_frame(r)
+
+
+def whole_frame(r) -> np.ndarray:
+    """The frame a /api/frame answer carries: its rectangle's bytes placed on the background fill."""
     size = int(r.headers["x-facsim-size"])
-    return np.frombuffer(r.content, np.uint8).reshape(size, size, 4)
+    x, y, w, h = (int(v) for v in r.headers["x-facsim-rect"].split(","))
+    fill = [int(v) for v in r.headers["x-facsim-fill"].split(",")]
+    assert len(r.content) == w * h * 4 and len(fill) == 4
+    out = np.tile(np.array(fill, np.uint8), (size, size, 1))
+    out[y:y + h, x:x + w] = np.frombuffer(r.content, np.uint8).reshape(h, w, 4)
+    return out
 
 
 def test_the_page_and_its_files_are_served_with_the_security_headers(client):
@@ -115,7 +125,8 @@ def test_serve_offers_the_designer_behind_the_experimenter_token(tmp_path):
         r = c.get("/experimenter/design", headers=auth, follow_redirects=False)
         assert r.status_code == 307 and r.headers["location"] == "/experimenter/design/"
         r = c.get("/experimenter/design/api/frame?size=64", headers=auth)
-        assert r.status_code == 200 and len(r.content) == 64 * 64 * 4
+        w, h = (int(v) for v in r.headers["x-facsim-rect"].split(",")[2:])
+        assert r.status_code == 200 and 0 < len(r.content) == w * h * 4 < 64 * 64 * 4
         assert "/experimenter/design/" in c.get("/experimenter", headers=auth).text
 
 
@@ -137,7 +148,7 @@ def test_an_imported_rig_works_in_the_designer(tmp_path):
 def test_a_preview_is_the_same_picture_without_multisampling(client):
     r = client.get("/api/frame?size=64&map=0.6,0.6", headers={"x-facsim-quality": "preview"})
     assert r.status_code == 200 and r.headers["x-facsim-quality"] == "preview"
-    preview = np.frombuffer(r.content, np.uint8).reshape(64, 64, 4).astype(int)
+    preview = whole_frame(r).astype(int)
     exact = frame(client, "size=64&map=0.6,0.6").astype(int)
     diff = np.abs(preview - exact).max(axis=2)
     assert diff.max() > 0  # edges differ...
@@ -232,5 +243,38 @@ def test_without_a_render_process_the_same_frames_are_drawn_here(client):
     finally:
         maker.close()
     there = frame(client, "size=64&map=0.2,0.7")
-    assert np.frombuffer(here.rgba, np.uint8).reshape(64, 64, 4).tolist() == there.tolist()
+    assert here.pixels().tolist() == there.tolist()
     assert png.startswith(b"\x89PNG") and name.endswith(".png")
+
+
+def test_a_frame_is_sent_as_the_rectangle_that_holds_the_face():
+    """The bytes on the wire are the face's bounding rectangle; everything outside it is the background, so
+    the rebuilt frame is the whole picture, pixel for pixel (here against a frame drawn without cropping)."""
+    from stimuli.rig import FaceRig
+    from urllib.parse import parse_qs
+
+    from study.designer.frames import _Drawer, crop_to_face
+    from study.designer.state import DesignState
+
+    drawer = _Drawer(FaceRig.default())
+    try:
+        s = DesignState.from_query(parse_qs("size=96&map=-0.4,0.6&view=three-quarter-left"))
+        f = drawer.draw(s, preview=False)
+    finally:
+        drawer.close()
+    full = f.pixels()
+    x, y, w, h = f.rect
+    assert 0 < w * h < 96 * 96 and len(f.rgba) == w * h * 4
+    outside = np.ones((96, 96), bool)
+    outside[y:y + h, x:x + w] = False
+    assert (full[outside] == np.frombuffer(f.fill, np.uint8)).all()
+    # every edge of the rectangle holds a face pixel: it is the smallest one
+    inner = full[y:y + h, x:x + w].view(np.uint32)[..., 0] != np.frombuffer(f.fill, np.uint32)[0]
+    assert inner[0].any() and inner[-1].any() and inner[:, 0].any() and inner[:, -1].any()
+    # a frame whose corners differ (no single background) is sent whole; an empty one as nothing
+    odd = full.copy()
+    odd[0, 0] = (1, 2, 3, 255)
+    data, rect, _ = crop_to_face(odd)
+    assert rect == (0, 0, 96, 96) and data == odd.tobytes()
+    data, rect, fill = crop_to_face(np.full((8, 8, 4), 7, np.uint8))
+    assert (data, rect, fill) == (b"", (0, 0, 0, 0), bytes([7, 7, 7, 7]))

@@ -49,9 +49,11 @@ _KEPT_RENDERERS = 1  # one GL context in the render process; another identity, s
 
 @dataclass(frozen=True)
 class Frame:
-    """One drawn frame: ``rgba`` the ``size * size * 4`` bytes, top row first; ``render_ms`` the time in the
-    render process (resolve, draw, read back, encode); ``exact`` False for a preview (no multisampling);
-    ``wait_ms`` from the request's arrival to the start of its frame, ``total_ms`` to the frame's return."""
+    """One drawn frame of ``size`` x ``size`` pixels, sent as the rectangle that holds the face: ``rect``
+    ``(x, y, w, h)`` (top row first) and ``rgba`` its ``w * h * 4`` bytes; every pixel outside the rectangle
+    is the background, ``fill`` (4 bytes RGBA, as drawn). ``render_ms`` the time in the render process
+    (resolve, draw, read back, encode); ``exact`` False for a preview (no multisampling); ``wait_ms`` from
+    the request's arrival to the start of its frame, ``total_ms`` to the frame's return."""
 
     rgba: bytes | None
     size: int
@@ -59,6 +61,34 @@ class Frame:
     exact: bool = True
     wait_ms: float = 0.0
     total_ms: float = 0.0
+    rect: tuple[int, int, int, int] = (0, 0, 0, 0)
+    fill: bytes = bytes(4)
+
+    def pixels(self) -> np.ndarray:
+        """The whole frame, ``(size, size, 4)`` uint8, top row first."""
+        x, y, w, h = self.rect
+        out = np.empty((self.size, self.size, 4), np.uint8)
+        out[...] = np.frombuffer(self.fill, np.uint8)
+        out[y:y + h, x:x + w] = np.frombuffer(self.rgba, np.uint8).reshape(h, w, 4)
+        return out
+
+
+def crop_to_face(rgba: np.ndarray) -> tuple[bytes, tuple[int, int, int, int], bytes]:
+    """``(bytes, rect, fill)`` of a ``(s, s, 4)`` uint8 frame: the smallest rectangle holding every pixel
+    that differs from the background, which is the frame's corner pixel when all four corners agree (else the
+    whole frame is the rectangle). About half the frame's bytes for the default framing (the neck reaches
+    the bottom edge), which the browser then moves and draws in about half the time."""
+    s = rgba.shape[0]
+    px = rgba.view(np.uint32).reshape(rgba.shape[:2])
+    corner = px[0, 0]
+    if px[0, -1] != corner or px[-1, 0] != corner or px[-1, -1] != corner:
+        return rgba.tobytes(), (0, 0, s, s), rgba[0, 0].tobytes()
+    differs = px != corner
+    rows, cols = np.flatnonzero(differs.any(axis=1)), np.flatnonzero(differs.any(axis=0))
+    if rows.size == 0:  # nothing but background
+        return b"", (0, 0, 0, 0), rgba[0, 0].tobytes()
+    y0, y1, x0, x1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    return rgba[y0:y1, x0:x1].tobytes(), (x0, y0, x1 - x0, y1 - y0), rgba[0, 0].tobytes()
 
 
 class _Job:
@@ -137,7 +167,7 @@ class FrameMaker:
         else:
             frame = self._call(_child_draw, state, preview)
         if frame.rgba is None:  # in the shared block: copy it out before the next frame overwrites it
-            n = frame.size * frame.size * 4
+            n = frame.rect[2] * frame.rect[3] * 4
             frame = dataclasses.replace(frame, rgba=bytes(self._shared.buf[:n]))
         self.frames_drawn += 1
         return frame
@@ -233,7 +263,9 @@ class _Drawer:
         else:
             img, _ = render_pixels(face, state.options, r)
             rgba = np.ascontiguousarray(encode(img, "uint8"))
-        return Frame(rgba.tobytes(), state.options.size, (time.perf_counter() - t0) * 1e3, exact=not preview)
+        data, rect, fill = crop_to_face(rgba)
+        return Frame(data, state.options.size, (time.perf_counter() - t0) * 1e3, exact=not preview, rect=rect,
+                     fill=fill)
 
     def png(self, state: DesignState) -> tuple[bytes, str]:
         from stimuli.picture import render_image

@@ -9,7 +9,9 @@ route (under the prefix)    answer
                             intensity letters), views, lights, skin presets, named tints, default poles
 ``/api/state?QUERY``        JSON: the state's canonical fields and query, the ``facsim render`` command and the
                             protocol item; 400 ``{"error", "key"}`` for a bad value
-``/api/frame?QUERY``        the frame as raw RGBA bytes (``x-facsim-size`` wide and high); headers ``x-facsim-page``
+``/api/frame?QUERY``        the frame (``x-facsim-size`` wide and high) as the raw RGBA bytes of the rectangle
+                            ``x-facsim-rect: x,y,w,h`` that holds the face; every other pixel is the background,
+                            ``x-facsim-fill: r,g,b,a``; headers ``x-facsim-page``
                             and ``x-facsim-seq`` (a page id and a rising counter) let a newer request from the same
                             page make an older, not yet started one answer 204 (dropped); ``x-facsim-quality:
                             preview`` asks for the frame without multisampling (default ``exact``); 400 as above
@@ -132,6 +134,8 @@ class DesignerRoutes:
             return Response(status_code=204, headers={**_NO_STORE, "x-facsim-seq": str(seq)})
         return Response(frame.rgba, media_type="application/octet-stream",
                         headers={**_NO_STORE, "x-facsim-size": str(frame.size), "x-facsim-seq": str(seq),
+                                 "x-facsim-rect": ",".join(map(str, frame.rect)),
+                                 "x-facsim-fill": ",".join(map(str, frame.fill)),
                                  "x-facsim-quality": "exact" if frame.exact else "preview",
                                  "x-facsim-render-ms": f"{frame.render_ms:.1f}",
                                  "x-facsim-wait-ms": f"{frame.wait_ms:.1f}", "x-facsim-total-ms": f"{frame.total_ms:.1f}"})

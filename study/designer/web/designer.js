@@ -133,9 +133,8 @@
         const buf = await r.arrayBuffer();
         const bodyAt = performance.now();
         if (my < lastDrawn) { stats.stale++; return; }
-        const size = Number(r.headers.get("x-facsim-size"));
-        if (face.width !== size) { face.width = size; face.height = size; }
-        faceCtx.putImageData(new ImageData(new Uint8ClampedArray(buf), size, size), 0, 0);
+        drawFrame(Number(r.headers.get("x-facsim-size")), r.headers.get("x-facsim-rect"),
+          r.headers.get("x-facsim-fill"), buf);
         const first = lastDrawn === 0;
         lastDrawn = my;
         lastQuality = r.headers.get("x-facsim-quality");
@@ -167,6 +166,30 @@
       })
       .catch((e) => { stats.errors++; showMessage(`the server did not answer (${e.message}); change anything to retry`); })
       .finally(() => { inflight--; pump(); });
+  }
+
+  // A frame comes as the rectangle that holds the face; every pixel outside it is the background colour
+  // ("fill"). What the last frame drew outside the new rectangle is painted over with the background from a
+  // full-size background image (putImageData copies bytes exactly, whatever the alpha).
+  let shownRect = null;
+  let background = { key: "", image: null };
+
+  function drawFrame(size, rectHeader, fillHeader, buf) {
+    const [x, y, w, h] = rectHeader.split(",").map(Number);
+    const fill = fillHeader.split(",").map(Number);
+    if (face.width !== size) { face.width = size; face.height = size; shownRect = null; }
+    const key = `${size}:${fillHeader}`;
+    if (background.key !== key) {
+      const bg = new Uint8ClampedArray(size * size * 4);
+      for (let i = 0; i < bg.length; i += 4) bg.set(fill, i);
+      background = { key, image: new ImageData(bg, size, size) };
+      shownRect = [0, 0, size, size];  // everything is to be painted
+    }
+    const prev = shownRect || [0, 0, size, size];
+    const inside = prev[0] >= x && prev[1] >= y && prev[0] + prev[2] <= x + w && prev[1] + prev[3] <= y + h;
+    if (!inside) faceCtx.putImageData(background.image, 0, 0, prev[0], prev[1], prev[2], prev[3]);
+    if (w > 0 && h > 0) faceCtx.putImageData(new ImageData(new Uint8ClampedArray(buf), w, h), x, y);
+    shownRect = [x, y, w, h];
   }
 
   function scheduleRefine() {
