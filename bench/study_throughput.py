@@ -72,6 +72,7 @@ import argparse
 import asyncio
 import collections
 import contextlib
+import gc
 import json
 import os
 import platform
@@ -297,6 +298,9 @@ def generator_main(config_path: str) -> None:
         loop_name = "uvloop"
     except ImportError:
         loop_name = "asyncio"
+    # the load generator's own garbage collections (its heap holds every participant's plan) would pause its
+    # event loop and be charged to the server as latency: it collects nothing during a run
+    gc.disable()
     result = asyncio.run(generate(cfg))
     result["loop"] = loop_name
     Path(cfg["out"]).write_text(json.dumps(result))
