@@ -2,12 +2,12 @@
 
 ``FloorFrame`` draws facsim's face mesh, blended from the same weights, with facsim's camera, at the same size
 and MSAA sample count, but with the least work a frame can do: positions only (no normals, no other
-attribute), a fragment shader that writes one constant colour, an RGBA8 multisampled colour buffer (as
-pyrender's), a resolve blit and a uint8 read back. Whatever a renderer shades, it pays at least this: the
+attribute), a fragment shader that writes one constant colour, a multisampled colour buffer (RGBA8 as
+pyrender's, or float32 RGBA as facsim's linear frame), a resolve blit and the read back. Whatever a renderer shades, it pays at least this: the
 blend, the upload, llvmpipe's vertex processing, triangle set-up and multisampled rasterisation of these
 triangles, the resolve and the read.
 
-``render_fps.py`` times it beside facsim and pyrender (row ``floor_flat``). Its frame rate over pyrender's
+``render_fps.py`` times it beside facsim and pyrender (rows ``floor_flat`` and ``floor_flat_f32``). Its frame rate over pyrender's
 is the highest ratio *any* shading of this mesh could reach against pyrender on this machine: if it is below
 a target ratio, no change to facsim's shading can meet that target.
 """
@@ -33,8 +33,8 @@ void main() { f_colour = vec4(0.8, 0.6, 0.5, 1.0); }
 class FloorFrame:
     """A flat-shaded frame of ``renderer``'s rig on ``renderer``'s own context (see the module docstring)."""
 
-    def __init__(self, renderer, blend_fn):
-        self.r, self.blend = renderer, blend_fn
+    def __init__(self, renderer, blend_fn, dtype: str = "f1"):
+        self.r, self.blend, self.dtype = renderer, blend_fn, dtype
         ctx, s, rig = renderer.ctx, renderer.size, renderer.rig
         samples = renderer.samples or 0
         with ctx:
@@ -47,13 +47,14 @@ class FloorFrame:
             self.vao = ctx.vertex_array(self.prog, [(self.vbo, "3f", "in_pos")], index_buffer=self.ibo,
                                         index_element_size=4)
             self.msaa = ctx.framebuffer(
-                color_attachments=[ctx.renderbuffer((s, s), 4, samples=samples, dtype="f1")],
+                color_attachments=[ctx.renderbuffer((s, s), 4, samples=samples, dtype=dtype)],
                 depth_attachment=ctx.depth_renderbuffer((s, s), samples=samples))
-            self.resolved = ctx.framebuffer(color_attachments=[ctx.renderbuffer((s, s), 4, dtype="f1")])
+            self.resolved = ctx.framebuffer(color_attachments=[ctx.renderbuffer((s, s), 4, dtype=dtype)])
         self.size = s
 
     def render(self, w) -> np.ndarray:
-        """Blend ``w``, draw, resolve and read back ``(size, size, 4) uint8`` (call with the context current)."""
+        """Blend ``w``, draw, resolve and read back ``(size, size, 4)`` uint8 (float32 for ``dtype='f4'``;
+        call with the context current)."""
         ctx = self.r.ctx
         self.vbo.write(np.asarray(self.blend(self.r.rig, w), np.float32).tobytes())
         self.msaa.use()
@@ -61,8 +62,8 @@ class FloorFrame:
         ctx.clear(0.5, 0.5, 0.5, 0.0, depth=1.0)
         self.vao.render(moderngl.TRIANGLES)
         ctx.copy_framebuffer(self.resolved, self.msaa)
-        raw = self.resolved.read(components=4, dtype="f1")
-        return np.frombuffer(raw, np.uint8).reshape(self.size, self.size, 4)[::-1]
+        raw = self.resolved.read(components=4, dtype=self.dtype)
+        return np.frombuffer(raw, np.uint8 if self.dtype == "f1" else np.float32).reshape(self.size, self.size, 4)[::-1]
 
     def close(self) -> None:
         with self.r.ctx:

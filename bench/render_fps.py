@@ -302,13 +302,14 @@ def bench_size(size, args, rig, blend_fn, normals_fn, FaceRenderer, write_image,
             rows += facsim_rows(r, write_image, tmp, last)
             extras["facsim_uint8"] = {"msaa_samples": getattr(r, "samples", None)}
             if args.floor and hasattr(r, "camera"):
-                floor = FloorFrame(r, blend_fn)
-                stack.callback(floor.close)
+                for name, dtype in (("floor_flat", "f1"), ("floor_flat_f32", "f4")):
+                    floor = FloorFrame(r, blend_fn, dtype)
+                    stack.callback(floor.close)
 
-                def step_floor(i, w, floor=floor):
-                    last["floor_flat"] = floor.render(w)
+                    def step_floor(i, w, floor=floor, name=name):
+                        last[name] = floor.render(w)
 
-                rows.append(Row("floor_flat", step_floor, r.ctx))
+                    rows.append(Row(name, step_floor, r.ctx))
         for name, peer in peers.items():
             rows.append(peer_row(name, peer, rig, blend_fn, normals_fn, last))
 
@@ -329,7 +330,7 @@ def bench_size(size, args, rig, blend_fn, normals_fn, FaceRenderer, write_image,
         for name, extra in extras.items():
             out[name].update(extra)
         for name, img in last.items():
-            if name in ("facsim_uint8", "facsim_float32", "floor_flat") or name.startswith("pyrender_"):
+            if name in ("facsim_uint8", "facsim_float32") or name.startswith(("pyrender_", "floor_")):
                 out[name]["coverage"] = coverage(img)
             if args.save_frames is not None and img.dtype == np.uint8:
                 _save_png(args.save_frames / f"{name}_{size}.png", img)
@@ -338,8 +339,9 @@ def bench_size(size, args, rig, blend_fn, normals_fn, FaceRenderer, write_image,
             if name.startswith("pyrender_"):
                 row["ratio_facsim_uint8"] = out["facsim_uint8"]["fps"] / row["fps"]
                 row["ratio_facsim_float32"] = out["facsim_float32"]["fps"] / row["fps"]
-                if "floor_flat" in out:
-                    row["ratio_floor_flat"] = out["floor_flat"]["fps"] / row["fps"]
+                for floor in ("floor_flat", "floor_flat_f32"):
+                    if floor in out:
+                        row[f"ratio_{floor}"] = out[floor]["fps"] / row["fps"]
     return out
 
 
@@ -448,7 +450,8 @@ def print_table(report: dict) -> None:
                 note = (f"facsim/pyrender = {r['ratio_facsim_uint8']:.2f} (uint8), "
                         f"{r['ratio_facsim_float32']:.2f} (float32)")
                 if "ratio_floor_flat" in r:
-                    note += f"; floor/pyrender = {r['ratio_floor_flat']:.2f}"
+                    note += (f"; floor/pyrender = {r['ratio_floor_flat']:.2f} (RGBA8), "
+                             f"{r['ratio_floor_flat_f32']:.2f} (float32)")
             if r.get("cull_faces") is False:
                 note += "  [both sides drawn: not like-for-like]"
             print(f"{size:>6}  {name:<24} {r['median_ms']:>10.2f} {r['p95_ms']:>8.2f} {fps:>7.1f} {cov:>9}  {note}")
