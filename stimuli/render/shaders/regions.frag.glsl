@@ -29,7 +29,8 @@ void main() {
     f_regions = v_material == SKIN ? bits : (v_material == EYE ? (1u << 15) : 0u);
     vec3 added = vec3(0.0);
 #ifdef MEASURE_TINT
-    if (v_material == SKIN) {
+    // a pixel no tint reaches gains nothing (delta times a zero weight): only the tints' falloff is shaded
+    if (v_material == SKIN && any(greaterThan(v_tint, vec4(0.0)))) {
         Surface s = surface_at(SKIN, v_rest, v_cavity, v_inner, v_tint, v_lid);
         vec3 n = surface_normal(s, normalize(v_normal), u_model_rotation);
         vec3 delta = v_tint.x * u_tint_delta[0] + v_tint.y * u_tint_delta[1] + v_tint.z * u_tint_delta[2]
