@@ -9,7 +9,8 @@ queue: stale frames are dropped, never drawn late.
 
 Frames are the picture :func:`stimuli.picture.render_pixels` makes (the renderer and the settings of
 ``facsim render``), encoded to 8-bit sRGB by the same :func:`~stimuli.output.colour_encoding.encode`, and sent
-as raw RGBA bytes, so an *exact* frame holds exactly the pixels a stimulus file holds. A *preview* frame is the
+as the raw RGBA bytes of the rectangle that holds the face (:func:`crop_to_face`; every other pixel is the
+background colour, sent with it), so an *exact* frame holds exactly the pixels a stimulus file holds. A *preview* frame is the
 same picture drawn without multisampling and sRGB-encoded by GL (:meth:`FaceRenderer.render_preview`: edges
 aliased, colours within one code value; shapes and light unchanged): on Mesa's llvmpipe an exact frame costs
 about twice the CPU time, too much for a frame rate that follows the cursor on two cores. The page asks for
@@ -39,7 +40,7 @@ from stimuli.output.colour_encoding import encode
 
 from .state import DesignState
 
-__all__ = ["FrameMaker", "Frame"]
+__all__ = ["FrameMaker", "Frame", "crop_to_face"]
 
 log = logging.getLogger("facsim.design")
 
