@@ -42,7 +42,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = os.environ.get("FACSIM_CHROMIUM", "/usr/bin/chromium")
-FRAGMENTS = {"latest": "", "exact": "#exact", "one": "#inflight=1", "queue": "#queue"}
+FRAGMENTS = {"latest": "", "exact": "#exact", "one": "#inflight=1", "two": "#inflight=2", "queue": "#queue"}
 
 
 def free_port() -> int:
