@@ -5,6 +5,7 @@ page showed, a bad link gives a clear message, and stale frames are dropped rath
 from __future__ import annotations
 
 import base64
+import urllib.request
 import os
 import shlex
 import subprocess
@@ -155,6 +156,39 @@ def test_a_saved_face_rendered_by_facsim_render_gives_the_pixels_shown(page, ser
     assert meta["render"]["skin"] == "preset:ita-brown"
     href = page.locator("#download").get_attribute("href")
     assert href.startswith("api/image.png?") and "map=-0.5,0.3" in href
+
+
+def test_a_frame_whose_face_rectangle_shrinks_leaves_no_trace_of_the_last(page, server):
+    """Frames come as the rectangle that holds the face: after a profile (a wide rectangle), a frontal view
+    and a new background, the canvas holds exactly the frame the server draws for the page's state, the
+    background included."""
+    def served() -> tuple[np.ndarray, tuple]:
+        with urllib.request.urlopen(f"{server}/api/frame?{urlparse(page.url).query}") as r:
+            rect = tuple(int(v) for v in r.headers["x-facsim-rect"].split(","))
+            fill = np.array([int(v) for v in r.headers["x-facsim-fill"].split(",")], np.uint8)
+            body = r.read()
+        x, y, w, h = rect
+        out = np.tile(fill, (128, 128, 1))
+        out[y:y + h, x:x + w] = np.frombuffer(body, np.uint8).reshape(h, w, 4)
+        return out, rect
+
+    open_page(page, server, "size=128&view=profile-left&map=0.3,0.6")
+    settle(page)
+    _, wide = served()
+    page.select_option("#view", "frontal")
+    page.wait_for_function("() => location.search.includes('view=frontal') || !location.search.includes('view=')")
+    settle(page)
+    expect, narrow = served()
+    assert narrow[0] > wide[0] or narrow[0] + narrow[2] < wide[0] + wide[2]  # the profile reached further out
+    np.testing.assert_array_equal(shown(page), expect)
+    page.fill("#background", "#336699")
+    page.press("#background", "Enter")
+    page.wait_for_function("() => location.search.includes('background=')")
+    settle(page)
+    expect, (x, y, w, h) = served()
+    assert 0 < w * h < 128 * 128 and tuple(expect[0, 0, :3]) == (0x33, 0x66, 0x99)
+    np.testing.assert_array_equal(shown(page), expect)
+    assert page.console.errors == []
 
 
 @pytest.mark.parametrize("query, key", [("au=99", "au"), ("map=3,0", "map"), ("view=sideways", "view"),
