@@ -1,15 +1,15 @@
 """The floor under any renderer's frame on this driver: the cheapest frame of the same mesh.
 
 ``FloorFrame`` draws facsim's face mesh, blended from the same weights, with facsim's camera, at the same size
-and MSAA sample count, but with the least work a frame can do: positions only (no normals, no other
-attribute), a fragment shader that writes one constant colour, a multisampled colour buffer (RGBA8 as
-pyrender's, or float32 RGBA as facsim's linear frame), a resolve blit and the read back. Whatever a renderer shades, it pays at least this: the
-blend, the upload, llvmpipe's vertex processing, triangle set-up and multisampled rasterisation of these
-triangles, the resolve and the read.
+and MSAA sample count, but with the least work a frame can do: positions only (no normals, no other attribute),
+a fragment shader that writes one constant colour, a multisampled colour buffer (RGBA8 as pyrender's, or float32
+RGBA as facsim's linear frame), a resolve blit and the read back. Whatever a renderer shades, it pays at least
+this: the blend, the upload, llvmpipe's vertex processing, triangle set-up and multisampled rasterisation of
+these triangles, the resolve and the read.
 
-``render_fps.py`` times it beside facsim and pyrender (rows ``floor_flat`` and ``floor_flat_f32``). Its frame rate over pyrender's
-is the highest ratio *any* shading of this mesh could reach against pyrender on this machine: if it is below
-a target ratio, no change to facsim's shading can meet that target.
+``render_fps.py`` times it beside facsim and pyrender (rows ``floor_flat`` and ``floor_flat_f32``). Its frame
+rate over pyrender's is the highest ratio *any* shading of this mesh could reach against pyrender on this
+machine: if it is below a target ratio, no change to facsim's shading can meet that target.
 """
 
 from __future__ import annotations
@@ -63,7 +63,8 @@ class FloorFrame:
         self.vao.render(moderngl.TRIANGLES)
         ctx.copy_framebuffer(self.resolved, self.msaa)
         raw = self.resolved.read(components=4, dtype=self.dtype)
-        return np.frombuffer(raw, np.uint8 if self.dtype == "f1" else np.float32).reshape(self.size, self.size, 4)[::-1]
+        pixels = np.frombuffer(raw, np.uint8 if self.dtype == "f1" else np.float32)
+        return pixels.reshape(self.size, self.size, 4)[::-1]
 
     def close(self) -> None:
         with self.r.ctx:

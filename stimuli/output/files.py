@@ -9,7 +9,7 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Iterable
 
-__all__ = ["file_sha256", "check_replaceable", "replace_folder", "fsync_dir"]
+__all__ = ["file_sha256", "write_atomically", "check_replaceable", "replace_folder", "fsync_dir"]
 
 
 def file_sha256(path: "str | Path") -> str:
@@ -19,6 +19,34 @@ def file_sha256(path: "str | Path") -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def write_atomically(path: "str | Path", write: Callable[[Path], None], *, what: str = "", fsync: bool = False,
+                     note: str = "") -> Path:
+    """Make ``path`` by calling ``write(tmp)`` on a hidden temporary name beside it, then renaming it over
+    ``path`` (atomic on one file system): a reader sees the old file or the whole new one, never part of it.
+    ``fsync`` flushes the new bytes before the rename. On any failure the temporary file is removed and
+    ``path`` is left as it was; an ``OSError`` becomes :class:`~stimuli.errors.OutputError`, "cannot write
+    {what}'{path}': {reason}{note}"."""
+    from ..errors import OutputError
+
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.urandom(16).hex()}.tmp")
+    try:
+        write(tmp)
+        if fsync:
+            with open(tmp, "rb+") as f:
+                os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException as exc:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
+            raise OutputError(f"cannot write {what}{str(path)!r}: {exc.strerror or exc}{note}") from exc
+        raise
+    return path
 
 
 def check_replaceable(out: Path, entries: Iterable[str], error: Callable[[str], Exception], what: str,

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import OutputError
-from .images import _check_directory, _remove_quietly, _temporary, jsonable, metadata_json
+from .files import write_atomically
+from .images import _check_directory, jsonable, metadata_json
 
 __all__ = ["MESH_FORMATS", "METADATA_TAG", "check_mesh_path", "export_mesh"]
 
@@ -131,15 +132,4 @@ def export_mesh(
     mesh = trimesh.Trimesh(vertices=v, faces=t, vertex_normals=n, process=False, validate=False)
     data = _encode(MESH_FORMATS[p.suffix.lower()], mesh, meta, normals=n is not None)
 
-    tmp = _temporary(p)
-    try:
-        with open(tmp, "xb") as f:
-            f.write(data)
-        os.replace(tmp, p)
-    except OSError as exc:
-        _remove_quietly(tmp)
-        raise OutputError(f"cannot write mesh {str(p)!r}: {exc}") from exc
-    except BaseException:
-        _remove_quietly(tmp)
-        raise
-    return p
+    return write_atomically(p, lambda tmp: tmp.write_bytes(data), what="mesh ")

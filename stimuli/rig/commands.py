@@ -78,17 +78,6 @@ def _cmd_export(args) -> int:
 
 
 def _write_text(path: Path, text: str) -> None:
-    import os
+    from ..output.files import write_atomically
 
-    from ..errors import OutputError
-
-    tmp = path.with_name(f".{path.name}.{os.urandom(8).hex()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    except OSError as exc:
-        try:
-            tmp.unlink()
-        except OSError:
-            pass
-        raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

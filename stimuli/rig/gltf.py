@@ -184,23 +184,13 @@ def write_glb(rig, path: "str | os.PathLike") -> Path:
     Raises :class:`~stimuli.errors.OutputError` when the file cannot be written.
     """
     from ..errors import OutputError
+    from ..output.files import write_atomically
 
     p = Path(path)
     if p.suffix.lower() != ".glb":
         raise OutputError(f"cannot write {str(p)!r}: a rig exports to a .glb file")
     data = glb_bytes(rig)
-    tmp = p.with_name(f".{p.name}.{os.urandom(8).hex()}.tmp")
-    try:
-        with open(tmp, "xb") as fh:
-            fh.write(data)
-        os.replace(tmp, p)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise OutputError(f"cannot write {str(p)!r}: {exc.strerror or exc}") from exc
-    return p
+    return write_atomically(p, lambda tmp: tmp.write_bytes(data))
 
 
 def _facsim_version() -> str:

@@ -163,23 +163,17 @@ def _verified(folder: Path):
 
 def _place(src: Path, dst: Path) -> None:
     """Put a copy of ``src`` at ``dst`` atomically (a hard link when both are on one file system)."""
-    from ..errors import OutputError
+    from ..output.files import write_atomically
 
     if dst.exists() and os.path.samefile(src, dst):
         return
-    tmp = dst.with_name(f".{dst.name}.{os.urandom(16).hex()}.tmp")
-    try:
+    def put(tmp: Path) -> None:
         try:
             os.link(src, tmp)
         except OSError:
             shutil.copyfile(src, tmp)
-        os.replace(tmp, dst)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise OutputError(f"cannot write {str(dst)!r}: {exc.strerror or exc}") from exc
+
+    write_atomically(dst, put)
 
 
 def _cmd_merge(args) -> int:

@@ -75,14 +75,14 @@ import json
 import math
 import os
 import re
-import uuid
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 from typing import TYPE_CHECKING
 
-from ..errors import FacsimError, OutputError
+from ..errors import FacsimError
+from ..output.files import write_atomically
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -347,21 +347,8 @@ def make_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
 
 def _atomic_write(path: Path, write) -> None:
     """Write ``path`` by calling ``write(tmp_path)``, fsync, then move into place; nothing partial is left."""
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
-            raise OutputError(f"cannot write the manifest {str(path)!r}: {exc.strerror or exc}; "
-                              "the previous manifest (if any) is unchanged") from exc
-        raise
+    write_atomically(path, write, what="the manifest ", fsync=True,
+                     note="; the previous manifest (if any) is unchanged")
 
 
 def write_manifest(frame: pd.DataFrame, folder: "str | os.PathLike") -> tuple[Path, Path]:

@@ -55,7 +55,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from ..errors import FacsimError, OutputError
-from ..output.files import file_sha256
+from ..output.files import file_sha256, write_atomically
 from . import manifest as _mf
 from .progress import Progress
 
@@ -291,19 +291,7 @@ def _refresh(row: dict, index: int, request, protocol_hash: str) -> dict:
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.{os.urandom(16).hex()}.tmp")
-    try:
-        with open(tmp, "x", encoding="utf-8") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        if isinstance(exc, OSError) and not isinstance(exc, OutputError):
-            raise OutputError(f"cannot write {str(path)!r}: {exc.strerror or exc}") from exc
-        raise
+    write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def _own_cells(row: dict) -> dict:

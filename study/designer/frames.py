@@ -10,11 +10,11 @@ queue: stale frames are dropped, never drawn late.
 Frames are the picture :func:`stimuli.picture.render_pixels` makes (the renderer and the settings of
 ``facsim render``), encoded to 8-bit sRGB by the same :func:`~stimuli.output.colour_encoding.encode`, and sent
 as the raw RGBA bytes of the rectangle that holds the face (:func:`crop_to_face`; every other pixel is the
-background colour, sent with it), so an *exact* frame holds exactly the pixels a stimulus file holds. A *preview* frame is the
-same picture drawn without multisampling and sRGB-encoded by GL (:meth:`FaceRenderer.render_preview`: edges
-aliased, colours within one code value; shapes and light unchanged): on Mesa's llvmpipe an exact frame costs
-about twice the CPU time, too much for a frame rate that follows the cursor on two cores. The page asks for
-previews while the cursor moves and for the exact frame once it rests.
+background colour, sent with it), so an *exact* frame holds exactly the pixels a stimulus file holds.
+A *preview* frame is the same picture drawn without multisampling and sRGB-encoded by GL
+(:meth:`FaceRenderer.render_preview`: edges aliased, colours within one code value; shapes and light unchanged):
+on Mesa's llvmpipe an exact frame costs about twice the CPU time, too much for a frame rate that follows the
+cursor on two cores. The page asks for previews while the cursor moves and for the exact frame once it rests.
 """
 
 from __future__ import annotations

@@ -1,8 +1,8 @@
 // Region pass (one sample per pixel): which named regions each pixel shows, and (compiled with MEASURE_TINT)
 // what the tints added to its colour, so that every picture can report the mean colour of each region with
 // and without its tint. surface.glsl is prepended. Without MEASURE_TINT the pass reads only the region
-// weights and the material, and the linker drops every other varying: a lean pass for untinted frames. The colour pass shades each pixel at its centre, as this pass does, so inside a
-// region the two agree exactly.
+// weights and the material, and the linker drops every other varying: a lean pass for untinted frames. The
+// colour pass shades each pixel at its centre, as this pass does, so inside a region the two agree exactly.
 
 in vec3 v_world;
 in vec3 v_normal;
