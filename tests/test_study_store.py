@@ -114,6 +114,29 @@ def test_key_ok_and_rotate_key(db_url):
             store.rotate_key_sync("nope")
 
 
+def test_session_states_read_many_sessions_at_once(db_url, monkeypatch):
+    with Store(db_url) as store:
+        rows = [open_sync(store, f"p{i}")[0] for i in range(5)]
+        store.rotate_key_sync(rows[1].id)
+        store.set_status_sync(rows[2].id, "complete")
+        ids = [r.id for r in rows] + ["nope", rows[0].id]  # an unknown id and a repeat
+        monkeypatch.setattr(store, "_read", counting(store._read, calls := []))
+        states = store.session_states_sync(ids)
+        assert set(states) == {r.id for r in rows} and len(calls) == 1, "one read, unknown ids absent"
+        for r in rows:
+            assert states[r.id] == store.session_state_sync(r.id)
+        assert states[rows[2].id].status == "complete" and states[rows[1].id].key_hash != rows[1].key_hash
+        assert asyncio.run(store.session_states([rows[3].id])) == {rows[3].id: states[rows[3].id]}
+        assert store.session_states_sync([]) == {}
+
+
+def counting(fn, calls):
+    def wrapped(*a, **kw):
+        calls.append(a)
+        return fn(*a, **kw)
+    return wrapped
+
+
 def test_study_full_returns_no_session(db_url):
     with Store(db_url) as store:
         assert store.open_session_sync(study="st", protocol_hash=H, participant="p1", platform="link", params={},

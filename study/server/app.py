@@ -8,6 +8,7 @@ from one PostgreSQL database.
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 import logging
 import os
@@ -190,7 +191,11 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
 
     @contextlib.asynccontextmanager
     async def lifespan(app):
+        refresher = asyncio.create_task(api.keep_fresh(), name="facsim-session-refresher")
         yield
+        refresher.cancel()
+        with contextlib.suppress(asyncio.CancelledError):
+            await refresher
         designer.close()
         if own_store:
             store.close()

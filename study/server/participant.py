@@ -5,6 +5,11 @@
 ``POST /api/sessions/{id}/records``       store records (``X-Write-Key``); answered once they are durable
 ``POST /api/sessions/{id}/complete``      the completion code / redirect, once every expected record is stored
 
+A process caches each session it serves (the plan, decoded once; the key hash and status, trusted for
+``CACHE_S``). While the app runs, :meth:`ParticipantAPI.keep_fresh` re-reads the key hash and status of every
+session in use in one query every ``CACHE_S / 2``, so a request never waits for that read; a session the
+refresher has not reached in time is read by the request itself, as before.
+
 Every body is validated whole before anything is stored (:mod:`study.server.bodies`); a record is accepted
 only for a node of the session's plan that records, with data of that node's kind that fits the node. Writes
 are idempotent on (session, node index): a resent record is acknowledged and not stored twice.
@@ -12,8 +17,10 @@ are idempotent on (session, node index): a resent record is acknowledged and not
 
 from __future__ import annotations
 
+import asyncio
 import dataclasses
 import json
+import logging
 import re
 import secrets
 import time
@@ -36,6 +43,10 @@ _SESSION = re.compile(r"^[A-Za-z0-9_-]{10,64}$")
 #: How long a process trusts its cached key hash and status of a session before reading them again (the plan
 #: is read once: it never changes).
 CACHE_S = 2.0
+#: Sessions used within this many seconds are kept fresh by :meth:`ParticipantAPI.keep_fresh`; others are read
+#: again by their next request.
+ACTIVE_S = 60.0
+log = logging.getLogger("facsim.study")
 
 
 def _json(data: Any, status: int = 200) -> Response:
@@ -58,14 +69,17 @@ def _validation_message(exc: ValidationError, prefix: str = "") -> str:
 
 class _Cached:
     """A session as one server process keeps it: the row without its plan, the plan as :class:`NodeSpec`
-    tuples (what checking a record needs), when to re-read the key and status, the nodes known stored."""
+    tuples (what checking a record needs), when to re-read the key and status, the nodes known stored, when it
+    was last used. Every change of ``row`` assigns a new row (rows are frozen), which is how a refresh knows that
+    a request changed the session while it was reading."""
 
-    __slots__ = ("row", "specs", "until", "recorded")
+    __slots__ = ("row", "specs", "until", "recorded", "used")
 
     def __init__(self, row, recorded: set[int] | None):
         self.specs = tuple(NodeSpec.of(node) for node in row.plan)
         self.row = dataclasses.replace(row, plan=[])
-        self.until = time.monotonic() + CACHE_S
+        self.until = self.used = time.monotonic()
+        self.until += CACHE_S
         self.recorded = recorded
 
 
@@ -75,6 +89,49 @@ class ParticipantAPI:
     def __init__(self, state):
         self.state = state
         self._cache: dict[str, _Cached] = {}
+        self._refresh_failed_at = None
+
+    # -- the cache's refresher ------------------------------------------------------------------------------------
+
+    async def keep_fresh(self) -> None:
+        """Run for the app's lifetime (its lifespan starts it): every ``CACHE_S / 2`` seconds, :meth:`refresh`.
+        Without it every session's next request after ``CACHE_S`` re-reads its key and status itself; with
+        hundreds of participants those reads come in bursts that delay every request (measured: p99 211 against
+        53 ms in the handler at 1,000 submissions/s, bench/README.md)."""
+        while True:
+            await asyncio.sleep(CACHE_S / 2)
+            try:
+                await self.refresh()
+            except Exception as exc:  # noqa: BLE001 - the store is down: requests read (and report) themselves
+                now = time.monotonic()
+                if self._refresh_failed_at is None or now - self._refresh_failed_at > 60:
+                    log.warning("could not refresh the cached sessions (%s); requests read them themselves", exc)
+                self._refresh_failed_at = now
+            else:
+                self._refresh_failed_at = None
+
+    async def refresh(self) -> int:
+        """Re-read, in one query, the key hash and status of every cached session used in the last ``ACTIVE_S``
+        seconds, and trust them for ``CACHE_S`` from the moment the read began. A session that a request changed
+        meanwhile keeps the request's row; a session gone from the store (or now of another protocol) leaves the
+        cache. Returns the number of sessions refreshed."""
+        began = time.monotonic()
+        seen = {sid: (entry, entry.row) for sid, entry in self._cache.items() if began - entry.used < ACTIVE_S}
+        if not seen:
+            return 0
+        states = await self.state.store.session_states(list(seen))
+        fresh = 0
+        for sid, (entry, row) in seen.items():
+            if self._cache.get(sid) is not entry or entry.row is not row:
+                continue  # replaced or changed by a request while the read ran: that is newer
+            state = states.get(sid)
+            if state is None or state.protocol_hash != self.state.protocol.hash:
+                del self._cache[sid]
+                continue
+            entry.row = dataclasses.replace(row, key_hash=state.key_hash, status=state.status)
+            entry.until = began + CACHE_S
+            fresh += 1
+        return fresh
 
     # -- sessions -------------------------------------------------------------------------------------------------
 
@@ -204,6 +261,7 @@ class ParticipantAPI:
         if not _SESSION.match(sid):
             return _error(404, "no such session")
         entry = self._cache.get(sid)
+        now = time.monotonic()
         if entry is None:  # the plan never changes: read (and decode) it once per process
             row = await self.state.store.get_session(sid)
             if row is None or row.protocol_hash != self.state.protocol.hash:
@@ -212,13 +270,14 @@ class ParticipantAPI:
             if len(self._cache) > 100_000:
                 self._cache.clear()
             self._cache[sid] = entry
-        elif fresh or entry.until < time.monotonic():  # the key (rotated on another device) and the status may
+        elif fresh or entry.until < now:  # the key (rotated on another device) and the status may
             state = await self.state.store.session_state(sid)
             if state is None:
                 self._cache.pop(sid, None)
                 return _error(404, "no such session")
             entry.row = dataclasses.replace(entry.row, key_hash=state.key_hash, status=state.status)
-            entry.until = time.monotonic() + CACHE_S
+            entry.until = now + CACHE_S
+        entry.used = now
         if not key or not entry.row.key_ok(key):
             return _error(403, "wrong write key for this session")
         return entry

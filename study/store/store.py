@@ -561,12 +561,23 @@ class Store:
     def session_state_sync(self, session_id: str) -> SessionState | None:
         """The session's key hash and status (no plan, no JSON to decode), or None."""
         row = self._read(lambda c: c.execute(_STATE.where(sessions.c.id == session_id)).first())
-        return None if row is None else SessionState(id=row.id, status=row.status, protocol_hash=row.protocol_hash,
-                                                     n_expected=int(row.n_expected), key_hash=row.key_hash)
+        return None if row is None else _state_of(row)
 
     async def session_state(self, session_id: str) -> SessionState | None:
         """:meth:`session_state_sync` in a worker thread."""
         return await asyncio.to_thread(self.session_state_sync, session_id)
+
+    def session_states_sync(self, session_ids: Sequence[str]) -> dict[str, SessionState]:
+        """The key hash and status of many sessions at once (one query per 500 ids): id -> state, unknown ids
+        absent. What a server process uses to refresh every session it serves without a read per request."""
+        ids = list(dict.fromkeys(session_ids))
+        chunks = [ids[i:i + 500] for i in range(0, len(ids), 500)]
+        return self._read(lambda c: {row.id: _state_of(row) for chunk in chunks
+                                     for row in c.execute(_STATE.where(sessions.c.id.in_(chunk)))})
+
+    async def session_states(self, session_ids: Sequence[str]) -> dict[str, SessionState]:
+        """:meth:`session_states_sync` in a worker thread."""
+        return await asyncio.to_thread(self.session_states_sync, session_ids)
 
     def find_session_sync(self, study: str, protocol_hash: str, participant: str) -> SessionRow | None:
         """The session of (study, protocol hash, participant), or None."""
@@ -654,6 +665,11 @@ class Store:
 _WITH_PLAN = select(sessions, plans.c.plan).select_from(sessions.join(plans, plans.c.session_id == sessions.c.id))
 _STATE = select(sessions.c.id, sessions.c.key_hash, sessions.c.status, sessions.c.protocol_hash,
                 sessions.c.n_expected)
+
+
+def _state_of(row) -> SessionState:
+    return SessionState(id=row.id, status=row.status, protocol_hash=row.protocol_hash, n_expected=int(row.n_expected),
+                        key_hash=row.key_hash)
 
 
 def _lock_key(study: str, protocol_hash: str) -> int:
