@@ -29,7 +29,7 @@ from urllib.parse import quote
 
 from pydantic import ValidationError
 from starlette.requests import Request
-from starlette.responses import JSONResponse, Response
+from starlette.responses import Response
 
 from stimuli.protocol.presentation import PLATFORM_PARAMETERS
 
