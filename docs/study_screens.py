@@ -122,7 +122,7 @@ SHOTS = {  # name -> file
 def protocol_text() -> str:
     """The seed protocol at 256 px, its expressions at full intensity only (five faces), with the study tables
     added."""
-    text = SEED.read_text()
+    text = _without_study_tables(SEED.read_text())
     text, n_size = re.subn(r"(?m)^size = \d+", "size = 256", text)
     text, n_int = re.subn(r"(?m)^intensities = .*$", "intensities = [1.0]", text)
     text, n_title = re.subn(r'(?m)^title = ".*"$', 'title = "Recognition of the Alkawaz et al. (2015) Table 2 '
@@ -131,6 +131,19 @@ def protocol_text() -> str:
         raise SystemExit(f"{SEED} no longer has one `size =`, `intensities =` and `title =` line each and no "
                          "study tables; update protocol_text() in docs/study_screens.py")
     return text.rstrip() + "\n" + STUDY_TABLES
+
+
+def _without_study_tables(text: str) -> str:
+    """The protocol text without its ``[presentation...]``, ``[[responses...]]`` and ``[recruitment]`` tables
+    (each from its header to the next header): those given here replace them."""
+    kept, skipping = [], False
+    for line in text.splitlines():
+        header = re.match(r"^\[\[?\s*([A-Za-z_]+)", line)
+        if header:
+            skipping = header.group(1) in ("presentation", "responses", "recruitment")
+        if not skipping:
+            kept.append(line)
+    return "\n".join(kept) + "\n"
 
 
 def study_link(server, pid: str) -> str:
@@ -251,6 +264,7 @@ def main() -> None:
         raise SystemExit(f"cannot make the screenshots: {e}") from None
     from playwright.sync_api import sync_playwright
 
+    text = protocol_text()  # before anything is deleted: a seed this script no longer fits stops it here
     out = args.output.resolve()
     out.mkdir(parents=True, exist_ok=True)
     for name in SHOTS.values():
@@ -259,7 +273,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="facsim-screens-") as tmp:
         work = (args.work or Path(tmp)).resolve()
         print(f"rendering the study in {work}")
-        study = make_study(work / "study", protocol_text())
+        study = make_study(work / "study", text)
         (work / "db").mkdir(parents=True, exist_ok=True)
         errors: list[str] = []
         with StudyServer(study, work / "db" / "study.db") as server, sync_playwright() as p:

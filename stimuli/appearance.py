@@ -199,9 +199,11 @@ def resolve_look(skin: str | None, tints: tuple = (), rig=None, face=None, rende
     # the calibration's per-channel correction (albedo / colour seen) applies to every skin-shaded surface
     correction = np.asarray(cal.albedo) / np.maximum(np.asarray(lab_to_linear_srgb(target), float), 1e-6)
     surfaces = surface_colours(target)
-    lip = np.clip(surfaces["lips"] * correction, 0, 1)
-    lid = np.clip(surfaces["upper_lids"] * correction, 0, 1)
-    appearance = Appearance(skin=cal.albedo, lip=lip, lid=lid, brow=surfaces["brows"], sclera=surfaces["sclera"])
+    # every surface's colour is a colour to be seen, as the skin's is (the brows and sclera were once taken as
+    # albedos: the neutral light then showed the sclera at L* 94-100, clipped to white on 10-53 % of its pixels)
+    lip, lid, brow, sclera = (np.clip(surfaces[name] * correction, 0, 1)
+                              for name in ("lips", "upper_lids", "brows", "sclera"))
+    appearance = Appearance(skin=cal.albedo, lip=lip, lid=lid, brow=brow, sclera=sclera)
     weight = expression_weight(face) if face is not None else 0.0
     resolved, tint_records = [], []
     for text in tints:

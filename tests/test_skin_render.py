@@ -47,6 +47,47 @@ def test_calibrated_skin_is_seen_as_requested(make_renderer, rig, target):
         assert de <= 2.0, f"{patch}: CIEDE2000 {de:.2f} from {np.round(target, 2)}"
 
 
+@pytest.mark.parametrize("preset", list(SKIN_PRESETS))
+def test_the_sclera_is_seen_near_its_colour_and_not_clipped(make_renderer, rig, preset):
+    """Frontal and both three-quarter views, neutral light, 256 px: the sclera's pixels (those that change when
+    the sclera is made black) have a 90th-percentile L* within 7 of the sclera's stated CIELAB, and at most 5 %
+    of them reach white in any channel (the cornea's catchlight may). Taken as an albedo, as it once was, the
+    sclera was seen at L* 94-100 and clipped on 10-53 % of its pixels."""
+    from stimuli.colour import surface_labs
+    from stimuli.colour.cielab import linear_srgb_to_lab
+    from stimuli.render.renderer import Appearance
+
+    look = resolve_look(f"preset:{preset}", (), rig)
+    stated = surface_labs(SKIN_PRESETS[preset].lab)["sclera"][0]
+    black = Appearance(**{**look.appearance.as_dict(), "sclera": (0.0, 0.0, 0.0)})
+    w = resolve(FaceSpec(), rig).shape_weights
+    r = make_renderer(size=256)
+    for view in ("frontal", "three-quarter-left", "three-quarter-right"):
+        r.set_appearance(black)
+        without = r.render(w, view=view)[..., :3]
+        r.set_appearance(look.appearance)
+        img = r.render(w, view=view)[..., :3]
+        sclera = (img - without).max(axis=2) > 0.02
+        assert sclera.sum() > 30, view
+        seen = linear_srgb_to_lab(np.clip(img[sclera], 0.0, None))[:, 0]
+        assert abs(np.percentile(seen, 90) - stated) <= 7.0, (view, np.percentile(seen, 90), stated)
+        assert (img[sclera].max(axis=1) >= 1.0).mean() <= 0.05, view
+
+
+def test_every_surface_colour_is_corrected_like_the_skin(rig):
+    """Lips, lids, brows and sclera: their derived colours are colours to be seen, turned into albedos by the
+    skin calibration's per-channel gain."""
+    from stimuli.colour import surface_colours
+
+    look = resolve_look("preset:ita-tan", (), rig)
+    target = SKIN_PRESETS["ita-tan"].lab
+    gain = np.asarray(look.appearance.skin) / np.asarray(lab_to_linear_srgb(target))
+    surfaces = surface_colours(target)
+    ap = look.appearance
+    for name, albedo in (("lips", ap.lip), ("upper_lids", ap.lid), ("brows", ap.brow), ("sclera", ap.sclera)):
+        np.testing.assert_allclose(albedo, np.clip(np.asarray(surfaces[name]) * gain, 0, 1), rtol=1e-5, err_msg=name)
+
+
 def test_unreachable_or_out_of_gamut_skin_is_refused():
     from stimuli.appearance import CalibrationError
     from stimuli.errors import FacsimError
