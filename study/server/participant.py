@@ -78,9 +78,15 @@ class _Cached:
     def __init__(self, row, recorded: set[int] | None):
         self.specs = tuple(NodeSpec.of(node) for node in row.plan)
         self.row = dataclasses.replace(row, plan=[])
-        self.until = self.used = time.monotonic()
-        self.until += CACHE_S
+        now = time.monotonic()
+        self.used, self.until = now, now + CACHE_S
         self.recorded = recorded
+
+    def take(self, state, read_at: float) -> None:
+        """The key hash and status read (a :class:`~study.store.SessionState`) at ``read_at``, trusted for
+        ``CACHE_S`` from then."""
+        self.row = dataclasses.replace(self.row, key_hash=state.key_hash, status=state.status)
+        self.until = read_at + CACHE_S
 
 
 class ParticipantAPI:
@@ -128,8 +134,7 @@ class ParticipantAPI:
             if state is None or state.protocol_hash != self.state.protocol.hash:
                 del self._cache[sid]
                 continue
-            entry.row = dataclasses.replace(row, key_hash=state.key_hash, status=state.status)
-            entry.until = began + CACHE_S
+            entry.take(state, began)
             fresh += 1
         return fresh
 
@@ -275,8 +280,7 @@ class ParticipantAPI:
             if state is None:
                 self._cache.pop(sid, None)
                 return _error(404, "no such session")
-            entry.row = dataclasses.replace(entry.row, key_hash=state.key_hash, status=state.status)
-            entry.until = now + CACHE_S
+            entry.take(state, now)
         entry.used = now
         if not key or not entry.row.key_ok(key):
             return _error(403, "wrong write key for this session")
