@@ -138,6 +138,26 @@ def test_delta_e_2000_reference_pairs():
     np.testing.assert_allclose(delta_e_2000(b, a), [p[2] for p in pairs], atol=5e-5)  # symmetric
 
 
+def test_delta_e_2000_matches_colour_where_hues_are_special():
+    """The implementation's branches: a zero chroma (achromatic colour, hue undefined), hues that straddle 0/360
+    degrees, hue differences of exactly and nearly 180 degrees, a* = 0 with b* of either sign, equal colours."""
+    rng = np.random.default_rng(9)
+    special = []
+    for _ in range(300):
+        l1, l2 = rng.uniform(0, 100, 2)
+        c1, c2 = rng.choice([0.0, 1e-9, 0.5, 20.0, 60.0], 2)
+        h1 = rng.choice([0.0, 90.0, 180.0, 270.0, 359.9, rng.uniform(0, 360)])
+        h2 = (h1 + rng.choice([0.0, 179.999, 180.0, 180.001, -179.999, rng.uniform(-360, 360)])) % 360
+        special.append(((l1, c1 * np.cos(np.radians(h1)), c1 * np.sin(np.radians(h1))),
+                        (l2, c2 * np.cos(np.radians(h2)), c2 * np.sin(np.radians(h2)))))
+    special += [((50.0, 0.0, 10.0), (50.0, 0.0, -10.0)), ((50.0, -5.0, 0.0), (50.0, 5.0, 0.0)),
+                ((40.0, 0.0, 0.0), (40.0, 0.0, 0.0)), ((40.0, 0.0, 0.0), (60.0, 0.0, 0.0))]
+    a, b = np.array([p[0] for p in special]), np.array([p[1] for p in special])
+    expected = _quiet(colour.delta_E, a, b, method="CIE 2000")
+    np.testing.assert_allclose(delta_e_2000(a, b), expected, atol=1e-9)
+    np.testing.assert_allclose(delta_e_2000(b, a), expected, atol=1e-9)
+
+
 def test_delta_e_2000_matches_colour_on_random_arrays_and_broadcasts():
     rng = np.random.default_rng(4)
     a = np.stack([rng.uniform(0, 100, 200), rng.uniform(-50, 50, 200), rng.uniform(-50, 50, 200)], -1)

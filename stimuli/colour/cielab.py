@@ -12,9 +12,10 @@ Conventions (the same as colour-science's defaults, against which the tests chec
 
 Every function takes ``(..., 3)`` arrays of any number of leading dimensions and returns float64 arrays of the
 same shape (``(...)`` for the scalar results); NaN or infinite input raises :class:`ColourError` naming the
-function and the count of bad values. The fast conversions are plain numpy (a 100,000-pixel image converts in a
-few milliseconds); only :func:`delta_e_2000` calls colour-science, which is imported on first use through
-:func:`colour_science` so that its import-time matplotlib warning is silenced in exactly one place.
+function and the count of bad values. Everything here is plain numpy (a 100,000-pixel image converts in a
+few milliseconds), held to colour-science by the tests; colour-science itself does the spectral integration of
+the skin model (:mod:`stimuli.colour.jacques1998`), imported on first use through :func:`colour_science` so that
+its import-time matplotlib warning is silenced in exactly one place.
 
 The Individual Typology Angle (ITA) is the dermatological skin-colour index of Chardon, Cretois & Hourseau
 (1991, Int. J. Cosmet. Sci. 13:191-208), with the six categories of Del Bino et al. (2006, Pigment Cell Res.
@@ -201,19 +202,49 @@ def lab_to_linear_srgb(lab) -> np.ndarray:
 
 
 def delta_e_2000(lab1, lab2) -> np.ndarray:
-    """CIEDE2000 colour difference (Sharma, Wu & Dalal 2005 implementation, kL = kC = kH = 1) between CIELAB
-    arrays of broadcastable shapes ``(..., 3)`` -> ``(...)`` float64, >= 0.
+    """CIEDE2000 colour difference (CIE 142-2001; Sharma, Wu & Dalal 2005 implementation notes, kL = kC = kH = 1)
+    between CIELAB arrays of broadcastable shapes ``(..., 3)`` -> ``(...)`` float64, >= 0.
 
-    Calls ``colour.delta_E(method="CIE 2000")`` (about 1 ms for a handful of region means, 40 ms for 100,000
-    pairs on the development machine).
+    Plain numpy, written from the formulas of Sharma et al. (their equations 2-22). Where a chroma is zero
+    their special cases (hue difference 0, mean hue the sum of the two hues) need no branch here: the hue term
+    is then 0 (it carries the factor sqrt(C1' C2')), whatever the hue angles. The tests hold it to
+    colour-science's ``delta_E(method="CIE 2000")`` within 1e-12 on Sharma's table and on random pairs; it is
+    written here because the region measurement of every tinted frame needs a dozen differences, which
+    colour-science's general entry point takes about 0.3 ms to compute (this takes about 0.07 ms).
 
     >>> float(delta_e_2000([50.0, 2.6772, -79.7751], [50.0, 0.0, -82.7485]).round(4))  # Sharma et al. pair 1
     2.0425
     """
     a, b = _array3(lab1, "delta_e_2000"), _array3(lab2, "delta_e_2000")
-    a, b = np.broadcast_arrays(a, b)
-    out = np.asarray(colour_science().delta_E(a, b, method="CIE 2000"), dtype=np.float64)
-    return out
+    l1, a1, b1 = a[..., 0], a[..., 1], a[..., 2]
+    l2, a2, b2 = b[..., 0], b[..., 1], b[..., 2]
+    c_mean7 = ((np.hypot(a1, b1) + np.hypot(a2, b2)) / 2.0) ** 7
+    g = 0.5 * (1.0 - np.sqrt(c_mean7 / (c_mean7 + 25.0 ** 7)))
+    a1p, a2p = (1.0 + g) * a1, (1.0 + g) * a2
+    c1p, c2p = np.hypot(a1p, b1), np.hypot(a2p, b2)
+    # hue angles in degrees, 0..360 (0 where the chroma is 0: atan2(0, 0) is 0)
+    h1p = np.degrees(np.arctan2(b1, a1p)) % 360.0
+    h2p = np.degrees(np.arctan2(b2, a2p)) % 360.0
+    dh = h2p - h1p
+    dh = np.where(dh > 180.0, dh - 360.0, np.where(dh < -180.0, dh + 360.0, dh))
+    d_lp, d_cp = l2 - l1, c2p - c1p
+    d_hp = 2.0 * np.sqrt(c1p * c2p) * np.sin(np.radians(dh / 2.0))
+    l_mean, c_mean = (l1 + l2) / 2.0, (c1p + c2p) / 2.0
+    h_sum = h1p + h2p
+    h_mean = np.where(np.abs(h1p - h2p) <= 180.0, h_sum / 2.0,
+                      np.where(h_sum < 360.0, (h_sum + 360.0) / 2.0, (h_sum - 360.0) / 2.0))
+    t = (1.0 - 0.17 * np.cos(np.radians(h_mean - 30.0)) + 0.24 * np.cos(np.radians(2.0 * h_mean))
+         + 0.32 * np.cos(np.radians(3.0 * h_mean + 6.0)) - 0.20 * np.cos(np.radians(4.0 * h_mean - 63.0)))
+    d_theta = 30.0 * np.exp(-(((h_mean - 275.0) / 25.0) ** 2))
+    c_mean7p = c_mean ** 7
+    r_c = 2.0 * np.sqrt(c_mean7p / (c_mean7p + 25.0 ** 7))
+    l50 = (l_mean - 50.0) ** 2
+    s_l = 1.0 + 0.015 * l50 / np.sqrt(20.0 + l50)
+    s_c = 1.0 + 0.045 * c_mean
+    s_h = 1.0 + 0.015 * c_mean * t
+    r_t = -np.sin(np.radians(2.0 * d_theta)) * r_c
+    tl, tc, th = d_lp / s_l, d_cp / s_c, d_hp / s_h
+    return np.sqrt(tl * tl + tc * tc + th * th + r_t * tc * th)
 
 
 def ita_degrees(lab) -> np.ndarray:
