@@ -113,6 +113,20 @@ def test_tint_is_local_to_its_falloff(make_renderer, rig):
     assert regions1["cheeks"].lab_untinted == pytest.approx(regions0["cheeks"].lab, abs=0.05)
 
 
+@pytest.mark.parametrize("tint", ["face:dL=-6", "fear-pallor:1"])
+def test_untinted_colour_of_every_region_matches_an_untinted_render(make_renderer, rig, tint):
+    """A tinted frame's recorded colour without the tint (its colour less what the region pass says the tints
+    added, shaded per vertex with the brow hair's share per pixel) against the same face rendered untinted:
+    every region within 0.3 in L*, a* and b*, under a tint that reaches all of them (most come within 0.1)."""
+    _, plain, _ = _measure(make_renderer, rig, "preset:ita-light", expression="anger")
+    _, tinted, _ = _measure(make_renderer, rig, "preset:ita-light", (tint,), expression="anger")
+    assert set(tinted) == set(plain)
+    for name, region in tinted.items():
+        if name != "eyes":
+            assert region.delta_e00 > 0.2, name  # (the neck lies in the falloff: 0.35-0.7)
+        np.testing.assert_allclose(region.lab_untinted, plain[name].lab, atol=0.3, err_msg=name)
+
+
 @pytest.mark.parametrize("tint, sign", [("anger-flush", +1), ("embarrassment-blush", +1), ("fear-pallor", -1)])
 def test_more_flush_more_red(make_renderer, rig, tint, sign):
     a_star = []
@@ -160,18 +174,66 @@ def test_every_region_is_measured(make_renderer, rig):
 
 
 @pytest.mark.parametrize("layout", ["flipped view", "contiguous", "both axes flipped", "fortran"])
-def test_box_means_read_any_layout(layout):
-    """The box means the measurement gathers straight from the pixels' memory equal a plain 2-D average."""
+@pytest.mark.parametrize("f, width", [(4, 64), (2, 64), (1, 64), (4, 66), (2, 63)])
+def test_box_means_read_any_layout(layout, f, width):
+    """The box means the measurement gathers straight from the pixels' memory equal a plain 2-D average (box rows
+    read as one piece when the width is a multiple of the box, pixel by pixel when not)."""
     from stimuli.render.measure import _box_means
 
     rng = np.random.default_rng(5)
-    raw = rng.random((64, 64, 4), dtype=np.float32)
+    raw = rng.random((64, width, 4), dtype=np.float32)
     image = {"flipped view": raw[::-1], "contiguous": raw, "both axes flipped": raw[::-1, ::-1],
              "fortran": np.asfortranarray(raw)}[layout]
-    rows, cols = rng.integers(0, 16, 200), rng.integers(0, 16, 200)
-    expect = np.stack([image[r * 4:r * 4 + 4, c * 4:c * 4 + 4].reshape(-1, 4).astype(np.float64).mean(axis=0)
+    rows, cols = rng.integers(0, 64 // f, 200), rng.integers(0, width // f, 200)
+    expect = np.stack([image[r * f:r * f + f, c * f:c * f + f].reshape(-1, 4).astype(np.float64).mean(axis=0)
                        for r, c in zip(rows, cols)])
-    np.testing.assert_allclose(_box_means(image, rows, cols, 4), expect, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(_box_means(image, rows, cols, f), expect, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("tinted", [False, True])
+def test_measurement_equals_a_region_by_region_average(tinted):
+    """measure_regions (sums per bit pattern, then per region) against the definition written out region by
+    region: the interior boxes (not on a region's or the silhouette's edge) of each region, averaged in linear
+    light, with and without the tints' added colour."""
+    from stimuli.colour.cielab import linear_srgb_to_lab
+    from stimuli.render.measure import EYE_BIT, measure_regions
+
+    rng = np.random.default_rng(8)
+    names = ("a", "b", "c")
+    # blocky bits (so that interiors exist): 8 x 8 cells of random patterns, some of them eyes
+    cells = rng.choice([0, 1, 2, 3, 5, 6, 1 << EYE_BIT], size=(8, 8))
+    bits = np.kron(cells, np.ones((6, 6), int)).astype(np.uint16)[::-1]  # a flipped view, as the renderer's
+    scale = 2
+    image = rng.uniform(0.05, 0.9, (96, 96, 4)).astype(np.float32)
+    image[..., 3] = 1.0
+    image[:10, :10, 3] = 0.5  # a silhouette corner: its boxes are left out
+    added = rng.uniform(-0.02, 0.05, (48, 48, 4)).astype(np.float32)[::-1] if tinted else None
+    m = measure_regions(image, bits, added, scale, names)
+    b = np.asarray(bits)
+    # a box is interior when its 4 neighbours (those inside the array) carry the same bits: padding with the
+    # edge's own values makes the missing neighbours agree
+    p = np.pad(b, 1, mode="edge")
+    inner = ((p[1:-1, 1:-1] == p[:-2, 1:-1]) & (p[1:-1, 1:-1] == p[2:, 1:-1])
+             & (p[1:-1, 1:-1] == p[1:-1, :-2]) & (p[1:-1, 1:-1] == p[1:-1, 2:]))
+    boxes = image.astype(np.float64).reshape(48, 2, 48, 2, 4).mean(axis=(1, 3))
+    inner &= (b != 0) & (boxes[..., 3] >= 1.0)
+    expected = {}
+    for i, name in enumerate(list(names) + ["eyes"]):
+        bit = EYE_BIT if name == "eyes" else i
+        sel = inner & ((b >> bit) & 1).astype(bool)
+        if sel.any():
+            mean = boxes[sel][:, :3].mean(axis=0)
+            base = mean - (np.asarray(added)[sel][:, :3].mean(axis=0) if tinted else 0.0)
+            expected[name] = (int(sel.sum()) * scale * scale, mean, base)
+    assert set(m.regions) == set(expected) and len(expected) == 4
+    for name, (pixels, mean, base) in expected.items():
+        got = m.regions[name]
+        assert got.pixels == pixels, name
+        np.testing.assert_allclose(got.linear_rgb, mean, rtol=1e-9, err_msg=name)
+        np.testing.assert_allclose(got.lab, linear_srgb_to_lab(mean), atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(got.lab_untinted, linear_srgb_to_lab(np.clip(base, 0, None)), atol=1e-6,
+                                   err_msg=name)
+        assert (got.delta_e00 > 0) == tinted
 
 
 def test_lean_and_tinted_region_passes_find_the_same_regions(make_renderer, rig):

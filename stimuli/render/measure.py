@@ -61,22 +61,41 @@ def _interior(bits: np.ndarray) -> np.ndarray:
     return same & (bits != 0)
 
 
+def _pixels(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """Rows of ``a`` ``(H, W, C)`` at flat top-first pixel indices ``idx``: ``(len(idx), C)``. The renderer's images
+    are bottom-up buffers viewed top row first; such a view is read in place (no copy of the whole array)."""
+    h, w = a.shape[:2]
+    if a.strides[0] < 0 and a[::-1].flags.c_contiguous:
+        r, c = np.divmod(idx, w)
+        return a[::-1].reshape(-1, a.shape[2]).take((h - 1 - r) * w + c, axis=0)
+    return np.ascontiguousarray(a).reshape(-1, a.shape[2]).take(idx, axis=0)
+
+
 def _box_means(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, f: int) -> np.ndarray:
     """Mean RGBA of the f x f image-pixel boxes at region-grid cells (rows, cols): (P, 4).
 
-    Gathered with one-dimensional ``take`` from the pixels' memory (six times faster than indexing the 2-D
-    array): the renderer's image is a bottom-up buffer viewed top row first, which is read in place."""
+    Gathered with one-dimensional ``take`` from the pixels' memory, a box row (f pixels, contiguous) at a time:
+    f takes of 4f floats each rather than f*f takes of 4 (several times faster than indexing the 2-D array)."""
     h, w = image.shape[:2]
     if image.strides[0] < 0 and image[::-1].flags.c_contiguous:  # a flipped view: index the buffer itself
-        flat, first, step = image[::-1].reshape(-1, image.shape[2]), (h - 1 - rows * f) * w, -w
+        buf, first, step = image[::-1], (h - 1 - rows * f) * w, -w
     else:
-        flat, first, step = np.ascontiguousarray(image).reshape(-1, image.shape[2]), rows * f * w, w
+        buf, first, step = np.ascontiguousarray(image), rows * f * w, w
     first = first + cols * f
-    acc = np.zeros((len(rows), 4), np.float64)
-    for dy in range(f):
-        for dx in range(f):
-            acc += flat.take(first + dy * step + dx, axis=0)
-    return acc / (f * f)
+    if w % f == 0:  # every box row starts on a multiple of f pixels: view the buffer as rows of f pixels
+        chunks = buf.reshape(-1, 4 * f)
+        acc = chunks.take(first // f, axis=0).astype(np.float64)
+        for dy in range(1, f):
+            acc += chunks.take((first + dy * step) // f, axis=0)
+    else:
+        flat = buf.reshape(-1, 4)
+        acc = np.zeros((len(rows), 4 * f), np.float64)
+        for dy in range(f):
+            for dx in range(f):
+                acc[:, 4 * dx:4 * dx + 4] += flat.take(first + dy * step + dx, axis=0)
+    # (P, 4f) -> (P, 4): the f pixels of each row summed by one small matrix product (a reduction over a
+    # reshaped middle axis is several times slower)
+    return acc @ (np.tile(np.eye(4), (f, 1)) / (f * f))
 
 
 def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | None, scale: int = 1,
@@ -84,35 +103,50 @@ def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | Non
     """Measure a frame.
 
     image : (H, W, 4) float linear RGBA; bits : (H/scale, W/scale) unsigned region bits (bit i = ``names[i]``,
-    bit 15 = eyes), one per ``scale`` x ``scale`` box of image pixels; added : (H/scale, W/scale, 3) float32
-    linear colour the tints added, or None when no tint is set.
+    bit 15 = eyes), one per ``scale`` x ``scale`` box of image pixels; added : (H/scale, W/scale, >= 3) float32
+    linear colour the tints added (the first three channels), or None when no tint is set.
     """
     tinted = added is not None
     from ..colour.cielab import delta_e_2000, linear_srgb_to_lab
     from .renderer import MEASURED_REGIONS
 
     names = names or MEASURED_REGIONS
+    if len(names) >= EYE_BIT:
+        raise ValueError(f"at most {EYE_BIT - 1} named regions, got {len(names)}")
     idx = np.flatnonzero(_interior(bits))
     rows, cols = np.divmod(idx, bits.shape[1])
     box = _box_means(image, rows, cols, scale)
     whole = box[:, 3] >= 1.0 - 1e-6  # no silhouette pixel in the box
     idx, box = idx[whole], box[whole]
-    b = bits.reshape(-1)[idx].astype(np.uint32)
+    # sums per distinct bit pattern (a few dozen occur), then per region: the eye bit moves next to the named
+    # regions' bits so that the patterns index a small table
+    b = np.ascontiguousarray(bits).reshape(-1)[idx].astype(np.int64)
+    eye = 1 << len(names)
+    code = np.where(b & (1 << EYE_BIT), (b & ((1 << EYE_BIT) - 1)) | eye, b)
+    table = eye << 1
+    per_pattern = [np.bincount(code, minlength=table)]
+    per_pattern += [np.bincount(code, weights=box[:, c], minlength=table) for c in range(3)]
+    if tinted:
+        add = _pixels(added, idx)
+        per_pattern += [np.bincount(code, weights=add[:, c], minlength=table) for c in range(3)]
+    per_pattern = np.stack(per_pattern, axis=1)  # (table, 4 or 7): count, r, g, b (and the tints' r, g, b)
+    used = np.flatnonzero(per_pattern[:, 0])
+    member = ((used[:, None] >> np.arange(len(names) + 1)[None, :]) & 1).astype(np.float64)  # (U, R)
+    per_region = member.T @ per_pattern[used]  # (R, 4 or 7)
     labels = list(names) + ["eyes"]
-    shifts = np.array(list(range(len(names))) + [EYE_BIT], np.uint32)
-    member = ((b[:, None] >> shifts[None, :]) & 1).astype(np.float32)  # (P, R)
-    counts = member.sum(axis=0)
-    rgb = box[:, :3]
-    sums = member.T @ rgb
-    base = sums - member.T @ added.reshape(-1, 3)[idx] if tinted else sums
-    present = counts > 0
-    mean = sums[present] / counts[present, None]
-    mean_base = base[present] / counts[present, None]
-    lab = linear_srgb_to_lab(mean)
-    lab0 = linear_srgb_to_lab(np.clip(mean_base, 0.0, None)) if tinted else lab
-    de = delta_e_2000(lab, lab0) if tinted else np.zeros(len(lab))
+    present = np.flatnonzero(per_region[:, 0] > 0)
+    counts = per_region[present, 0]
+    mean = per_region[present, 1:4] / counts[:, None]
+    if tinted:
+        mean_base = np.clip(mean - per_region[present, 4:7] / counts[:, None], 0.0, None)
+        both = linear_srgb_to_lab(np.concatenate([mean, mean_base]))
+        lab, lab0 = both[:len(present)], both[len(present):]
+        de = delta_e_2000(lab, lab0)
+    else:
+        lab = lab0 = linear_srgb_to_lab(mean)
+        de = np.zeros(len(present))
     out = {}
-    for j, r in enumerate(np.flatnonzero(present)):
-        out[labels[r]] = RegionColour(int(counts[r]) * scale * scale, tuple(float(c) for c in mean[j]), tuple(float(c) for c in lab[j]),
-                                      tuple(float(c) for c in lab0[j]), float(np.atleast_1d(de)[j]))
+    for j, r in enumerate(present):
+        out[labels[r]] = RegionColour(int(counts[j]) * scale * scale, tuple(float(c) for c in mean[j]),
+                                      tuple(float(c) for c in lab[j]), tuple(float(c) for c in lab0[j]), float(de[j]))
     return Measurement(out, tinted)
