@@ -31,11 +31,12 @@ def _shader(name: str) -> str:
 
 def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, ...] = ()):
     """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended (``defines``: names
-    #defined in the fragment stage)."""
-    head = "#version 330 core\n" + ("#define REGION_PASS\n" if region_pass else "")
-    frag_head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in defines)
-    return ctx.program(vertex_shader=head + _shader("face.vert.glsl"),
-                       fragment_shader=frag_head + _shader("surface.glsl") + _shader(fragment))
+    #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as well)."""
+    names = (("REGION_PASS",) if region_pass else ()) + tuple(defines)
+    head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in names)
+    vertex = (_shader("surface.glsl") if "MEASURE_TINT" in defines else "") + _shader("face.vert.glsl")
+    return ctx.program(vertex_shader=head + vertex,
+                       fragment_shader=head + _shader("surface.glsl") + _shader(fragment))
 
 
 #: regions the region pass can report (bit order of regions.frag.glsl); the eyes come from their material
@@ -336,7 +337,9 @@ class FaceRenderer:
         img = np.frombuffer(raw, np.float32).reshape(self.size, self.size, 4)[::-1]
         if measure:
             # (drawing the region pass before reading the colour, so that its vertex work overlaps llvmpipe's
-            # rasterising of the colour pass, measured no faster: 150 interleaved frames, within 1 %)
+            # rasterising of the colour pass, measured no faster: 150 interleaved frames, within 1 %; nor with a
+            # glFlush after the colour pass, which starts its rasterising early: 300 frames, within 1 % in wall
+            # time and 1 ms more CPU time)
             self._draw_region_pass()
             self.last_measurement = measure_regions(img, *self._read_region_pass())
         if light is not None:
@@ -379,15 +382,16 @@ class FaceRenderer:
         (self.region_vao if self.tints != () else self.region_lean_vao).render(moderngl.TRIANGLES)
 
     def _read_region_pass(self) -> tuple:
-        """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 3) float32``
-        (None when no tint is set), top row first, and the box size in image pixels."""
+        """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 4) float32`` (rgb,
+        then 1; None when no tint is set), both top row first (views of the bottom-up buffers), and the box size
+        in image pixels."""
         f = self.region_scale
         rs = self.size // f
         bits = np.frombuffer(self.region_fbo.read(components=1, dtype="u2", attachment=0), np.uint16)
         added = None
         if self.tints != ():
             added = np.frombuffer(self.region_fbo.read(components=4, dtype="f4", attachment=1), np.float32)
-            added = added.reshape(rs, rs, 4)[::-1, :, :3]
+            added = added.reshape(rs, rs, 4)[::-1]
         return bits.reshape(rs, rs)[::-1], added, f
 
     def mouth_opening(self, vertices: np.ndarray) -> float:

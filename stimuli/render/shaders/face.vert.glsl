@@ -1,4 +1,5 @@
-// Face vertex stage, shared by the colour and region passes. The deformed position and normal change per
+// Face vertex stage, shared by the colour and region passes (for the region pass of tinted frames,
+// compiled with MEASURE_TINT, surface.glsl is prepended). The deformed position and normal change per
 // frame; the neutral ("rest") position, the material (flat: eyes, teeth and tongue are separate meshes)
 // and the soft weights (mouth cavity, inner lips, tints, eyelids, regions) are static and drive the
 // procedural surface, so that eyebrows, lips and irises stay attached to the skin as it moves.
@@ -22,6 +23,9 @@ in vec4 in_regions2;
 out vec4 v_regions0;
 out vec4 v_regions1;
 out vec4 v_regions2;
+#endif
+#ifdef MEASURE_TINT
+out vec3 v_tint_light;   // the tints' albedo change times the diffuse light, at this vertex
 #endif
 
 out vec3 v_world;
@@ -47,6 +51,18 @@ void main() {
     v_regions0 = in_regions0;
     v_regions1 = in_regions1;
     v_regions2 = in_regions2;
+#endif
+#ifdef MEASURE_TINT
+    // what the tints add, shaded per vertex: the diffuse light and the tints' weights are smooth over the
+    // skin; what is not (brow hair, the cavity's edge) the region pass's fragments apply as tint_share
+    v_tint_light = vec3(0.0);
+    if (v_material == SKIN && any(greaterThan(in_tint, vec4(0.0)))) {
+        Surface s = surface_at(SKIN, in_rest, in_cavity, in_inner, in_tint, in_lid);
+        vec3 n = surface_normal(s, normalize(v_normal), u_model_rotation);
+        vec3 delta = in_tint.x * u_tint_delta[0] + in_tint.y * u_tint_delta[1] + in_tint.z * u_tint_delta[2]
+                     + in_tint.w * u_tint_delta[3];
+        v_tint_light = delta * diffuse_light(n, s.wrap, s.occlusion);
+    }
 #endif
     gl_Position = u_proj * u_view * world;
 }

@@ -113,6 +113,11 @@ struct Surface {
     vec2 bump;         // skin-grain slope in rest-pose x, y
 };
 
+// How much of the skin's albedo (and so of a tint) shows through brow hair (coverage 0..1) and the mouth cavity.
+float tint_share(float brow, float cavity) {
+    return (1.0 - 0.92 * brow) * (1.0 - cavity);
+}
+
 // The surface at a rest-pose point. tint: the four regional tints' weights at this point; lid: the upper
 // eyelid region's weight.
 Surface surface_at(int mat, vec3 rest, float cavity, float inner, vec4 tint, float lid) {
@@ -141,7 +146,7 @@ Surface surface_at(int mat, vec3 rest, float cavity, float inner, vec4 tint, flo
         s.spec_scale = mix(1.0, 0.3, brow);
         s.albedo = mix(s.albedo, vec3(0.10, 0.018, 0.018), cavity);
         s.spec_scale *= 1.0 - 0.8 * cavity;
-        s.tint_share = (1.0 - 0.92 * brow) * (1.0 - cavity);
+        s.tint_share = tint_share(brow, cavity);
         s.occlusion = mix(1.0, mix(0.08, 0.6, u_mouth_light), max(inner, cavity));
     } else {
         // the inside of the mouth gets light only through the lips' opening (no shadow maps: a scalar stands
