@@ -8,7 +8,9 @@ down affects all alike), each with a fresh expression weight vector per frame:
   measured  render(w, measure=True)                     + the region pass and every region's CIELAB
   tinted    set tints once; render(w, measure=True)     + two regional tints (anger flush, a cheek da* shift)
                                                           and the untinted CIEDE2000 of every region
-Target (issue: skin and colour): tinted / plain - 1 <= 10 % at 512 px.
+Target (issue: skin and colour): tinted / plain - 1 <= 10 % at 512 px. Printed twice: the ratio of the rows'
+medians, and the median of per-frame paired ratios (each frame's row against that frame's plain row), which
+drifts less on a shared machine. Use 300 frames or more: with 100 a run scatters by about 3 points.
 """
 
 from __future__ import annotations
@@ -52,14 +54,21 @@ def main() -> None:
                 if i >= args.warmup:
                     times[row].append(dt)
     med = {k: float(np.median(v)) * 1000 for k, v in times.items()}
+    plain = np.asarray(times["plain"])
+    # paired: each frame's row against the same frame's plain row (drawn within a tenth of a second of it, so a
+    # machine that slows down for a while affects both); the median of those ratios
+    paired = {k: float(np.median(np.asarray(times[k]) / plain)) - 1 for k in ("measured", "tinted")}
     report = {"size": args.size, "samples": 4, "frames": args.frames, "median_ms": med,
               "p95_ms": {k: float(np.percentile(v, 95)) * 1000 for k, v in times.items()},
               "overhead_measured": med["measured"] / med["plain"] - 1,
-              "overhead_tinted": med["tinted"] / med["plain"] - 1}
+              "overhead_tinted": med["tinted"] / med["plain"] - 1,
+              "paired_overhead_measured": paired["measured"], "paired_overhead_tinted": paired["tinted"]}
     for k in times:
         print(f"{k:>9}: median {med[k]:6.2f} ms  p95 {report['p95_ms'][k]:6.2f} ms")
     print(f"measuring adds {report['overhead_measured']:+.1%}; tinting + measuring adds {report['overhead_tinted']:+.1%}"
-          f" (target <= +10 %)")
+          f" (ratio of medians; target <= +10 %)")
+    print(f"per frame (median of paired ratios): measuring {paired['measured']:+.1%}; "
+          f"tinting + measuring {paired['tinted']:+.1%}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(report, f, indent=2)
