@@ -1,6 +1,6 @@
 """What tinting and measuring add to a frame: facsim's FaceRenderer at 512 px with 4x MSAA, same run.
 
-    python bench/colour_overhead.py [--size 512] [--frames 40] [--json out.json]
+    python bench/colour_overhead.py [--size 512] [--frames 300] [--json out.json]
 
 Rows, interleaved frame by frame (every frame goes through every row, so a machine that speeds up or slows
 down affects all alike), each with a fresh expression weight vector per frame:
@@ -10,7 +10,7 @@ down affects all alike), each with a fresh expression weight vector per frame:
                                                           and the untinted CIEDE2000 of every region
 Target (issue: skin and colour): tinted / plain - 1 <= 10 % at 512 px. Printed twice: the ratio of the rows'
 medians, and the median of per-frame paired ratios (each frame's row against that frame's plain row), which
-drifts less on a shared machine. Use 300 frames or more: with 100 a run scatters by about 3 points.
+drifts less on a shared machine. 300 frames by default: with 100 a run scatters by about 3 points.
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from stimuli.render.renderer import FaceRenderer  # noqa: E402
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--size", type=int, default=512)
-    ap.add_argument("--frames", type=int, default=40)
+    ap.add_argument("--frames", type=int, default=300)
     ap.add_argument("--warmup", type=int, default=5)
     ap.add_argument("--json")
     args = ap.parse_args()
