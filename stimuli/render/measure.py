@@ -61,16 +61,6 @@ def _interior(bits: np.ndarray) -> np.ndarray:
     return same & (bits != 0)
 
 
-def _pixels(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """Rows of ``a`` ``(H, W, C)`` at flat top-first pixel indices ``idx``: ``(len(idx), C)``. The renderer's images
-    are bottom-up buffers viewed top row first; such a view is read in place (no copy of the whole array)."""
-    h, w = a.shape[:2]
-    if a.strides[0] < 0 and a[::-1].flags.c_contiguous:
-        r, c = np.divmod(idx, w)
-        return a[::-1].reshape(-1, a.shape[2]).take((h - 1 - r) * w + c, axis=0)
-    return np.ascontiguousarray(a).reshape(-1, a.shape[2]).take(idx, axis=0)
-
-
 def _box_means(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, f: int) -> np.ndarray:
     """Mean RGBA of the f x f image-pixel boxes at region-grid cells (rows, cols): (P, 4).
 
@@ -103,8 +93,8 @@ def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | Non
     """Measure a frame.
 
     image : (H, W, 4) float linear RGBA; bits : (H/scale, W/scale) unsigned region bits (bit i = ``names[i]``,
-    bit 15 = eyes), one per ``scale`` x ``scale`` box of image pixels; added : (H/scale, W/scale, >= 3) float32
-    linear colour the tints added (the first three channels), or None when no tint is set.
+    bit 15 = eyes), one per ``scale`` x ``scale`` box of image pixels; added : (H/scale, W/scale, 4) float32
+    linear colour the tints added (rgb; the fourth channel is not read), or None when no tint is set.
     """
     tinted = added is not None
     from ..colour.cielab import delta_e_2000, linear_srgb_to_lab
@@ -117,7 +107,7 @@ def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | Non
     rows, cols = np.divmod(idx, bits.shape[1])
     box = _box_means(image, rows, cols, scale)
     whole = box[:, 3] >= 1.0 - 1e-6  # no silhouette pixel in the box
-    idx, box = idx[whole], box[whole]
+    idx, rows, cols, box = idx[whole], rows[whole], cols[whole], box[whole]
     # sums per distinct bit pattern (a few dozen occur), then per region: the eye bit moves next to the named
     # regions' bits so that the patterns index a small table
     b = np.ascontiguousarray(bits).reshape(-1)[idx].astype(np.int64)
@@ -127,7 +117,7 @@ def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | Non
     per_pattern = [np.bincount(code, minlength=table)]
     per_pattern += [np.bincount(code, weights=box[:, c], minlength=table) for c in range(3)]
     if tinted:
-        add = _pixels(added, idx)
+        add = _box_means(added, rows, cols, 1)  # (one region-pass pixel per box)
         per_pattern += [np.bincount(code, weights=add[:, c], minlength=table) for c in range(3)]
     per_pattern = np.stack(per_pattern, axis=1)  # (table, 4 or 7): count, r, g, b (and the tints' r, g, b)
     used = np.flatnonzero(per_pattern[:, 0])
