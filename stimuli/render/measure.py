@@ -13,12 +13,18 @@ CIELAB is relative to the D65 white of the sRGB display (Y = 1 for linear RGB (1
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Measurement", "RegionColour", "measure_regions", "EYE_BIT"]
+from ..colour.cielab import delta_e_2000, linear_srgb_to_lab
 
+__all__ = ["Measurement", "RegionColour", "measure_regions", "EYE_BIT", "MEASURED_REGIONS"]
+
+#: regions the region pass can report (bit order of regions.frag.glsl); the eyes come from their material
+MEASURED_REGIONS = ("brows", "upper_lids", "lower_lids", "lips", "cheeks", "forehead", "nose", "chin", "jaw", "neck",
+                    "face")
 EYE_BIT = 15
 
 
@@ -53,12 +59,17 @@ class Measurement:
 
 
 def _interior(bits: np.ndarray) -> np.ndarray:
-    same = np.ones(bits.shape, bool)
-    same[1:] &= bits[1:] == bits[:-1]
-    same[:-1] &= bits[:-1] == bits[1:]
-    same[:, 1:] &= bits[:, 1:] == bits[:, :-1]
-    same[:, :-1] &= bits[:, :-1] == bits[:, 1:]
-    return same & (bits != 0)
+    """Cells with region bits whose 4 neighbours (those inside the array) carry the same bits."""
+    inside = bits != 0
+    # each comparison computed once and applied to both cells it joins (the measurement runs after the colour
+    # pass has flushed the caches, where every numpy call costs tens of microseconds: fewer calls, less time)
+    same = bits[1:] == bits[:-1]
+    inside[1:] &= same
+    inside[:-1] &= same
+    same = bits[:, 1:] == bits[:, :-1]
+    inside[:, 1:] &= same
+    inside[:, :-1] &= same
+    return inside
 
 
 def _box_means(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, f: int) -> np.ndarray:
@@ -74,9 +85,10 @@ def _box_means(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, f: int) ->
     first = first + cols * f
     if w % f == 0:  # every box row starts on a multiple of f pixels: view the buffer as rows of f pixels
         chunks = buf.reshape(-1, 4 * f)
-        acc = chunks.take(first // f, axis=0).astype(np.float64)
+        first //= f
+        acc = chunks.take(first, axis=0).astype(np.float64)
         for dy in range(1, f):
-            acc += chunks.take((first + dy * step) // f, axis=0)
+            acc += chunks.take(first + dy * (step // f), axis=0)
     else:
         flat = buf.reshape(-1, 4)
         acc = np.zeros((len(rows), 4 * f), np.float64)
@@ -85,7 +97,13 @@ def _box_means(image: np.ndarray, rows: np.ndarray, cols: np.ndarray, f: int) ->
                 acc[:, 4 * dx:4 * dx + 4] += flat.take(first + dy * step + dx, axis=0)
     # (P, 4f) -> (P, 4): the f pixels of each row summed by one small matrix product (a reduction over a
     # reshaped middle axis is several times slower)
-    return acc @ (np.tile(np.eye(4), (f, 1)) / (f * f))
+    return acc if f == 1 else acc @ _row_summer(f)
+
+
+@functools.lru_cache(maxsize=None)
+def _row_summer(f: int) -> np.ndarray:
+    """(4f, 4): sums the f RGBA pixels of a box row and divides by the box's f*f pixels."""
+    return np.tile(np.eye(4), (f, 1)) / (f * f)
 
 
 def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | None, scale: int = 1,
@@ -97,22 +115,19 @@ def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | Non
     linear colour the tints added (rgb; the fourth channel is not read), or None when no tint is set.
     """
     tinted = added is not None
-    from ..colour.cielab import delta_e_2000, linear_srgb_to_lab
-    from .renderer import MEASURED_REGIONS
-
     names = names or MEASURED_REGIONS
     if len(names) >= EYE_BIT:
         raise ValueError(f"at most {EYE_BIT - 1} named regions, got {len(names)}")
     idx = np.flatnonzero(_interior(bits))
     rows, cols = np.divmod(idx, bits.shape[1])
     box = _box_means(image, rows, cols, scale)
-    whole = box[:, 3] >= 1.0 - 1e-6  # no silhouette pixel in the box
-    idx, rows, cols, box = idx[whole], rows[whole], cols[whole], box[whole]
     # sums per distinct bit pattern (a few dozen occur), then per region: the eye bit moves next to the named
-    # regions' bits so that the patterns index a small table
+    # regions' bits so that the patterns index a small table; boxes with a silhouette pixel (alpha < 1) go to
+    # pattern 0, which belongs to no region
     b = np.ascontiguousarray(bits).reshape(-1)[idx].astype(np.int64)
     eye = 1 << len(names)
     code = np.where(b & (1 << EYE_BIT), (b & ((1 << EYE_BIT) - 1)) | eye, b)
+    code[box[:, 3] < 1.0 - 1e-6] = 0
     table = eye << 1
     per_pattern = [np.bincount(code, minlength=table)]
     per_pattern += [np.bincount(code, weights=box[:, c], minlength=table) for c in range(3)]
@@ -135,8 +150,6 @@ def measure_regions(image: np.ndarray, bits: np.ndarray, added: np.ndarray | Non
     else:
         lab = lab0 = linear_srgb_to_lab(mean)
         de = np.zeros(len(present))
-    out = {}
-    for j, r in enumerate(present):
-        out[labels[r]] = RegionColour(int(counts[j]) * scale * scale, tuple(float(c) for c in mean[j]),
-                                      tuple(float(c) for c in lab[j]), tuple(float(c) for c in lab0[j]), float(de[j]))
-    return Measurement(out, tinted)
+    rows_out = zip(present.tolist(), counts.tolist(), mean.tolist(), lab.tolist(), lab0.tolist(), de.tolist())
+    return Measurement({labels[r]: RegionColour(int(n) * scale * scale, tuple(m), tuple(c), tuple(c0), d)
+                        for r, n, m, c, c0, d in rows_out}, tinted)

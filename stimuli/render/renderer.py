@@ -20,7 +20,7 @@ from ..errors import RenderError
 from .camera import Camera, frame_camera, view_yaw
 from .context import check_gl, create_context
 from .lights import Light, get_light
-from .measure import measure_regions
+from .measure import MEASURED_REGIONS, measure_regions
 
 __all__ = ["FaceRenderer", "Appearance"]
 
@@ -39,9 +39,6 @@ def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, 
                        fragment_shader=head + _shader("surface.glsl") + _shader(fragment))
 
 
-#: regions the region pass can report (bit order of regions.frag.glsl); the eyes come from their material
-MEASURED_REGIONS = ("brows", "upper_lids", "lower_lids", "lips", "cheeks", "forehead", "nose", "chin", "jaw", "neck",
-                    "face")
 MAX_TINTS = 4
 _GL_SRGB8_ALPHA8 = 0x8C43
 _GL_FRAMEBUFFER_SRGB = 0x8DB9
@@ -374,12 +371,18 @@ class FaceRenderer:
         self.region_depth = self._keep(ctx.depth_renderbuffer((rs, rs)))
         self.region_fbo = self._keep(ctx.framebuffer(color_attachments=[self.region_bits, self.region_added],
                                                      depth_attachment=self.region_depth))
+        # untinted frames need only the bits: without the colour attachment (cleared and written for nothing)
+        # the lean pass takes 1.5 ms against 1.9 (100 draws, 512 px)
+        self.region_fbo_lean = self._keep(ctx.framebuffer(color_attachments=[self.region_bits],
+                                                          depth_attachment=self.region_depth))
         self._set_static_uniforms()
 
     def _draw_region_pass(self) -> None:
-        self.region_fbo.use()
-        self.region_fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        (self.region_vao if self.tints != () else self.region_lean_vao).render(moderngl.TRIANGLES)
+        tinted = self.tints != ()
+        fbo = self.region_fbo if tinted else self.region_fbo_lean
+        fbo.use()
+        fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+        (self.region_vao if tinted else self.region_lean_vao).render(moderngl.TRIANGLES)
 
     def _read_region_pass(self) -> tuple:
         """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 4) float32`` (rgb,
@@ -387,7 +390,7 @@ class FaceRenderer:
         in image pixels."""
         f = self.region_scale
         rs = self.size // f
-        bits = np.frombuffer(self.region_fbo.read(components=1, dtype="u2", attachment=0), np.uint16)
+        bits = np.frombuffer(self.region_fbo_lean.read(components=1, dtype="u2", attachment=0), np.uint16)
         added = None
         if self.tints != ():
             added = np.frombuffer(self.region_fbo.read(components=4, dtype="f4", attachment=1), np.float32)

@@ -54,14 +54,15 @@ void main() {
 #endif
 #ifdef MEASURE_TINT
     // what the tints add, shaded per vertex: the diffuse light and the tints' weights are smooth over the
-    // skin; what is not (brow hair, the cavity's edge) the region pass's fragments apply as tint_share
+    // skin; what is not (brow hair, the cavity's edge) the region pass's fragments apply as tint_share. The
+    // geometric normal stands in for the grain-tilted one: the grain's small tilts average out over a region
+    // (the mean added colour moved by 0.03 %, 150 frames at 512 px) and evaluating its noise per vertex cost
+    // 0.3 ms of the region pass's 2.8
     v_tint_light = vec3(0.0);
     if (v_material == SKIN && any(greaterThan(in_tint, vec4(0.0)))) {
-        Surface s = surface_at(SKIN, in_rest, in_cavity, in_inner, in_tint, in_lid);
-        vec3 n = surface_normal(s, normalize(v_normal), u_model_rotation);
         vec3 delta = in_tint.x * u_tint_delta[0] + in_tint.y * u_tint_delta[1] + in_tint.z * u_tint_delta[2]
                      + in_tint.w * u_tint_delta[3];
-        v_tint_light = delta * diffuse_light(n, s.wrap, s.occlusion);
+        v_tint_light = delta * diffuse_light(normalize(v_normal), SKIN_WRAP, skin_occlusion(in_inner, in_cavity));
     }
 #endif
     gl_Position = u_proj * u_view * world;

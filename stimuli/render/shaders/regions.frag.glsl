@@ -18,7 +18,9 @@ in vec3 v_tint_light;
 #endif
 
 layout(location = 0) out uint f_regions;      // bit r set: the pixel lies inside region r (weight > 0.5)
+#ifdef MEASURE_TINT
 layout(location = 1) out vec4 f_tint_added;   // linear colour the tints added here (rgb), 1 = face pixel
+#endif
 
 void main() {
     uint bits = 0u;
@@ -28,12 +30,12 @@ void main() {
         if (v_regions2[r] > 0.5) bits |= 1u << uint(r + 8);
     }
     f_regions = v_material == SKIN ? bits : (v_material == EYE ? (1u << 15) : 0u);
-    vec3 added = vec3(0.0);
 #ifdef MEASURE_TINT
     // the tints' change shaded per vertex (the diffuse light is smooth), times what of it shows per pixel
     // (brow hair is not: its strands are finer than the mesh)
+    vec3 added = vec3(0.0);
     if (v_material == SKIN && v_tint_light != vec3(0.0))
         added = v_tint_light * tint_share(brow_coverage(v_rest), v_cavity);
-#endif
     f_tint_added = vec4(added, 1.0);
+#endif
 }

@@ -118,6 +118,13 @@ float tint_share(float brow, float cavity) {
     return (1.0 - 0.92 * brow) * (1.0 - cavity);
 }
 
+const vec3 SKIN_WRAP = vec3(0.35, 0.16, 0.12);  // the skin's per-channel diffuse wrap (subsurface approximation)
+
+// Light reaching the skin: all of it outside, a share inside the lips and the mouth cavity.
+float skin_occlusion(float inner, float cavity) {
+    return mix(1.0, mix(0.08, 0.6, u_mouth_light), max(inner, cavity));
+}
+
 // The surface at a rest-pose point. tint: the four regional tints' weights at this point; lid: the upper
 // eyelid region's weight.
 Surface surface_at(int mat, vec3 rest, float cavity, float inner, vec4 tint, float lid) {
@@ -141,13 +148,13 @@ Surface surface_at(int mat, vec3 rest, float cavity, float inner, vec4 tint, flo
         // tints change the skin's albedo linearly: the region pass relies on it to measure them
         albedo += tint.x * u_tint_delta[0] + tint.y * u_tint_delta[1] + tint.z * u_tint_delta[2] + tint.w * u_tint_delta[3];
         s.albedo = mix(albedo, u_brow, brow * 0.92);
-        s.wrap = vec3(0.35, 0.16, 0.12);
+        s.wrap = SKIN_WRAP;
         s.gloss = mix(0.35, 0.55, lips);
         s.spec_scale = mix(1.0, 0.3, brow);
         s.albedo = mix(s.albedo, vec3(0.10, 0.018, 0.018), cavity);
         s.spec_scale *= 1.0 - 0.8 * cavity;
         s.tint_share = tint_share(brow, cavity);
-        s.occlusion = mix(1.0, mix(0.08, 0.6, u_mouth_light), max(inner, cavity));
+        s.occlusion = skin_occlusion(inner, cavity);
     } else {
         // the inside of the mouth gets light only through the lips' opening (no shadow maps: a scalar stands
         // in; even wide open, the lips, cheeks and palate shade most of it)
