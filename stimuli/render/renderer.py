@@ -21,6 +21,7 @@ from .camera import Camera, frame_camera, view_yaw
 from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
+from .triangle_order import cache_friendly_order
 
 __all__ = ["FaceRenderer", "Appearance"]
 
@@ -152,7 +153,9 @@ class FaceRenderer:
         self.vbo_static = self._keep(ctx.buffer(static.tobytes()))
         self.vbo_tint = self._keep(ctx.buffer(reserve=n * 4 * 4))
         self.vbo_tint.clear()
-        self.ibo = self._keep(ctx.buffer(rig.triangles.astype(np.uint32).tobytes()))
+        # triangles in an order that reuses shaded vertices (the same pixels, less vertex work)
+        ordered = rig.triangles[cache_friendly_order(rig.triangles)]
+        self.ibo = self._keep(ctx.buffer(ordered.astype(np.uint32).tobytes()))
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
                         (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
                         (self.vbo_tint, "4f", "in_tint")]
