@@ -9,8 +9,9 @@ the cache and has the fewest triangles left (or, at a dead end, to the most rece
 still has some). It runs in time linear in the mesh.
 
 The order changes no pixel (each triangle rasterises the same wherever it comes in the draw; the depth test
-keeps the nearest fragment), only the time: on the default face at 512² the region pass takes 1.6 against
-2.0 ms and the colour pass about a millisecond less (``bench/README.md``).
+keeps the nearest fragment), only the time: on the default face at 512² the region pass alone takes 1.5-1.6
+against 1.9-2.0 ms (three runs of 80-150 draws); in whole frames the gain, 0-2 %, is within the machine's
+scatter (``bench/README.md``).
 """
 
 from __future__ import annotations
