@@ -25,7 +25,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from stimuli import FaceRig, FaceSpec, resolve  # noqa: E402
-from stimuli.appearance import resolve_look  # noqa: E402
+from stimuli.picture.look import resolve_look  # noqa: E402
 from stimuli.render.renderer import FaceRenderer  # noqa: E402
 
 
@@ -38,9 +38,9 @@ def main() -> None:
     args = ap.parse_args()
     rig = FaceRig.default()
     rng = np.random.default_rng(0)
-    bases = [resolve(FaceSpec(expression=e, recipes="emfacs"), rig).shape_weights
+    bases = [resolve(FaceSpec.parse(expression=e, recipes="emfacs"), rig).shape_weights
              for e in ("happiness", "fear", "anger", "surprise", "sadness")]
-    look = resolve_look(None, ("anger-flush:0.8", "cheeks:da=+4"), rig, resolve(FaceSpec(expression="anger"), rig))
+    look = resolve_look(None, ("anger-flush:0.8", "cheeks:da=+4"), rig, resolve(FaceSpec.parse(expression="anger"), rig))
     times = {"plain": [], "measured": [], "tinted": []}
     with FaceRenderer(rig, size=args.size, samples=4) as r:
         for i in range(args.warmup + args.frames):

@@ -8,7 +8,7 @@ Usage::
 
 For each mode (interleaved, the order rotating from repeat to repeat):
 
-1. the real server as a subprocess, ``python -m stimuli.cli design --no-browser --port P``, waited for on
+1. the real server as a subprocess, ``python -m facsim design --no-browser --port P``, waited for on
    ``/healthz``; Debian's Chromium through Playwright (``$FACSIM_CHROMIUM``, default ``/usr/bin/chromium``);
 2. the page opened at ``?size=SIZE`` and its first frame awaited (the renderer and the skin calibration warm);
 3. a scripted cursor path: the mouse is pressed on the domain control map and moved ``--rate`` times a second
@@ -54,7 +54,7 @@ def free_port() -> int:
 def start_server(port: int) -> subprocess.Popen:
     from study.commands import wait_until_up
 
-    proc = subprocess.Popen([sys.executable, "-m", "stimuli.cli", "design", "--no-browser", "--port", str(port)],
+    proc = subprocess.Popen([sys.executable, "-m", "facsim", "design", "--no-browser", "--port", str(port)],
                             cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if wait_until_up(f"http://127.0.0.1:{port}", timeout=60, proc=proc) != "up":
         proc.kill()

@@ -72,7 +72,7 @@ def write_protocol(folder: Path, size: int, n: int) -> Path:
 
 def bare_main(protocol: Path, folder: Path) -> None:
     """The bare loop (run in a fresh process by :func:`run_row`)."""
-    from stimuli.picture import render_image
+    from stimuli.picture.image import render_image
     from stimuli.protocol import expand, load_protocol
     from stimuli.render.renderer import FaceRenderer
     from stimuli.rig import FaceRig
@@ -142,7 +142,7 @@ def run_row(protocol: Path, folder: Path, jobs: int | None) -> dict:
     if jobs is None:
         cmd = [sys.executable, __file__, "--bare", str(protocol), str(folder)]
     else:
-        cmd = [sys.executable, "-m", "stimuli.cli", "stimuli", str(protocol), "-o", str(folder), "--jobs", str(jobs),
+        cmd = [sys.executable, "-m", "facsim", "stimuli", str(protocol), "-o", str(folder), "--jobs", str(jobs),
                "--yes"]
     c0, t0 = children_cpu(), time.perf_counter()
     p = subprocess.run(cmd, capture_output=True, text=True, stdin=subprocess.DEVNULL)
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if len(args.images) != len(args.sizes):
         ap.error("--images takes one count per --sizes entry")
-    from stimuli.picture import software_versions
+    from stimuli.versions import software_versions
 
     print(f"# {platform.node()}: {os.cpu_count()} cores, Python {platform.python_version()}, "
           f"{software_versions()}", flush=True)

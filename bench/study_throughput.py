@@ -16,7 +16,7 @@ For every backend x commit mode x load (interleaved, the order rotating from rep
    server of ``$FACSIM_BENCH_POSTGRES`` (its user must be allowed to create databases) or, when that is unset,
    on a throwaway cluster this script makes with ``initdb`` in a temp folder (``fsync = on``, the default
    ``synchronous_commit``), started once and stopped at the end;
-2. the real server as a subprocess: ``python -m stimuli.cli serve PROTOCOL --stimuli DIR --db URL --port P
+2. the real server as a subprocess: ``python -m facsim serve PROTOCOL --stimuli DIR --db URL --port P
    --commit group|each`` (``FACSIM_TOKEN`` set), waited for on ``/healthz``;
 3. the load generator in a separate process (``python bench/study_throughput.py --generator CONFIG``; asyncio,
    uvloop when installed, one aiohttp client with keep-alive connections): ``--participants`` simulated
@@ -58,8 +58,8 @@ With ``--profile-mode gil`` (the default) only the thread holding the GIL is sam
 runs Python on one core at a time, so that is where its throughput goes.
 
 ``--server-wrapper FILE`` is for experiments: the server is started as ``python FILE serve ...`` instead of
-``python -m stimuli.cli serve ...``, so a script can patch something (a cache lifetime, say) and then call
-``stimuli.cli.main()``; nothing in the repository is changed.
+``python -m facsim serve ...``, so a script can patch something (a cache lifetime, say) and then call
+``facsim.cli.main()``; nothing in the repository is changed.
 
 The protocol (``PROTOCOL`` below: 31 faces at 32 px, each shown 10 times: 310 trials per participant) is
 rendered once with ``facsim stimuli`` into ``--cache`` (default ``~/.cache/facsim/bench-study``) and reused.
@@ -386,7 +386,7 @@ def prepare_study(cache: Path) -> tuple[Path, Path]:
     if not protocol.exists() or protocol.read_text() != PROTOCOL:
         protocol.write_text(PROTOCOL)
     folder = cache / "set"
-    cmd = [sys.executable, "-m", "stimuli.cli", "stimuli", str(protocol), "-o", str(folder), "--yes"]
+    cmd = [sys.executable, "-m", "facsim", "stimuli", str(protocol), "-o", str(folder), "--yes"]
     p = subprocess.run(cmd, capture_output=True, text=True)
     if p.returncode != 0:  # made from an older protocol (or facsim): render afresh
         shutil.rmtree(folder, ignore_errors=True)
@@ -504,7 +504,7 @@ def start_server(protocol: Path, stimuli: Path, db: str, mode: str, port: int, l
                  wrapper: Path | None = None):
     env = dict(os.environ, FACSIM_TOKEN=TOKEN, PYTHONUNBUFFERED="1")
     env.pop("FACSIM_DB", None)
-    entry = [str(wrapper)] if wrapper else ["-m", "stimuli.cli"]
+    entry = [str(wrapper)] if wrapper else ["-m", "facsim"]
     cmd = [sys.executable, *entry, "serve", str(protocol), "--stimuli", str(stimuli), "--db", db,
            "--port", str(port), "--commit", mode]
     preexec = (lambda: os.sched_setaffinity(0, {0})) if pin else None
@@ -784,8 +784,8 @@ def main(argv=None) -> int:
                     help="gil: sample only the thread holding the GIL (where the one Python core goes; default); "
                          "cpu: every thread that is running")
     ap.add_argument("--server-wrapper", type=Path, metavar="FILE",
-                    help="for experiments: run `python FILE serve ...` instead of `python -m stimuli.cli serve ...` "
-                         "(a script that patches something, then calls stimuli.cli.main())")
+                    help="for experiments: run `python FILE serve ...` instead of `python -m facsim serve ...` "
+                         "(a script that patches something, then calls facsim.cli.main())")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "facsim" / "bench-study",
                     help="where the protocol and its stimulus set are kept between runs (default "
                          "~/.cache/facsim/bench-study)")

@@ -13,6 +13,8 @@ import numpy as np
 from stimuli import FaceRig, FaceSpec, resolve
 from stimuli.facs.recipes import expression_names
 from stimuli.output import write_image
+from stimuli.picture.image import render_pixels
+from stimuli.picture.options import RenderOptions
 from stimuli.render.renderer import FaceRenderer
 
 
@@ -36,12 +38,13 @@ def main() -> None:
     args = ap.parse_args()
     rig = FaceRig.default()
     rows = []
+    options = RenderOptions(size=args.size)
     with FaceRenderer(rig, size=args.size) as r:
         for recipes in ("alkawaz2015", "emfacs"):
             tiles = []
             for name in ["neutral"] + [e for e in expression_names(recipes) if e != "neutral"]:
-                face = resolve(FaceSpec(expression=name, recipes=recipes), rig)
-                tiles.append(_label(r.render(face.shape_weights), f"{recipes}: {name}"))
+                face = resolve(FaceSpec.parse(expression=name, recipes=recipes), rig)
+                tiles.append(_label(render_pixels(face, options, r)[0], f"{recipes}: {name}"))
             rows.append(tiles)
     width = max(len(t) for t in rows)
     blank = np.ones_like(rows[0][0])

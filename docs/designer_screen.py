@@ -31,7 +31,7 @@ def main(argv=None) -> int:
     from study_browser import free_port, launch
 
     port = free_port()
-    server = subprocess.Popen([sys.executable, "-m", "stimuli.cli", "design", "--no-browser", "--port", str(port)],
+    server = subprocess.Popen([sys.executable, "-m", "facsim", "design", "--no-browser", "--port", str(port)],
                               cwd=REPO)
     try:
         url = f"http://127.0.0.1:{port}"

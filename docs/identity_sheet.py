@@ -18,7 +18,10 @@ from contact_sheet import _label  # noqa: E402  (the same labelled tiles as the 
 
 from stimuli import FaceRig, FaceSpec, resolve  # noqa: E402
 from stimuli.identity import identity_names, identity_rig  # noqa: E402
+from stimuli.identity.calibration import calibration_factors  # noqa: E402
 from stimuli.output import write_image  # noqa: E402
+from stimuli.picture.image import render_pixels  # noqa: E402
+from stimuli.picture.options import RenderOptions  # noqa: E402
 from stimuli.render.renderer import FaceRenderer  # noqa: E402
 
 EXPRESSIONS = ("neutral", "happiness", "anger", "fear", "sadness")
@@ -34,12 +37,14 @@ def main() -> None:
     base = FaceRig.default()
     rows = []
     for name in identity_names():
-        rig = identity_rig(base, name, calibrate=args.calibrate)
+        rig = identity_rig(base, name)
+        calibration = calibration_factors(base, name) if args.calibrate else None
         with FaceRenderer(rig, size=args.size) as r:
             tiles = []
             for expr in EXPRESSIONS:
-                face = resolve(FaceSpec(expression=expr, recipes=args.recipes), rig)
-                tiles.append(_label(r.render(face.shape_weights), f"{name}: {expr}", font_size=13))
+                face = resolve(FaceSpec.parse(expression=expr, recipes=args.recipes), base, calibration=calibration)
+                img, _ = render_pixels(face, RenderOptions(size=args.size), r)
+                tiles.append(_label(img, f"{name}: {expr}", font_size=13))
         rows.append(tiles)
     sheet = np.concatenate([np.concatenate(t, axis=1) for t in rows], axis=0)
     write_image(args.output, sheet, dtype="uint8", alpha=False,

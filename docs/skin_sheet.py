@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from stimuli import FaceRig, FaceSpec, resolve
-from stimuli.appearance import resolve_look
+from stimuli.picture.look import resolve_look
 from stimuli.colour import SKIN_PRESETS
 from stimuli.output import write_image
 from stimuli.render.renderer import FaceRenderer

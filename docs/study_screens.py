@@ -6,7 +6,7 @@ A small study based on the seed protocol (``protocols/alkawaz2015.toml``: its fi
 rendered at 256 px) with the study tables filled in as a real online study would have them (consent, two pages
 of instructions, demographics, one practice trial with feedback, an intensity slider and a 7-point naturalness
 scale, a break, Prolific with a completion code; no fullscreen: a fullscreen prompt makes a poor picture) is
-written to a temporary folder and rendered there; the real server (``python -m stimuli.cli serve``) serves it;
+written to a temporary folder and rendered there; the real server (``python -m facsim serve``) serves it;
 Debian's Chromium (Playwright, a 1024 x 768 window by default) clicks through it as a participant would, and one
 PNG is saved per kind of screen:
 

@@ -8,11 +8,13 @@ The pipeline, one sub-package per step:
 * :mod:`stimuli.blend` — where shape weights become vertices (Eq. 1, Algorithm 1);
 * :mod:`stimuli.render` — where vertices become pixels (moderngl on EGL);
 * :mod:`stimuli.output` — where pixels become files (OpenImageIO, trimesh);
-* :mod:`stimuli.picture` — the whole chain for one image, with provenance.
+* :mod:`stimuli.picture` — the whole chain for one image: options, the calibrated look, provenance;
+* :mod:`stimuli.protocol` — a protocol file validated and expanded into stimulus requests;
+* :mod:`stimuli.sets` — a protocol's whole design rendered into a folder with a manifest.
 
 >>> from stimuli import FaceRig, FaceSpec, resolve, FaceRenderer
 >>> rig = FaceRig.default()
->>> face = resolve(FaceSpec(expression="happiness:0.8", recipes="emfacs"), rig)
+>>> face = resolve(FaceSpec.parse(expression="happiness:0.8", recipes="emfacs"), rig)
 >>> with FaceRenderer(rig, size=64) as r:
 ...     rgba = r.render(face.shape_weights)          # (64, 64, 4) float32, linear light
 >>> rgba.shape
@@ -30,7 +32,7 @@ _EXPORTS = {
     "FaceRig": ".rig",
     "FaceSpec": ".face", "ResolvedFace": ".face", "resolve": ".face", "domain_map": ".face",
     "FaceRenderer": ".render.renderer",
-    "RenderOptions": ".picture", "render_image": ".picture", "export_face_mesh": ".picture",
+    "RenderOptions": ".picture.options", "render_image": ".picture.image", "export_face_mesh": ".picture.image",
     "FacsimError": ".errors",
 }
 __all__ = ["DomainMap", "blend", "blend_batch", "grid", "interpolate", "map_weights", "vertex_normals", *_EXPORTS]

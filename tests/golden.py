@@ -18,18 +18,26 @@ def golden_name(recipes: str, expression: str) -> str:
     return f"{recipes}_{expression}.png"
 
 
+def golden_frame(renderer, recipes: str, expression: str):
+    """The golden face as ``facsim render`` draws it (the default skin, calibrated), linear float RGBA."""
+    from stimuli import FaceSpec, resolve
+    from stimuli.picture.image import render_pixels
+    from stimuli.picture.options import RenderOptions
+
+    face = resolve(FaceSpec.parse(expression=expression, recipes=recipes), renderer.rig)
+    return render_pixels(face, RenderOptions(size=GOLDEN_SIZE), renderer)[0]
+
+
 def main() -> None:
-    from stimuli import FaceRig, FaceSpec, resolve
+    from stimuli import FaceRig
     from stimuli.output import write_image
     from stimuli.render.renderer import FaceRenderer
 
-    rig = FaceRig.default()
     GOLDEN_DIR.mkdir(exist_ok=True)
-    with FaceRenderer(rig, size=GOLDEN_SIZE) as r:
+    with FaceRenderer(FaceRig.default(), size=GOLDEN_SIZE) as r:
         for recipes, expression in GOLDEN_FACES:
-            face = resolve(FaceSpec(expression=expression, recipes=recipes), rig)
             path = GOLDEN_DIR / golden_name(recipes, expression)
-            write_image(path, r.render(face.shape_weights), dtype="uint8", alpha=False,
+            write_image(path, golden_frame(r, recipes, expression), dtype="uint8", alpha=False,
                         metadata={"golden": [recipes, expression]})
             print(path)
 

@@ -1,5 +1,5 @@
 """Helpers for the real-browser tests of the study app: a small stimulus set rendered by the real renderer, the
-real study server (``python -m stimuli.cli serve``) as a subprocess, Debian's Chromium through Playwright, a
+real study server (``python -m facsim serve``) as a subprocess, Debian's Chromium through Playwright, a
 reader of the study database, and a driver that answers whatever screen the client shows by clicking it.
 
 The client's test hooks (``window.facsim``) are documented at the top of ``study/web/client.js``.
@@ -185,7 +185,7 @@ class StudyServer:
 
     def start(self, timeout: float = 60.0) -> "StudyServer":
         env = dict(os.environ, FACSIM_TOKEN="browser-tests-token-0123456789", PYTHONUNBUFFERED="1")
-        cmd = [sys.executable, "-m", "stimuli.cli", "serve", str(self.study.protocol), "--stimuli",
+        cmd = [sys.executable, "-m", "facsim", "serve", str(self.study.protocol), "--stimuli",
                str(self.study.stimuli), "--db", f"sqlite:///{self.db}", "--port", str(self.port), "--host",
                "127.0.0.1", *self.args]
         with open(self.log, "ab") as log:

@@ -55,7 +55,7 @@ CLIENT = {"user_agent": "Mozilla/5.0", "screen_width": 1920, "screen_height": 10
 
 
 def run_cli(*args, timeout=300) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "stimuli.cli", "analyse", *map(str, args)], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "facsim", "analyse", *map(str, args)], cwd=REPO,
                           capture_output=True, text=True, timeout=timeout)
 
 
@@ -312,7 +312,7 @@ def test_a_misnamed_column_is_one_line_naming_file_and_column(stored, bad, tmp_p
 
 
 def test_bad_input_is_one_line_and_nothing_is_written(stored, bad, tmp_path, capsys):
-    from stimuli.cli import main
+    from facsim.cli import main
 
     rows, write = bad
     protocol, stimuli = stored["protocol"], stored["stimuli"]
@@ -356,7 +356,7 @@ def test_bad_input_is_one_line_and_nothing_is_written(stored, bad, tmp_path, cap
 
 
 def test_the_command_is_listed_with_its_options():
-    result = subprocess.run([sys.executable, "-m", "stimuli.cli", "analyse", "--help"], cwd=REPO,
+    result = subprocess.run([sys.executable, "-m", "facsim", "analyse", "--help"], cwd=REPO,
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0
     for option in ("--data", "--stimuli", "--output", "--include-simulated", "--accept-hash"):

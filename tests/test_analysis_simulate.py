@@ -21,7 +21,7 @@ from analysis.models.functions import psi
 from analysis.simulate import Observer, Psychometric, factorial_trials
 from analysis.simulate.observer_file import DEFAULT_OBSERVER, ObserverFileError, load_observer, parse_observer
 from analysis.simulate.respond import Respondent, trial_frame
-from analysis.simulate.runner import SimulationSetup, simulate_study
+from facsim.simulation import SimulationSetup, simulate_study
 
 from .study_browser import free_port, require_browser
 from .study_set import STUDY_PROTOCOL, make_study
@@ -288,7 +288,7 @@ def test_a_malformed_observer_answer_stops_the_page(small, tmp_path):
 
 
 def test_command_line_direct_and_its_errors(small, tmp_path, capsys):
-    from stimuli.cli import main
+    from facsim.cli import main
 
     protocol, stimuli = small
     out = tmp_path / "cli"

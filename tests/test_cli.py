@@ -11,7 +11,7 @@ import pytest
 
 from stimuli.output import read_image
 
-FACSIM = [sys.executable, "-m", "stimuli.cli"]
+FACSIM = [sys.executable, "-m", "facsim"]
 
 
 def run(*args, env=None, cwd=None):

@@ -18,7 +18,7 @@ from .study_browser import REPO, require_browser
 def test_the_demo_runs_the_whole_pipeline(tmp_path):
     require_browser()
     out = tmp_path / "demo"
-    p = subprocess.run([sys.executable, "-m", "stimuli.cli", "demo", "-o", str(out), "--participants", "4"],
+    p = subprocess.run([sys.executable, "-m", "facsim", "demo", "-o", str(out), "--participants", "4"],
                        cwd=REPO, capture_output=True, text=True, timeout=600)
     assert p.returncode == 0, p.stderr[-3000:]
     report = Path(p.stdout.strip().splitlines()[-1])

@@ -33,7 +33,7 @@ def server(tmp_path_factory):
     port = free_port()
     log = tmp_path_factory.mktemp("designer") / "server.log"
     with open(log, "wb") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "stimuli.cli", "design", "--no-browser", "--port", str(port)],
+        proc = subprocess.Popen([sys.executable, "-m", "facsim", "design", "--no-browser", "--port", str(port)],
                                 cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
     url = f"http://127.0.0.1:{port}"
     if wait_until_up(url, 60, proc) != "up":
@@ -146,7 +146,7 @@ def test_a_saved_face_rendered_by_facsim_render_gives_the_pixels_shown(page, ser
     argv = shlex.split(command)
     assert argv[:2] == ["facsim", "render"]
     out = tmp_path / "face.png"
-    done = subprocess.run([sys.executable, "-m", "stimuli.cli", "render", *argv[2:-2], "-o", str(out)], cwd=REPO,
+    done = subprocess.run([sys.executable, "-m", "facsim", "render", *argv[2:-2], "-o", str(out)], cwd=REPO,
                           capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     written, meta = read_image(out)

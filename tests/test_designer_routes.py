@@ -64,7 +64,7 @@ def test_frames_change_with_the_map_point_and_the_aus(client):
 
 
 def test_a_frame_is_the_picture_facsim_render_writes(client, tmp_path):
-    from stimuli.cli import main
+    from facsim.cli import main
 
     query = ("size=64&map=-0.4,0.6&au=L12:0.3&view=three-quarter-right&light=studio&background=100&mask=1"
              "&identity=f-old-b&calibrate=1")
@@ -86,7 +86,7 @@ def test_the_download_is_the_png_with_its_metadata(client, tmp_path):
     (tmp_path / "d.png").write_bytes(r.content)
     pixels, meta = read_image(tmp_path / "d.png")
     assert pixels.shape[:2] == (64, 64)
-    assert meta["face"]["spec"]["expression"] == "fear:C" and "versions" in meta
+    assert meta["face"]["spec"]["expression"] == "fear:0.5" and "versions" in meta  # C, written as its weight
     assert (pixels[..., :3] == frame(client, "size=64&expression=fear:C")[..., :3]).all()
 
 

@@ -7,8 +7,10 @@ from urllib.parse import parse_qs
 
 import pytest
 
-from stimuli.cli import build_parser
+from facsim.cli import build_parser
+from stimuli.commands import face_spec, render_options
 from stimuli.face import FaceSpec
+from stimuli.facs.notation import canonical_token
 from study.designer.state import DesignState, StateError
 
 
@@ -29,7 +31,7 @@ def test_a_link_is_read_and_written_canonically():
     s = state("map=0.30,-0.5&au=12:0.5&au=L14:0.300&view=three-quarter-left&skin=preset:ita-tan&tint=anger-flush:0.6"
               "&size=128&background=%23a0a0a0&mask=1")
     assert s.face.map_point == (0.3, -0.5)
-    assert s.face.aus == ("12C", "L14:0.3")  # 0.5 is C's representative weight; the protocol's spelling
+    assert [canonical_token(a) for a in s.face.aus] == ["12C", "L14:0.3"]  # 0.5 is C's representative weight; the protocol's spelling
     assert s.query() == ("map=0.3,-0.5&au=12C&au=L14:0.3&view=three-quarter-left&skin=preset:ita-tan"
                          "&tint=anger-flush:0.6&size=128&background=%23a0a0a0&mask=1")
     again = DesignState.from_query(parse_qs(s.query()))
@@ -37,13 +39,11 @@ def test_a_link_is_read_and_written_canonically():
 
 
 def test_the_render_command_parses_to_the_same_face_and_options():
-    from stimuli.cli import _face_spec, _render_options
-
     s = state("expression=fear:C&recipes=emfacs&au=R12:0.250&light=studio&size=96&background=120")
     argv = shlex.split(s.render_command("x.png"))[2:]
     args = build_parser().parse_args(["render", *argv])
-    assert _face_spec(args) == s.face
-    assert _render_options(args) == s.options
+    assert face_spec(args) == s.face
+    assert render_options(args) == s.options
 
 
 def test_the_protocol_item_loads_as_the_same_stimulus(tmp_path):

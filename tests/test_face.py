@@ -10,28 +10,28 @@ from stimuli.errors import FACSError, WeightRangeError
 
 
 def test_morph_continuum_is_eq1_between_the_two_faces(rig):
-    a = resolve(FaceSpec(expression="happiness", recipes="emfacs"), rig).shape_weights
-    b = resolve(FaceSpec(expression="sadness", recipes="emfacs"), rig).shape_weights
+    a = resolve(FaceSpec.parse(expression="happiness", recipes="emfacs"), rig).shape_weights
+    b = resolve(FaceSpec.parse(expression="sadness", recipes="emfacs"), rig).shape_weights
     for t in (0.0, 0.25, 1.0):
-        w = resolve(FaceSpec(recipes="emfacs", morph=("happiness", "sadness", t)), rig).shape_weights
+        w = resolve(FaceSpec.parse(recipes="emfacs", morph=("happiness", "sadness", t)), rig).shape_weights
         np.testing.assert_allclose(blend(rig, w), interpolate(blend(rig, b), blend(rig, a), t), atol=1e-5)
     with pytest.raises(WeightRangeError, match="morph"):
-        resolve(FaceSpec(morph=("happiness", "sadness", 1.5)), rig)
+        resolve(FaceSpec.parse(morph=("happiness", "sadness", 1.5)), rig)
     with pytest.raises(FACSError, match="happiness"):
-        resolve(FaceSpec(morph=("joy", "sadness", 0.5)), rig)
+        resolve(FaceSpec.parse(morph=("joy", "sadness", 0.5)), rig)
 
 
 def test_intensity_scales_the_recipe(rig):
-    full = resolve(FaceSpec(expression="happiness", recipes="emfacs"), rig)
-    half = resolve(FaceSpec(expression="happiness:0.5", recipes="emfacs"), rig)
+    full = resolve(FaceSpec.parse(expression="happiness", recipes="emfacs"), rig)
+    half = resolve(FaceSpec.parse(expression="happiness:0.5", recipes="emfacs"), rig)
     np.testing.assert_allclose(half.shape_weights, 0.5 * full.shape_weights, atol=1e-6)
-    letter = resolve(FaceSpec(expression="happiness:C", recipes="emfacs"), rig)
+    letter = resolve(FaceSpec.parse(expression="happiness:C", recipes="emfacs"), rig)
     np.testing.assert_allclose(letter.shape_weights, half.shape_weights, atol=1e-6)  # C -> 0.5
 
 
 def test_extra_aus_add_and_clamp(rig):
-    base = resolve(FaceSpec(expression="happiness", recipes="emfacs"), rig)
-    more = resolve(FaceSpec(expression="happiness", recipes="emfacs", aus=("12E", "L14A")), rig)
+    base = resolve(FaceSpec.parse(expression="happiness", recipes="emfacs"), rig)
+    more = resolve(FaceSpec.parse(expression="happiness", recipes="emfacs", aus=("12E", "L14A")), rig)
     k = rig.target_index("mouthSmileLeft")
     assert base.shape_weights[k] == 1.0 and more.shape_weights[k] == 1.0  # summed, then clamped
     assert more.shape_weights[rig.target_index("mouthDimpleLeft")] > 0
@@ -39,14 +39,14 @@ def test_extra_aus_add_and_clamp(rig):
 
 
 def test_map_point_matches_algorithm_1(rig):
-    face = resolve(FaceSpec(map_point=(0.4, -0.7)), rig)
+    face = resolve(FaceSpec.parse(map_point=(0.4, -0.7)), rig)
     assert face.expression_weights == {"happiness": 0.0, "anger": 0.7, "sadness": 0.4, "fear": 0.0}
-    anger = resolve(FaceSpec(expression="anger"), rig).shape_weights
-    sad = resolve(FaceSpec(expression="sadness"), rig).shape_weights
+    anger = resolve(FaceSpec.parse(expression="anger"), rig).shape_weights
+    sad = resolve(FaceSpec.parse(expression="sadness"), rig).shape_weights
     np.testing.assert_allclose(face.shape_weights, 0.7 * anger + 0.4 * sad, atol=1e-6)
 
 
 def test_approximations_are_recorded(rig):
-    face = resolve(FaceSpec(expression="sadness"), rig)  # alkawaz2015 sadness uses AU23, an approximation
+    face = resolve(FaceSpec.parse(expression="sadness"), rig)  # alkawaz2015 sadness uses AU23, an approximation
     assert any("AU23" in w for w in face.warnings)
     assert face.record(rig.target_names)["warnings"] == face.warnings

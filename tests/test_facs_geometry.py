@@ -20,7 +20,7 @@ SIDE_ASYMMETRY = {1: 0.12}
 
 
 def _displacement(rig, token):
-    return blend(rig, resolve(FaceSpec(aus=(token,)), rig).shape_weights) - rig.neutral
+    return blend(rig, resolve(FaceSpec.parse(aus=(token,)), rig).shape_weights) - rig.neutral
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_unilateral_aus_stay_on_their_side_in_the_picture(make_renderer, rig, co
     far = 12  # px from the image's midline: about 2.5 cm on the face
     cols = np.arange(128) - 63.5
     for side in ("L", "R"):
-        change = np.abs(r.render(resolve(FaceSpec(aus=(f"{side}{code}E",)), rig).shape_weights) - neutral)
+        change = np.abs(r.render(resolve(FaceSpec.parse(aus=(f"{side}{code}E",)), rig).shape_weights) - neutral)
         change = change[..., :3].max(axis=2).sum(axis=0)
         assert change.sum() > 0.5, f"{side}{code}E changes almost nothing"
         # frontal view: the subject's left is the image's right

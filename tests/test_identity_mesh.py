@@ -38,7 +38,7 @@ def _worst(rig, base, regions):
     """Per region: (deepest interpenetration in mm, largest edge stretch, most flipped triangles) over EXPRESSIONS."""
     worst = {k: [0.0, 0.0, 0] for k in regions}
     for recipes, expression in EXPRESSIONS:
-        v = blend(rig, resolve(FaceSpec(expression=expression, recipes=recipes), rig).shape_weights)
+        v = blend(rig, resolve(FaceSpec.parse(expression=expression, recipes=recipes), rig).shape_weights)
         for name, sub in regions.items():
             tri = rig.triangles[sub]
             pairs = self_intersections(v, tri)

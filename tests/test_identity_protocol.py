@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from stimuli.identity.calibration import calibration_factors
 from stimuli.identity import identity_rig
 from stimuli.protocol import FACTOR_KEYS, expand, validate_file
 from stimuli.rig import FaceRig
@@ -60,7 +61,10 @@ def test_default_identity_and_calibration(tmp_path):
     assert all(r.factors["calibrate_intensity"] is True and r.calibrate_intensity for r in requests)
     assert all(r.parameters()["calibrate_intensity"] is True for r in requests)
     rig = requests[0].on_rig(FaceRig.default())
-    assert rig is identity_rig(FaceRig.default(), "m-old-c", calibrate=True)
+    assert rig is identity_rig(FaceRig.default(), "m-old-c")
+    assert requests[0].calibration(FaceRig.default()) is calibration_factors(FaceRig.default(), "m-old-c")
+    # the loaded protocol's requests carry their faces resolved with that calibration
+    assert requests[0].resolved.intensity_calibration["identity"] == "m-old-c"
 
 
 def test_list_items_take_an_identity(tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from stimuli import FaceRig, FaceSpec, resolve
-from stimuli.cli import main
+from facsim.cli import main
 from stimuli.errors import RigError, UnknownNameError
 from stimuli.identity import BASE, get_identity, identities, identity_names, identity_rig
 from stimuli.identity.calibration import N_MOST_MOVED, au_displacements, calibration_factors, head_size_mm
@@ -104,21 +104,21 @@ def test_calibration_measure(base):
 
 def test_calibrated_rig_scales_au_weights_and_records_the_factors(base):
     plain = identity_rig(base, "f-old-b")
-    cal = identity_rig(base, "f-old-b", calibrate=True)
-    spec = FaceSpec(expression="happiness:0.5", recipes="emfacs")
-    a, b = resolve(spec, plain), resolve(spec, cal)
-    f = cal.provenance["identity"]["calibration"]["factors"]["12"]
+    calibration = calibration_factors(base, "f-old-b")
+    spec = FaceSpec.parse(expression="happiness:0.5", recipes="emfacs")
+    a, b = resolve(spec, plain), resolve(spec, plain, calibration=calibration)
+    f = calibration.factors[12]
     k = base.target_index("mouthSmileLeft")
     assert b.shape_weights[k] == pytest.approx(a.shape_weights[k] * f, rel=1e-5)
-    rec = b.record(cal.target_names)
-    assert rec["intensity_calibration"]["factors"]["12"] == f
+    rec = b.record(plain.target_names)
+    assert rec["intensity_calibration"]["factors"]["12"] == round(f, 6)
     assert "intensity_calibration" not in a.record(plain.target_names)
     assert "intensity_calibration" not in resolve(spec, base).record(base.target_names)
 
 
 def test_identity_renders_a_different_face(base):
     rig = identity_rig(base, "m-old-c")
-    w = resolve(FaceSpec(expression="happiness"), base).shape_weights
+    w = resolve(FaceSpec.parse(expression="happiness"), base).shape_weights
     with FaceRenderer(base, size=64) as r:
         a = r.render(w)
     with FaceRenderer(rig, size=64) as r:
@@ -168,6 +168,5 @@ def test_public_surface():
 
 
 def test_calibrating_the_base_keeps_its_face(base):
-    rig = identity_rig(base, BASE, calibrate=True)
-    assert rig.version == base.version and np.array_equal(rig.neutral, base.neutral)
-    assert set(rig.provenance["identity"]["calibration"]["factors"].values()) == {1.0}
+    assert identity_rig(base, BASE) is base
+    assert set(calibration_factors(base, BASE).factors.values()) == {1.0}

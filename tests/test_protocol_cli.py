@@ -9,7 +9,7 @@ from pathlib import Path
 
 import stimuli.protocol
 
-FACSIM = [sys.executable, "-m", "stimuli.cli"]
+FACSIM = [sys.executable, "-m", "facsim"]
 ROOT = Path(__file__).resolve().parents[1]
 
 

@@ -14,7 +14,7 @@ import pytest
 
 from stimuli.blend import grid
 from stimuli.face import FaceSpec
-from stimuli.picture import RenderOptions
+from stimuli.picture.options import RenderOptions
 from stimuli.protocol import FACTOR_KEYS, StimulusRequest, expand, load_protocol
 from stimuli.protocol.design import continuum_steps, grid_points
 
@@ -52,8 +52,8 @@ def test_factorial_count_and_order(tmp_path):
                          ("", "frontal", True, 1), ("", "profile-right", False, 0)]
     assert inner[8][0] == "L14A"
     first = requests[0]
-    assert first.face == FaceSpec(expression="fear:0.5", recipes="emfacs", aus=())
-    assert requests[8].face.aus == ("L14A",)
+    assert first.face == FaceSpec.parse(expression="fear:0.5", recipes="emfacs", aus=())
+    assert requests[8].face.as_dict()["aus"] == ["L14A"]
     assert expand(proto) == requests  # deterministic
 
 
@@ -61,7 +61,7 @@ def test_neutral_appears_once_per_picture_condition(tmp_path):
     proto = load_protocol(PROTOCOLS / "emfacs-basic6.toml")
     neutral = [r for r in expand(proto) if r.factors["expression"] == "neutral"]
     assert [r.factors["view"] for r in neutral] == ["frontal", "three-quarter-left"]
-    assert all(r.face == FaceSpec(expression="neutral") and r.factors["recipes"] is None for r in neutral)
+    assert all(r.face == FaceSpec.parse(expression="neutral") and r.factors["recipes"] is None for r in neutral)
 
 
 def test_list_domain_map_and_continuum_designs(tmp_path):
@@ -97,14 +97,14 @@ def test_list_domain_map_and_continuum_designs(tmp_path):
     requests = expand(proto)
     assert len(requests) == 4 * 2 + 9 * 2 + 2 + 2 * 5 * 2
     a, b, c, d = requests[0:8:2]
-    assert a.face == FaceSpec(expression="surprise:0.25", recipes="emfacs", aus=("26",))
+    assert a.face == FaceSpec.parse(expression="surprise:0.25", recipes="emfacs", aus=("26",))
     assert a.options.view == "three-quarter-right" and a.factors["intensity"] == 0.25
     assert b.face.map_point == (0.4, -0.7) and b.face.poles == ("surprise", "disgust", "sadness", "fear")
     assert b.face.recipes == "emfacs" and b.factors["poles"] == "surprise,disgust,sadness,fear"
     assert b.options.light == "top" and b.factors["light"] == "top" and b.factors["expression"] is None
-    assert c.face.morph == ("happiness:0.8", "anger:0.8", 0.25)
+    assert c.face.as_dict()["morph"] == ["happiness:0.8", "anger:0.8", 0.25]
     assert (c.factors["morph_from"], c.factors["morph_to"], c.factors["morph_t"]) == ("happiness", "anger", 0.25)
-    assert d.face == FaceSpec(aus=("R12A", "R14A")) and d.factors["recipes"] is None
+    assert d.face == FaceSpec.parse(aus=("R12A", "R14A")) and d.factors["recipes"] is None
     assert d.options.background == (0.0, 0.0, 0.0, 0.0) and d.options.size == 32 and d.options.mask
     grid_part = requests[8:26]
     assert [(r.factors["map_x"], r.factors["map_y"]) for r in grid_part[::2]] == [
@@ -112,8 +112,8 @@ def test_list_domain_map_and_continuum_designs(tmp_path):
     assert [r.factors["light"] for r in grid_part[:2]] == ["neutral", "studio"]
     assert [r.face.map_point for r in requests[26:28]] == [(0.4, -0.7), (-0.25, 1.0)]
     continuum = requests[28:]
-    assert [r.face.morph[2] for r in continuum[:10:2]] == [0.0, 0.25, 0.5, 0.75, 1.0]
-    assert continuum[0].face.morph[:2] == ("happiness:0.8", "sadness:0.8")
+    assert [r.face.morph.t for r in continuum[:10:2]] == [0.0, 0.25, 0.5, 0.75, 1.0]
+    assert continuum[0].face.as_dict()["morph"][:2] == ["happiness:0.8", "sadness:0.8"]
     assert [r.factors["background"] for r in continuum[:2]] == ["#000000", "#ffffff"]
     assert continuum[1].options.background == (1.0, 1.0, 1.0, 1.0)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from stimuli.picture import RenderOptions
+from stimuli.picture.options import RenderOptions
 from stimuli.protocol import FACTOR_KEYS, expand, load_protocol, validate_file
 
 ROOT = Path(__file__).resolve().parents[1]

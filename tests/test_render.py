@@ -5,13 +5,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from stimuli.output.colour_encoding import encode
+
 from stimuli import FaceSpec, RenderOptions, render_image, resolve
 from stimuli.errors import RenderError
 from stimuli.output import read_image
 from stimuli.render.context import check_gl
 from stimuli.render.renderer import FaceRenderer
 
-from .golden import GOLDEN_DIR, GOLDEN_FACES, GOLDEN_SIZE, golden_name
+from .golden import GOLDEN_DIR, GOLDEN_FACES, GOLDEN_SIZE, golden_frame, golden_name
 
 
 def _luma(img):
@@ -26,8 +28,7 @@ def test_golden_images(make_renderer, rig, recipes, expression):
     compiler update that changes rounding, not a change in the face.
     """
     r = make_renderer(size=GOLDEN_SIZE)
-    face = resolve(FaceSpec(expression=expression, recipes=recipes), rig)
-    img = r.render(face.shape_weights, dtype="uint8")
+    img = encode(golden_frame(r, recipes, expression), "uint8")
     golden, _ = read_image(GOLDEN_DIR / golden_name(recipes, expression))
     diff = np.abs(img[..., :3].astype(np.int16) - golden[..., :3].astype(np.int16))
     assert diff.mean() <= 0.5, f"mean difference {diff.mean():.3f}/255"
@@ -36,11 +37,11 @@ def test_golden_images(make_renderer, rig, recipes, expression):
 
 def test_recipes_differ_from_neutral(make_renderer, rig):
     r = make_renderer(size=GOLDEN_SIZE)
-    neutral = r.render(resolve(FaceSpec(expression="neutral"), rig).shape_weights)
+    neutral = r.render(resolve(FaceSpec.parse(expression="neutral"), rig).shape_weights)
     for recipes, expression in GOLDEN_FACES:
         if expression == "neutral":
             continue
-        img = r.render(resolve(FaceSpec(expression=expression, recipes=recipes), rig).shape_weights)
+        img = r.render(resolve(FaceSpec.parse(expression=expression, recipes=recipes), rig).shape_weights)
         # at least 0.5 % of the pixels change visibly (contempt, R12A+R14A, is at trace intensity: the smallest)
         changed = (np.abs(img - neutral)[..., :3].max(axis=2) > 0.01).mean()
         assert changed > 0.005, (recipes, expression, changed)
@@ -68,7 +69,7 @@ OUTER = [(130, 175), (337, 382)]
 def test_brow_aus_are_plainly_visible_at_512(make_renderer, rig, au, part, direction):
     r = make_renderer(size=512)
     neutral = r.render(resolve(FaceSpec(), rig).shape_weights)
-    moved = r.render(resolve(FaceSpec(aus=(au,)), rig).shape_weights)
+    moved = r.render(resolve(FaceSpec.parse(aus=(au,)), rig).shape_weights)
     for cols in part:
         shift = _brow_rows(moved, cols) - _brow_rows(neutral, cols)
         # 3 px at 512 is about 1.6 mm on this head; a rise is a negative row shift
@@ -80,7 +81,7 @@ def test_brow_aus_are_plainly_visible_at_512(make_renderer, rig, au, part, direc
 def test_framing_is_fixed_across_expressions(make_renderer, rig):
     r = make_renderer(size=128, background=(0, 0, 0, 0))
     a = r.render(resolve(FaceSpec(), rig).shape_weights)
-    b = r.render(resolve(FaceSpec(expression="fear"), rig).shape_weights)
+    b = r.render(resolve(FaceSpec.parse(expression="fear"), rig).shape_weights)
     top_a = np.nonzero(a[..., 3].max(axis=1) > 0.5)[0][0]
     top_b = np.nonzero(b[..., 3].max(axis=1) > 0.5)[0][0]
     assert top_a == top_b
@@ -114,7 +115,7 @@ def test_views_turn_the_head(make_renderer, rig, zeros):
 def test_head_aus_turn_the_head(make_renderer, rig, au, axis, sign):
     """AU51 turns the face toward the subject's left (the image's right), AU53 lifts it."""
     r = make_renderer(size=96, background=(0, 0, 0, 0))
-    face = resolve(FaceSpec(aus=(au,)), rig)
+    face = resolve(FaceSpec.parse(aus=(au,)), rig)
     nose = np.append(rig.landmarks["nose_tip"], 1.0)
 
     def ndc(pose):
@@ -138,7 +139,7 @@ def test_transparent_background_and_mask(make_renderer, rig, zeros, tmp_path):
 
 
 def test_output_types_and_metadata_round_trip(tmp_path):
-    spec = FaceSpec(expression="happiness:0.8", recipes="emfacs", aus=("L14A",))
+    spec = FaceSpec.parse(expression="happiness:0.8", recipes="emfacs", aus=("L14A",))
     for name, dtype, want in (("a.png", "uint8", np.uint8), ("b.png", "uint16", np.uint16),
                               ("c.tif", "uint16", np.uint16), ("d.exr", "float", np.float32)):
         record = render_image(spec, tmp_path / name, RenderOptions(size=48, dtype=dtype), sidecar=True)

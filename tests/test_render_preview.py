@@ -11,7 +11,7 @@ from stimuli.rig import FaceRig
 
 def test_a_preview_is_the_unsampled_picture_within_one_code_value():
     rig = FaceRig.default()
-    face = resolve(FaceSpec(expression="happiness:0.7"), rig)
+    face = resolve(FaceSpec.parse(expression="happiness:0.7"), rig)
     with FaceRenderer(rig, size=96, samples=0, background=(0.2, 0.3, 0.4, 1.0)) as r:
         exact = r.render(face.shape_weights, dtype="uint8", view="three-quarter-left", light="studio")
         preview = r.render_preview(face.shape_weights, view="three-quarter-left", light="studio")
@@ -24,7 +24,7 @@ def test_a_preview_is_the_unsampled_picture_within_one_code_value():
 
 def test_a_preview_on_a_multisampled_renderer_differs_only_at_edges():
     rig = FaceRig.default()
-    w = resolve(FaceSpec(map_point=(0.5, 0.5)), rig).shape_weights
+    w = resolve(FaceSpec.parse(map_point=(0.5, 0.5)), rig).shape_weights
     with FaceRenderer(rig, size=96, samples=4) as r:
         exact = r.render(w, dtype="uint8").astype(int)
         preview = r.render_preview(w).astype(int)

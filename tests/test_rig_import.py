@@ -16,7 +16,7 @@ from stimuli.facs.mapping import AUMapping
 from stimuli.rig import FaceRig
 from stimuli.rig.importing import import_rig, mapping_template, save_rig
 
-FACSIM = [sys.executable, "-m", "stimuli.cli"]
+FACSIM = [sys.executable, "-m", "facsim"]
 MOUTH_Y, EYE_Y, EYE_X = -0.45, 0.25, 0.32  # decimetres, head centre at the origin
 
 

@@ -16,7 +16,7 @@ import pytest
 
 from stimuli.sets import manifest as mf
 
-FACSIM = [sys.executable, "-m", "stimuli.cli"]
+FACSIM = [sys.executable, "-m", "facsim"]
 PROTOCOLS = Path(__file__).resolve().parents[1] / "protocols"
 
 SMALL = """

@@ -139,8 +139,8 @@ def test_bad_requests_are_all_reported_before_anything_is_written(reference, tmp
 
     requests, digest, _, _ = reference
     bad = list(requests)
-    bad[2] = dataclasses.replace(bad[2], face=FaceSpec(expression="joy"))
-    bad[4] = dataclasses.replace(bad[4], face=FaceSpec(aus=("12F",)))
+    bad[2] = dataclasses.replace(bad[2], face=FaceSpec.parse(expression="joy"))
+    bad[4] = dataclasses.replace(bad[4], face=FaceSpec.parse(aus=("31",)))  # AU31: the rig cannot show it
     with pytest.raises(StimulusSetError, match=r"2 stimuli cannot be made:\n  stimulus 2: .*joy.*\n  stimulus 4"):
         render_set(bad, tmp_path / "never", protocol_hash=digest, progress=False)
     assert not (tmp_path / "never").exists()

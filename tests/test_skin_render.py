@@ -6,14 +6,14 @@ import numpy as np
 import pytest
 
 from stimuli import FaceSpec, RenderOptions, render_image, resolve
-from stimuli.appearance import _region_weights, calibrate_skin, resolve_look
+from stimuli.picture.look import _region_weights, calibrate_skin, resolve_look
 from stimuli.colour import SKIN_PRESETS
 from stimuli.colour.cielab import delta_e_2000, lab_to_linear_srgb
 from stimuli.output import read_image
 
 
 def _measure(make_renderer, rig, skin, tints=(), expression=None, size=256, view="frontal", light="neutral"):
-    face = resolve(FaceSpec(expression=expression), rig)
+    face = resolve(FaceSpec.parse(expression=expression), rig)
     look = resolve_look(skin, tints, rig, face)
     r = make_renderer(size=size)
     r.set_appearance(look.appearance)
@@ -55,7 +55,7 @@ def test_the_sclera_is_seen_near_its_colour_and_not_clipped(make_renderer, rig, 
     sclera was seen at L* 94-100 and clipped on 10-53 % of its pixels."""
     from stimuli.colour import surface_labs
     from stimuli.colour.cielab import linear_srgb_to_lab
-    from stimuli.render.renderer import Appearance
+    from stimuli.render.appearance import Appearance
 
     look = resolve_look(f"preset:{preset}", (), rig)
     stated = surface_labs(SKIN_PRESETS[preset].lab)["sclera"][0]
@@ -89,7 +89,7 @@ def test_every_surface_colour_is_corrected_like_the_skin(rig):
 
 
 def test_unreachable_or_out_of_gamut_skin_is_refused():
-    from stimuli.appearance import CalibrationError
+    from stimuli.picture.look import CalibrationError
     from stimuli.errors import FacsimError
 
     with pytest.raises(CalibrationError, match="outside the sRGB gamut"):
@@ -138,8 +138,8 @@ def test_more_flush_more_red(make_renderer, rig, tint, sign):
 
 
 def test_coupled_tint_follows_the_expression(rig):
-    weak = resolve_look(None, ("anger-flush:1@expression",), rig, resolve(FaceSpec(expression="anger:0.4"), rig))
-    full = resolve_look(None, ("anger-flush:1@expression",), rig, resolve(FaceSpec(expression="anger"), rig))
+    weak = resolve_look(None, ("anger-flush:1@expression",), rig, resolve(FaceSpec.parse(expression="anger:0.4"), rig))
+    full = resolve_look(None, ("anger-flush:1@expression",), rig, resolve(FaceSpec.parse(expression="anger"), rig))
     neutral = resolve_look(None, ("anger-flush:1@expression",), rig, resolve(FaceSpec(), rig))
     assert weak.record["tints"][0]["strength_applied"] == pytest.approx(0.4)
     assert full.record["tints"][0]["strength_applied"] == pytest.approx(1.0)
@@ -149,7 +149,7 @@ def test_coupled_tint_follows_the_expression(rig):
 
 def test_measured_colour_is_in_the_image_metadata(tmp_path):
     out = tmp_path / "t.png"
-    record = render_image(FaceSpec(expression="anger"), out,
+    record = render_image(FaceSpec.parse(expression="anger"), out,
                           RenderOptions(size=96, skin="preset:ita-brown", tints=("anger-flush:0.7@expression",)),
                           sidecar=True)
     _, meta = read_image(out)
@@ -239,7 +239,7 @@ def test_measurement_equals_a_region_by_region_average(tinted):
 def test_lean_and_tinted_region_passes_find_the_same_regions(make_renderer, rig):
     """Untinted frames use a lean region pass (region bits only); tinted ones the pass that also shades the
     tints' added colour: for the same frame both give the same bits, so a tint never moves a region."""
-    face = resolve(FaceSpec(expression="happiness"), rig)
+    face = resolve(FaceSpec.parse(expression="happiness"), rig)
     look = resolve_look("preset:ita-light", ("cheeks:da=+10",), rig, face)
     r = make_renderer(size=256)
     r.render(face.shape_weights, measure=True)

@@ -76,6 +76,6 @@ def test_renderer_draws_the_reordered_triangles_and_the_pixels_do_not_depend_on_
     r2 = make_renderer(size=128, rig=reversed_rig)
     with r2.ctx:
         assert not np.array_equal(np.frombuffer(r2.ibo.read(), np.uint32).reshape(-1, 3), ibo)
-    w = resolve(FaceSpec(expression="happiness"), rig).shape_weights
+    w = resolve(FaceSpec.parse(expression="happiness"), rig).shape_weights
     for view in ("frontal", "three-quarter-left"):
         np.testing.assert_array_equal(r.render(w, view=view), r2.render(w, view=view))

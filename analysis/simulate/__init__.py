@@ -6,9 +6,10 @@ of the analysis's parameter-recovery tests and of the demo.
   tidy table, and one participant at a time (:meth:`Observer.draw_participant`, :meth:`Observer.sample`);
 * :mod:`analysis.simulate.observer_file` -- observer files (TOML; ``protocols/observers/default.toml``):
   ``load_observer``, ``ObserverFile``, ``ObserverFileError``;
-* :mod:`analysis.simulate.respond` -- ``Respondent``: one participant's answers to their own plan;
-* :mod:`analysis.simulate.runner` -- ``simulate_study``, i.e. ``facsim simulate`` (the real server and
-  browser, or straight into the store); :mod:`analysis.simulate.commands` is its command line.
+* :mod:`analysis.simulate.respond` -- ``Respondent``: one participant's answers to their own plan.
+
+Running simulated participants through the real server and browser spans the packages, so it lives above
+them: :mod:`facsim.simulation` (``facsim simulate``).
 """
 
 from .observer import Observer, Psychometric, Rating, factorial_trials, map_trials

@@ -88,7 +88,7 @@ def colour_science():
     """
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message=_MATPLOTLIB_WARNING)
-        import colour
+        import colour  # colour-science (heavy: scipy, its data tables): loaded on first use
     return colour
 
 
@@ -209,8 +209,8 @@ def delta_e_2000(lab1, lab2) -> np.ndarray:
     their special cases (hue difference 0, mean hue the sum of the two hues) need no branch here: the hue term
     is then 0 (it carries the factor sqrt(C1' C2')), whatever the hue angles. The tests hold it to
     colour-science's ``delta_E(method="CIE 2000")`` within 1e-12 on Sharma's table and on random pairs; it is
-    written here because the region measurement of every tinted frame needs a dozen differences, which
-    colour-science's general entry point takes about 0.3 ms to compute (this takes about 0.07 ms).
+    written here because the region measurement of every tinted frame needs a dozen differences, and
+    colour-science's general entry point costs several times as much per call.
 
     >>> float(delta_e_2000([50.0, 2.6772, -79.7751], [50.0, 0.0, -82.7485]).round(4))  # Sharma et al. pair 1
     2.0425

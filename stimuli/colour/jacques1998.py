@@ -289,7 +289,7 @@ def _xyz_weights() -> np.ndarray:
     shape = colour.SpectralShape(float(WAVELENGTHS[0]), float(WAVELENGTHS[-1]), 5.0)
     cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"].copy().align(shape)
     illuminant = colour.SDS_ILLUMINANTS["D65"].copy().align(shape)
-    from colour.colorimetry import sd_to_XYZ_integration
+    from colour.colorimetry import sd_to_XYZ_integration  # colour-science, loaded on first use (above)
 
     basis = np.eye(WAVELENGTHS.size)
     return np.asarray(sd_to_XYZ_integration(basis, cmfs, illuminant, shape=shape), np.float64) / 100.0

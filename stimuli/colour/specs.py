@@ -45,6 +45,7 @@ from .jacques1998 import HAEMOGLOBIN_RANGE, MELANIN_RANGE, fit_skin_parameters, 
 from .tints import REGIONS, Tint, TintSpec, get_tint, tint_names
 
 __all__ = [
+    "DEFAULT_SKIN",
     "SkinSpec",
     "parse_skin",
     "parse_tint",
@@ -53,6 +54,9 @@ __all__ = [
     "MIN_SKIN_CHROMA",
     "WARN_SKIN_DELTA_E",
 ]
+
+#: The skin of a picture that names none.
+DEFAULT_SKIN = "preset:ita-intermediate"
 
 #: The suffix that couples a tint's strength to the expression's weight.
 COUPLING_SUFFIX = "@expression"

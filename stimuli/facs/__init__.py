@@ -32,11 +32,13 @@ from stimuli.facs.notation import (
     AUSpec,
     IntensityScale,
     Registry,
+    canonical_token,
     check_weight,
     format_au,
     format_aus,
     parse_au,
     parse_aus,
+    scale_activations,
 )
 from stimuli.facs.recipes import (
     RECIPE_SETS,

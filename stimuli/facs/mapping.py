@@ -66,7 +66,7 @@ import functools
 import math
 import numbers
 import re
-import sys
+import tomllib
 from dataclasses import dataclass, field
 from importlib import resources
 from os import PathLike
@@ -207,19 +207,7 @@ class MappedFace:
     warnings: tuple[str, ...] = field(default=())
 
 
-def _tomllib():
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover - Python 3.10
-        try:
-            import tomli as tomllib
-        except ModuleNotFoundError as exc:
-            raise FACSError("reading AU mappings on Python 3.10 needs the 'tomli' package: pip install tomli") from exc
-    return tomllib
-
-
 def _load_toml(path: Any) -> dict[str, Any]:
-    tomllib = _tomllib()
     try:
         with open(path, "rb") as handle:
             return tomllib.load(handle)
@@ -418,14 +406,14 @@ class AUMapping:
     def for_rig(cls, rig) -> "AUMapping":
         """The mapping ``rig`` is shown with (see "Which mapping a rig uses" in the module docstring).
 
-        ``rig`` needs ``target_names`` and may carry ``au_mapping_toml`` (a :class:`~stimuli.rig.FaceRig`).
-        The result is ready for the rig's targets (:meth:`for_targets`). Raises :class:`FACSError` when the
-        rig has no mapping and its target names fit no shipped one, saying how to give it one.
+        ``rig`` is a :class:`~stimuli.rig.FaceRig` (its ``target_names``, and its own ``au_mapping_toml`` when
+        it has one). The result is ready for the rig's targets (:meth:`for_targets`). Raises
+        :class:`FACSError` when the rig has no mapping and its target names fit no shipped one, saying how to
+        give it one.
         """
         names = tuple(rig.target_names)
-        text = getattr(rig, "au_mapping_toml", "") or ""
-        if text:
-            return cls.from_toml(text, origin=f"{getattr(rig, 'source', '<rig>')} [au_mapping_toml]").for_targets(names)
+        if rig.au_mapping_toml:
+            return cls.from_toml(rig.au_mapping_toml, origin=f"{rig.source} [au_mapping_toml]").for_targets(names)
         return _shipped_for(names)
 
     def for_targets(self, target_names: Sequence[str]) -> "AUMapping":
@@ -660,7 +648,6 @@ def _shipped(name: str) -> AUMapping:
 
 @functools.lru_cache(maxsize=64)
 def _from_toml_cached(text: str, origin: str) -> AUMapping:
-    tomllib = _tomllib()
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:

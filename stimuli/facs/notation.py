@@ -45,6 +45,8 @@ __all__ = [
     "parse_aus",
     "format_au",
     "format_aus",
+    "canonical_token",
+    "scale_activations",
 ]
 
 SIDES = ("L", "R")
@@ -394,3 +396,38 @@ def format_au(spec: AUSpec, *, scale: IntensityScale | None = None, letters: boo
 def format_aus(specs: Iterable[AUSpec], *, scale: IntensityScale | None = None) -> str:
     """``'1+2+5B+26'``: tokens joined with ``+``; ``''`` for no AUs."""
     return "+".join(format_au(s, scale=scale) for s in specs)
+
+
+def canonical_token(spec: AUSpec) -> str:
+    """The one spelling of an activation that protocols, stimulus ids and records use: side prefix, code, then
+    a letter A-E when the weight is that letter's weight in :data:`DEFAULT_SCALE`, nothing for weight 1, else
+    ``:`` and the weight's shortest exact repr (``AUSpec(14, 'L', 0.1)`` -> ``'L14A'``, ``AUSpec(25, None,
+    0.4)`` -> ``'25:0.4'``). Unlike :func:`format_au` it never rounds, so ``parse_au(canonical_token(s)) == s``.
+    """
+    head = f"{spec.side or ''}{spec.code}"
+    if spec.weight == 1.0:
+        return head
+    for letter, weight in zip(DEFAULT_SCALE.letters, DEFAULT_SCALE.weights):
+        if spec.weight == weight:
+            return head + letter
+    return f"{head}:{spec.weight!r}"
+
+
+def scale_activations(activations: Iterable[AUSpec], factors: Mapping) -> tuple[tuple[AUSpec, ...], list[str]]:
+    """Activations with their weights multiplied by ``factors[code]`` (codes as ints or strings; missing codes
+    keep factor 1), each product clamped to 1 with a warning naming the AU.
+
+    Returns
+    -------
+    (tuple of AUSpec, list of str)
+        The scaled activations and the warnings, one per clamp.
+    """
+    out, warnings = [], []
+    for a in activations:
+        f = factors.get(str(a.code), factors.get(a.code, 1.0))
+        w = a.weight * f
+        if w > 1.0:
+            warnings.append(f"AU{a.code}: calibrated weight {w:.3f} clamped to 1 (factor {f:.3f})")
+            w = 1.0
+        out.append(AUSpec(a.code, a.side, float(w)))
+    return tuple(out), warnings

@@ -10,8 +10,9 @@ is the AU's movement as a fraction of the picture's face height. The *relative d
 
 **The option.** With calibration, an identity's AU weights are multiplied by ``f = r_base / r_identity``
 (clamped to 0.5..2; a scaled weight above 1 is clamped to 1 and reported): an AU at a given letter then moves
-every identity's face by the base face's relative amount. The factors used are recorded with every picture
-(``face.intensity_calibration`` in the image metadata).
+every identity's face by the base face's relative amount. :func:`calibration_factors` computes the factors;
+:func:`stimuli.face.resolve` applies them when it is given them (``calibration=``), and records them with every
+picture (``face.intensity_calibration`` in the image metadata).
 
 On the default head the expression targets are one set of deltas shared by every identity, so ``d`` is the
 same on every identity and ``f`` is the ratio of head heights (``s_identity / s_base``), the same for every
@@ -27,9 +28,10 @@ import numpy as np
 from ..errors import FacsimError
 from ..facs.mapping import AUMapping
 from ..facs.notation import AUSpec
+from .identities import get_identity, identity_rig
 
 __all__ = ["N_MOST_MOVED", "FACTOR_RANGE", "Calibration", "au_displacements", "head_size_mm",
-           "calibration_factors", "measure_table", "scaled_activations"]
+           "calibration_factors"]
 
 N_MOST_MOVED = 32
 FACTOR_RANGE = (0.5, 2.0)
@@ -103,9 +105,7 @@ _CACHE: dict = {}
 
 def calibration_factors(base_rig, identity) -> Calibration:
     """The factors ``f = r_base / r_identity`` per AU for ``identity`` (name or :class:`Identity`) on
-    ``base_rig`` (cached)."""
-    from .identities import get_identity, identity_rig
-
+    ``base_rig`` (cached); :func:`stimuli.face.resolve` takes the result as ``calibration``."""
     ident = get_identity(identity)
     key = (base_rig.version, ident.name, repr(ident.record()))
     if key not in _CACHE:
@@ -117,35 +117,3 @@ def calibration_factors(base_rig, identity) -> Calibration:
         factors = {c: float(np.clip((d_ref[c] / s_ref) / (d_id[c] / s_id), lo, hi)) for c in d_ref if d_id.get(c)}
         _CACHE[key] = Calibration(ident.name, factors, d_id, d_ref, s_id, s_ref)
     return _CACHE[key]
-
-
-def measure_table(base_rig, names=None) -> list[dict]:
-    """Rows ``{identity, size_mm, au, displacement_mm, relative, factor}`` for every identity and AU."""
-    from .identities import identity_names, identity_rig
-
-    rows = []
-    d_ref = au_displacements(base_rig)
-    for name in names or identity_names():
-        rig = identity_rig(base_rig, name)
-        cal = calibration_factors(base_rig, name) if name != "base" else None
-        s = head_size_mm(rig)
-        d = au_displacements(rig, reference=base_rig)
-        for code, dmm in d.items():
-            rows.append({"identity": name, "size_mm": round(s, 2), "au": code, "displacement_mm": round(dmm, 3),
-                         "relative": round(dmm / s, 6),
-                         "factor": 1.0 if cal is None else round(cal.factors.get(code, 1.0), 4)})
-    del d_ref
-    return rows
-
-
-def scaled_activations(activations, factors: dict) -> tuple[tuple, list[str]]:
-    """Activations with their weights multiplied by ``factors[code]`` (clamped to 1), and a warning per clamp."""
-    out, warnings = [], []
-    for a in activations:
-        f = factors.get(str(a.code), factors.get(a.code, 1.0))
-        w = a.weight * f
-        if w > 1.0:
-            warnings.append(f"AU{a.code}: calibrated weight {w:.3f} clamped to 1 (factor {f:.3f})")
-            w = 1.0
-        out.append(AUSpec(a.code, a.side, float(w)))
-    return tuple(out), warnings

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 
+from .identities import face_modifiers, identities
+
 __all__ = ["register", "format_identities", "format_modifiers"]
 
 
@@ -25,8 +27,6 @@ def format_identities() -> str:
     >>> print(format_identities().splitlines()[0])
     name          sex     age  muscle weight  mix (african/asian/caucasian)  description
     """
-    from .identities import identities
-
     lines = [f"{'name':<13} {'sex':<6} {'age':>4}  {'muscle':>6} {'weight':>6}  {'mix (african/asian/caucasian)':<29}"
              "  description"]
     for ident in identities().values():
@@ -42,8 +42,6 @@ def format_identities() -> str:
 
 def format_modifiers() -> str:
     """The face-shape modifiers (name, range, MakeHuman targets)."""
-    from .identities import face_modifiers
-
     lines = [f"{'modifier':<26} {'range':<6} targets"]
     for name, (pos, neg) in face_modifiers().items():
         lines.append(f"{name:<26} {'-1..1' if neg else '0..1':<6} {', '.join(neg + pos)}")

@@ -34,6 +34,7 @@ import numpy as np
 
 from ..errors import RigError, UnknownNameError
 from ..rig.facerig import FaceRig
+from ..rig.mesh_check import self_intersections
 from ..rig.regions import landmarks_from_mesh
 from .macro import MACRO_PARAMETERS, RACES, age_value, age_years, macro_weights
 
@@ -263,18 +264,22 @@ def get_identity(name: "str | Identity") -> Identity:
 _RIGS: dict[tuple, FaceRig] = {}
 
 
-def identity_rig(rig: FaceRig, identity: "str | Identity", calibrate: bool = False) -> FaceRig:
+def identity_rig(rig: FaceRig, identity: "str | Identity") -> FaceRig:
     """A new :class:`FaceRig` whose neutral is ``rig``'s base plus the identity (see the module docstring).
 
-    Cached per (rig version, identity, calibrate): identities are reused for thousands of pictures. The base
-    identity gives ``rig`` itself (when not calibrating). ``calibrate=True`` records in the rig's provenance
-    that AU weights are to be normalised per identity (:mod:`stimuli.identity.calibration`): the
-    calibration factors are computed then and :func:`stimuli.face.resolve` applies them.
+    Cached per (rig version, identity): identities are reused for thousands of pictures. The base identity
+    gives ``rig`` itself. Intensity calibration is separate
+    (:func:`stimuli.identity.calibration.calibration_factors`).
+
+    Raises
+    ------
+    stimuli.errors.RigError
+        A rig the identity asset was not built for.
     """
     ident = get_identity(identity)
-    if ident.is_base and not calibrate:
+    if ident.is_base:
         return rig
-    key = (rig.version, ident.name, json.dumps(ident.record(), sort_keys=True), bool(calibrate))
+    key = (rig.version, ident.name, json.dumps(ident.record(), sort_keys=True))
     if key in _RIGS:
         return _RIGS[key]
     if rig.source_index is None:
@@ -284,32 +289,24 @@ def identity_rig(rig: FaceRig, identity: "str | Identity", calibrate: bool = Fal
         raise RigError(f"{rig.source}: the identity asset was built for a rig of "
                        f"{asset.provenance.get('n_rig_vertices')} vertices, this one has {rig.n_vertices}")
     neutral = rig.neutral.astype(np.float64) + identity_delta(ident, rig, asset)
-    neutral, jaw = _part_pressed_lips(rig, neutral) if not ident.is_base else (neutral, 0.0)
+    neutral, jaw = _part_pressed_lips(rig, neutral)
     base_marks = rig.landmarks
-    marks = _landmarks(rig, neutral) if not ident.is_base else {k: v.astype(np.float64) for k, v in base_marks.items()}
+    marks = _landmarks(rig, neutral)
     shift = np.array([
         (base_marks["eye_l"][0] + base_marks["eye_r"][0]) / 2 - (marks["eye_l"][0] + marks["eye_r"][0]) / 2,
         (base_marks["head_top"][1] + base_marks["chin"][1]) / 2 - (marks["head_top"][1] + marks["chin"][1]) / 2,
         (base_marks["eye_l"][2] + base_marks["eye_r"][2]) / 2 - (marks["eye_l"][2] + marks["eye_r"][2]) / 2,
     ])
-    if ident.is_base:  # the base with calibration only: the very same neutral
-        shift = np.zeros(3)
     neutral = (neutral + shift).astype(np.float32)
     landmarks = {k: (v + shift).astype(np.float32) for k, v in marks.items()}
     provenance = {**rig.provenance, "identity": {**ident.record(), "base_rig_version": rig.version,
                                                  "translation": [round(float(c), 6) for c in shift],
                                                  "lip_contact_jaw_open": jaw,
                                                  "asset": {k: asset.provenance.get(k) for k in
-                                                           ("builder", "build_script_version", "wheel")},
-                                                 "calibrate_intensity": bool(calibrate)}}
+                                                           ("builder", "build_script_version", "wheel")}}}
     new = dataclasses.replace(rig, neutral=neutral, landmarks=landmarks, provenance=provenance,
                               source=f"{rig.source}#identity={ident.name}")
     new.neutral.setflags(write=False)
-    if calibrate:
-        from .calibration import calibration_factors
-
-        factors = calibration_factors(rig, ident)
-        new.provenance["identity"]["calibration"] = factors.record()
     _RIGS[key] = new
     return new
 
@@ -331,8 +328,6 @@ def _part_pressed_lips(rig: FaceRig, neutral: np.ndarray) -> tuple[np.ndarray, f
     base mesh whose lips nearly touch: up to 0.7 mm deep). The smallest multiple of :data:`LIP_CONTACT_STEP` of
     the ``jawOpen`` target (at most :data:`LIP_CONTACT_MAX`, 0.39 mm per step at the lips) that parts them is
     added to the neutral; returns the new neutral and that weight (0 when the lips were clear)."""
-    from ..rig.mesh_check import self_intersections
-
     tri = _lip_triangles(rig)
     if not len(tri) or "jawOpen" not in rig.target_names or not len(self_intersections(neutral, tri)):
         return neutral, 0.0

@@ -12,9 +12,8 @@ Integer encodings are *correctly rounded*: the code for a float32 value ``x`` is
 ``round(V(x) * (2**bits - 1))`` evaluated in float64, the value colour-science gives. To reach that at
 speed, ``encode`` counts the code-value thresholds at or below ``x`` with two look-up tables (a base code
 per bucket and the one threshold a bucket can hold), built once from the inverse curve in float64, and
-works through the frame in cache-sized chunks. That is exact by construction. Measured on the 2-core
-development machine for a 1024 x 1024 RGBA float32 frame: uint8 13 ms, uint16 24-33 ms; the float32
-formula takes 21 ms and misrounds about 1 value in 10**5 at 8 bits and 3 in 10**3 at 16 bits.
+works through the frame in cache-sized chunks. That is exact by construction, where the same formula in
+float32 misrounds about 1 value in 10**5 at 8 bits and 3 in 10**3 at 16 bits.
 """
 
 from __future__ import annotations

@@ -9,6 +9,8 @@ import tempfile
 from pathlib import Path
 from typing import Callable, Iterable
 
+from ..errors import OutputError
+
 __all__ = ["file_sha256", "write_atomically", "check_replaceable", "replace_folder", "fsync_dir"]
 
 
@@ -28,8 +30,6 @@ def write_atomically(path: "str | Path", write: Callable[[Path], None], *, what:
     ``fsync`` flushes the new bytes before the rename. On any failure the temporary file is removed and
     ``path`` is left as it was; an ``OSError`` becomes :class:`~stimuli.errors.OutputError`, "cannot write
     {what}'{path}': {reason}{note}"."""
-    from ..errors import OutputError
-
     path = Path(path)
     tmp = path.with_name(f".{path.name}.{os.urandom(16).hex()}.tmp")
     try:

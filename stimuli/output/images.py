@@ -40,10 +40,13 @@ from pathlib import Path, PurePath
 import numpy as np
 
 from ..errors import OutputError
-from .colour_encoding import encode
+from .colour_encoding import ENCODINGS, encode
 
 __all__ = [
     "IMAGE_FORMATS",
+    "SAMPLE_TYPES",
+    "SET_FORMATS",
+    "sample_types",
     "METADATA_ATTRIBUTE",
     "check_output_path",
     "write_image",
@@ -61,16 +64,28 @@ IMAGE_FORMATS: dict[str, tuple[str, tuple[str, ...]]] = {
     ".exr": ("openexr", ("float", "half")),
 }
 
+#: The sample types a picture may be stored with (``half`` is EXR's own, for callers of :func:`write_image`).
+SAMPLE_TYPES = ("uint8", "uint16", "float")
+#: The image formats of a stimulus set, by the names protocols use, and their file extensions.
+SET_FORMATS = {"png": ".png", "tif": ".tif", "exr": ".exr"}
+
+
+def sample_types(fmt: str) -> tuple[str, ...]:
+    """The :data:`SAMPLE_TYPES` a stimulus-set format (``png``, ``tif``, ``exr``) can hold, in that order."""
+    accepted = IMAGE_FORMATS[SET_FORMATS[fmt]][1]
+    return tuple(t for t in SAMPLE_TYPES if t in accepted)
+
+
 #: The image attribute holding the metadata JSON (the one name that survives PNG, TIFF and EXR).
 METADATA_ATTRIBUTE = "ImageDescription"
 
-_DTYPES = ("uint8", "uint16", "float", "half")
-_DEFAULT_PNG_LEVEL = 1  # zlib level 1: 51 ms at 1024^2 against 116 ms at OIIO's default 6
+_DTYPES = ENCODINGS
+_DEFAULT_PNG_LEVEL = 1  # zlib level 1: a little larger than OIIO's default 6, and less than half its time
 
 
 def _oiio():
     try:
-        import OpenImageIO
+        import OpenImageIO  # heavy (a C++ library): loaded when an image is read or written
     except ImportError as exc:  # pragma: no cover - a declared dependency
         raise OutputError("image output needs OpenImageIO: pip install OpenImageIO") from exc
     return OpenImageIO

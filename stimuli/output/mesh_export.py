@@ -76,7 +76,7 @@ def _arrays(vertices, triangles, normals) -> tuple[np.ndarray, np.ndarray, np.nd
 
 def _encode(kind: str, mesh, meta: dict, normals: bool) -> bytes:
     """The file's bytes, metadata included."""
-    import trimesh.exchange.obj
+    import trimesh.exchange.obj  # trimesh is heavy: loaded only when a mesh is written
     import trimesh.exchange.ply
 
     line = f"{METADATA_TAG} {metadata_json(meta)}" if meta else None
@@ -127,7 +127,7 @@ def export_mesh(
     if not isinstance(meta, dict):
         raise TypeError(f"metadata must be a dict, got {type(metadata).__name__}")
 
-    import trimesh
+    import trimesh  # heavy: loaded only when a mesh is written
 
     mesh = trimesh.Trimesh(vertices=v, faces=t, vertex_normals=n, process=False, validate=False)
     data = _encode(MESH_FORMATS[p.suffix.lower()], mesh, meta, normals=n is not None)

@@ -21,10 +21,19 @@ Each check returns ``(key_path, message)`` pairs, key paths as tuples of names a
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Iterable
 
+from ..colour.specs import COUPLING_SUFFIX
+from ..errors import FacsimError
+from ..face import resolve
+from ..facs.recipes import expression_names
+from ..output.images import sample_types
+from .design import expand_with_sources
+from .hashing import canonical_json
+from .presentation import check_study_sections
+from .rig_view import as_rig
 from .schema import (
-    DTYPES,
     ContinuumBlock,
     DomainMapBlock,
     FactorialBlock,
@@ -34,11 +43,10 @@ from .schema import (
     fill_block,
 )
 
-__all__ = ["as_rig", "check_defaults", "check_block", "check_item", "check_protocol", "key_string"]
+__all__ = ["check_defaults", "check_block", "check_item", "check_protocol", "key_string"]
 
 Issue = tuple[tuple, str]
 
-_FORMAT_DTYPES = {"png": ("uint8", "uint16"), "tif": DTYPES, "exr": ("float",)}
 
 
 def key_string(path: Iterable) -> str:
@@ -52,57 +60,8 @@ def key_string(path: Iterable) -> str:
     return out
 
 
-class _Rig:
-    """The rig and AU mapping the checks resolve on, loaded when first needed, with per-token caches."""
-
-    def __init__(self, rig=None):
-        self._rig = rig
-        self._mapping = None
-        self._tokens: dict[str, str | None] = {}
-
-    @property
-    def rig(self):
-        if self._rig is None:
-            from stimuli.rig import FaceRig
-
-            self._rig = FaceRig.default()
-        return self._rig
-
-    @property
-    def mapping(self):
-        if self._mapping is None:
-            from stimuli.facs.mapping import AUMapping
-
-            self._mapping = AUMapping.for_rig(self.rig)
-        return self._mapping
-
-    def au_problem(self, token: str) -> str | None:
-        """Why the rig cannot show this AU token, or ``None``."""
-        if token not in self._tokens:
-            from stimuli.errors import FacsimError
-            from stimuli.facs.notation import parse_au
-
-            try:
-                self.mapping.shape_weights([parse_au(token)], self.rig.target_names)
-                self._tokens[token] = None
-            except FacsimError as exc:
-                self._tokens[token] = str(exc)
-        return self._tokens[token]
-
-
-_DEFAULT = _Rig()
-
-
-def as_rig(rig=None) -> _Rig:
-    """The checks' view of a rig: ``None`` (the default head, shared), a :class:`~stimuli.rig.FaceRig`, or
-    already one."""
-    if rig is None:
-        return _DEFAULT
-    return rig if isinstance(rig, _Rig) else _Rig(rig)
-
-
 def check_defaults(defaults: StimulusDefaults) -> list[Issue]:
-    allowed = _FORMAT_DTYPES[defaults.format]
+    allowed = sample_types(defaults.format)
     if defaults.dtype not in allowed:
         return [(("stimuli", "dtype"), f"{defaults.format} files cannot hold {defaults.dtype!r} samples; valid "
                                        f"dtypes for format {defaults.format!r}: {', '.join(allowed)}")]
@@ -110,8 +69,6 @@ def check_defaults(defaults: StimulusDefaults) -> list[Issue]:
 
 
 def _membership(expression: str, set_name: str, path: tuple) -> list[Issue]:
-    from stimuli.facs.recipes import expression_names
-
     valid = expression_names(set_name)
     if expression in valid:
         return []
@@ -214,10 +171,6 @@ def _describe(factors: dict) -> str:
 def _picture_key(request, weight: float) -> tuple[str, bool]:
     """What decides the picture, as text, and whether coupled tints were dropped from it: a tint coupled to the
     expression (``...@expression``) has strength 0, so no effect, on a face whose expression weight is 0."""
-    from stimuli.colour.specs import COUPLING_SUFFIX
-
-    from .hashing import canonical_json
-
     # the seed follows from the parameters and the repetition index, so (parameters without the seed,
     # repetition) is what the stimulus id tells apart within one protocol
     params = request.parameters()
@@ -233,15 +186,17 @@ def _picture_key(request, weight: float) -> tuple[str, bool]:
 
 
 def check_protocol(model, rig=None) -> tuple[list[Issue], list]:
-    """Every check of a fully validated protocol model: ``(issues, requests)``, the requests of
-    :func:`~stimuli.protocol.expand` (empty when a block check failed, since the set is not well defined)."""
-    from stimuli.appearance import expression_weight
-    from stimuli.errors import FacsimError
-    from stimuli.face import resolve
+    """Every check of a fully validated protocol model.
 
-    from .design import expand_with_sources
-
-    rig = as_rig(rig)
+    Returns
+    -------
+    (issues, requests)
+        The problems as ``(key_path, message)`` pairs, and the requests of
+        :func:`~stimuli.protocol.expand`, each carrying its resolved face
+        (:attr:`~stimuli.protocol.design.StimulusRequest.resolved`); no requests when a block check failed,
+        since the set is not well defined then.
+    """
+    view = as_rig(rig)
     stimuli = model.stimuli
     issues = check_defaults(stimuli)
     names: dict[str, int] = {}
@@ -252,25 +207,28 @@ def check_protocol(model, rig=None) -> tuple[list[Issue], list]:
         names.setdefault(block.name, i)
         issues += check_block(block, stimuli, i)
     if not issues:
-        from .presentation import check_study_sections
-
         issues += check_study_sections(model)
     if issues:
         return _dedupe(issues), []
     pairs = expand_with_sources(model)
     resolved: dict = {}
     first: dict[str, tuple] = {}
+    requests = []
     for request, where in pairs:
-        if request.face not in resolved:
+        # a face resolves the same on every identity unless its AU weights are calibrated per identity
+        key = (request.face, request.identity if request.calibrate_intensity else None)
+        if key not in resolved:
             try:
-                resolved[request.face] = (None, expression_weight(resolve(request.face, rig.rig, rig.mapping)))
+                calibration = request.calibration(view.rig)
+                resolved[key] = (None, resolve(request.face, view.rig, view.mapping, calibration=calibration))
             except (FacsimError, ValueError) as exc:
-                resolved[request.face] = (str(exc), 0.0)
-        problem, weight = resolved[request.face]
+                resolved[key] = (str(exc), None)
+        problem, face = resolved[key]
         if problem is not None:
             issues.append((where, f"this face cannot be made: {problem}"))
             continue
-        sid, inert = _picture_key(request, weight)
+        requests.append(dataclasses.replace(request, resolved=face))
+        sid, inert = _picture_key(request, face.expression_weight())
         if sid in first:
             other, factors = first[sid]
             why = (" (a tint coupled to the expression has no effect on a face without one)" if inert else "")
@@ -279,4 +237,4 @@ def check_protocol(model, rig=None) -> tuple[list[Issue], list]:
         else:
             first[sid] = (where, request.factors)
     issues = _dedupe(issues)
-    return issues, ([r for r, _ in pairs] if not issues else [])
+    return issues, (requests if not issues else [])

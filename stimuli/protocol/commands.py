@@ -25,7 +25,7 @@ def register(subparsers) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from .loader import check_file
+    from .loader import check_file  # pydantic and the schema: only when the command runs, not for --help
 
     status = 0
     for path in args.protocol:

@@ -39,16 +39,23 @@ identity (entered only when not ``base``) and the intensity calibration (only wh
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Iterator
+from typing import Iterator
 
-from stimuli.face import FaceSpec
-
+from ..colour.specs import DEFAULT_SKIN
+from ..face import Expression, FaceSpec, Morph, ResolvedFace
+from ..facs.notation import AUSpec, parse_au
+from ..identity import identity_rig
+from ..identity.calibration import Calibration, calibration_factors
+from ..output.colour_encoding import srgb_to_linear
+from ..picture.options import RenderOptions
+from ..rig import FaceRig
 from .hashing import canonical_json
+from .loaded import Protocol
 from .schema import (
     DEFAULT_POLES,
-    DEFAULT_SKIN,
     ContinuumBlock,
     DomainMapBlock,
     FactorialBlock,
@@ -58,9 +65,6 @@ from .schema import (
     StimuliSection,
 )
 
-if TYPE_CHECKING:
-    from stimuli.picture import RenderOptions
-
 __all__ = ["FACTOR_KEYS", "StimulusRequest", "expand", "expand_with_sources", "grid_points", "continuum_steps"]
 
 #: The factor keys of every request, in this order.
@@ -69,13 +73,6 @@ FACTOR_KEYS = ("block", "design", "recipes", "expression", "intensity", "aus", "
                "skin", "tints", "identity", "calibrate_intensity")
 
 _DEFAULT_RECIPES = FaceSpec().recipes
-
-
-def _render_options():
-    # stimuli.picture imports the renderer (moderngl); it is needed only once a request is made
-    from stimuli.picture import RenderOptions
-
-    return RenderOptions
 
 
 @dataclass(frozen=True)
@@ -103,15 +100,19 @@ class StimulusRequest:
         The face identity (:func:`stimuli.identity.identity_rig`); ``"base"`` is the rig's own face.
     calibrate_intensity : bool
         Normalise AU weights per identity (:mod:`stimuli.identity.calibration`).
+    resolved : ResolvedFace or None
+        The face resolved once (:func:`stimuli.protocol.checks.check_protocol` fills it in; not part of the
+        request's identity).
     """
 
     factors: dict = field(hash=False)
     face: FaceSpec
-    options: "RenderOptions"
+    options: RenderOptions
     image_format: str = "png"
     seed: int | None = None
     identity: str = "base"
     calibrate_intensity: bool = False
+    resolved: ResolvedFace | None = field(default=None, compare=False, hash=False, repr=False)
 
     def parameters(self) -> dict:
         """Everything that decides the picture, JSON-able: ``{"face", "options", "format", "seed"}``."""
@@ -119,12 +120,10 @@ class StimulusRequest:
         options = {"size": o.size, "samples": o.samples, "view": o.view, "light": o.light,
                    "background": [round(float(c), 9) for c in o.background], "mask": bool(o.mask), "dtype": o.dtype}
         # only when used: the ids of pictures without skin or tints stay those made before they existed
-        skin = getattr(o, "skin", None)
-        tints = list(getattr(o, "tints", ()) or ())
-        if skin is not None:
-            options["skin"] = skin
-        if tints:
-            options["tints"] = tints
+        if o.skin is not None:
+            options["skin"] = o.skin
+        if o.tints:
+            options["tints"] = list(o.tints)
         out = {
             "face": self.face.as_dict(),
             "options": options,
@@ -138,13 +137,13 @@ class StimulusRequest:
             out["calibrate_intensity"] = True
         return out
 
-    def on_rig(self, rig):
-        """The rig this request is drawn on: ``rig`` with the request's identity (and calibration), cached."""
-        if self.identity == "base" and not self.calibrate_intensity:
-            return rig
-        from stimuli.identity import identity_rig
+    def on_rig(self, rig: FaceRig) -> FaceRig:
+        """The rig this request is drawn on: ``rig`` with the request's identity (cached)."""
+        return identity_rig(rig, self.identity)
 
-        return identity_rig(rig, self.identity, calibrate=self.calibrate_intensity)
+    def calibration(self, rig: FaceRig) -> Calibration | None:
+        """The identity's intensity calibration against ``rig`` when the request asks for one, else None."""
+        return calibration_factors(rig, self.identity) if self.calibrate_intensity else None
 
     def stimulus_id(self, rig_version: str, software_version: str) -> str:
         """``"s"`` + 16 hex digits: stable, opaque, the same for the same picture on the same rig and software."""
@@ -168,13 +167,17 @@ def continuum_steps(k: int) -> list[float]:
     return [i / (k - 1) for i in range(k)]
 
 
-def _token(name: str, intensity: float) -> str:
-    return f"{name}:{float(intensity)!r}"
+@functools.lru_cache(maxsize=None)
+def _au(token: str) -> AUSpec:
+    """A validated protocol's AU token (canonical already) as an activation."""
+    return parse_au(token)
+
+
+def _aus(tokens) -> tuple[AUSpec, ...]:
+    return tuple(_au(t) for t in tokens)
 
 
 def _linear_background(background: str) -> tuple[float, float, float, float]:
-    from stimuli.output.colour_encoding import srgb_to_linear
-
     if background == "transparent":
         return (0.0, 0.0, 0.0, 0.0)
     lin = srgb_to_linear([int(background[i:i + 2], 16) / 255 for i in (1, 3, 5)])
@@ -186,7 +189,6 @@ class _Maker:
 
     def __init__(self, stimuli: StimuliSection):
         self.stimuli = stimuli
-        self.options_cls = _render_options()
         self._bg: dict[str, tuple] = {}
 
     def make(self, factors: dict, face: FaceSpec, repetition: int) -> StimulusRequest:
@@ -197,7 +199,7 @@ class _Maker:
             self._bg[bg] = _linear_background(bg)
         skin, tints = factors.pop("skin"), tuple(factors.pop("tints"))
         identity = factors.pop("identity", None) or s.identity
-        options = self.options_cls(size=factors["size"], samples=s.samples, view=factors["view"],
+        options = RenderOptions(size=factors["size"], samples=s.samples, view=factors["view"],
                                    light=factors["light"], background=self._bg[bg], mask=factors["mask"],
                                    dtype=s.dtype, skin=skin, tints=tints)
         unseeded = StimulusRequest({}, face, options, s.format, None, identity, s.calibrate_intensity).parameters()
@@ -239,8 +241,9 @@ def _factorial(block: FactorialBlock, path: tuple) -> Iterator[tuple[dict, FaceS
                 levels = [(recipes, i) for i in block.intensities]
             for set_name, intensity in levels:
                 for aus in block.aus:
-                    token = "neutral" if set_name is None else _token(expression, intensity)
-                    face = FaceSpec(expression=token, recipes=set_name or _DEFAULT_RECIPES, aus=tuple(aus))
+                    face = FaceSpec(expression=Expression("neutral") if set_name is None else
+                                    Expression(expression, intensity),
+                                    recipes=set_name or _DEFAULT_RECIPES, aus=_aus(aus))
                     factors = {"recipes": set_name, "expression": expression, "intensity": intensity,
                                "aus": "+".join(aus)}
                     yield factors, face, path + ("expressions", e)
@@ -253,18 +256,18 @@ def _list(block: ListBlock, path: tuple) -> Iterator[tuple[dict, FaceSpec, tuple
 
 def _item_face(item: ListItem) -> FaceSpec:
     intensity = 1.0 if item.intensity is None else item.intensity
-    aus = tuple(item.aus)
+    aus = _aus(item.aus)
     if item.expression is not None:
         if item.expression == "neutral":
-            return FaceSpec(expression="neutral", aus=aus)
-        return FaceSpec(expression=_token(item.expression, intensity), recipes=item.recipes, aus=aus)
+            return FaceSpec(expression=Expression("neutral"), aus=aus)
+        return FaceSpec(expression=Expression(item.expression, intensity), recipes=item.recipes, aus=aus)
     if item.map is not None:
         return FaceSpec(recipes=item.recipes, aus=aus, map_point=(item.map[0], item.map[1]),
                         poles=tuple(item.poles or DEFAULT_POLES))
     if item.morph is not None:
         m = item.morph
-        return FaceSpec(recipes=item.recipes, aus=aus,
-                        morph=(_token(m.from_, intensity), _token(m.to, intensity), float(m.t)))
+        return FaceSpec(recipes=item.recipes, aus=aus, morph=Morph(Expression(m.from_, intensity),
+                                                                     Expression(m.to, intensity), float(m.t)))
     return FaceSpec(aus=aus)
 
 
@@ -299,7 +302,8 @@ def _continuum(block: ContinuumBlock, path: tuple) -> Iterator[tuple[dict, FaceS
     for recipes in block.recipes:
         for p, (a, b) in enumerate(block.pairs):
             for t in steps:
-                face = FaceSpec(recipes=recipes, morph=(_token(a, block.intensity), _token(b, block.intensity), t))
+                face = FaceSpec(recipes=recipes, morph=Morph(Expression(a, block.intensity),
+                                                             Expression(b, block.intensity), t))
                 factors = {"recipes": recipes, "intensity": block.intensity, "aus": "", "morph_from": a,
                            "morph_to": b, "morph_t": t}
                 yield factors, face, path + ("pairs", p)
@@ -308,11 +312,12 @@ def _continuum(block: ContinuumBlock, path: tuple) -> Iterator[tuple[dict, FaceS
 _DESIGNS = {FactorialBlock: _factorial, ListBlock: _list, DomainMapBlock: _domain_map, ContinuumBlock: _continuum}
 
 
-def _model(protocol) -> ProtocolModel:
-    model = getattr(protocol, "model", protocol)
-    if not isinstance(model, ProtocolModel):
+def _model(protocol: "Protocol | ProtocolModel") -> ProtocolModel:
+    if isinstance(protocol, Protocol):
+        return protocol.model
+    if not isinstance(protocol, ProtocolModel):
         raise TypeError(f"expand takes a loaded protocol (stimuli.protocol.load_protocol), got {type(protocol).__name__}")
-    return model
+    return protocol
 
 
 def expand_with_sources(protocol) -> list[tuple[StimulusRequest, tuple]]:
@@ -332,6 +337,18 @@ def expand_with_sources(protocol) -> list[tuple[StimulusRequest, tuple]]:
 
 
 def expand(protocol) -> list[StimulusRequest]:
-    """The stimulus requests of a protocol (from :func:`~stimuli.protocol.load_protocol`, or its validated
-    :class:`~stimuli.protocol.schema.ProtocolModel`), in the deterministic order of the module docstring."""
+    """The stimulus requests of a protocol, in the deterministic order of the module docstring.
+
+    Parameters
+    ----------
+    protocol : Protocol or ProtocolModel
+        A protocol from :func:`~stimuli.protocol.load_protocol`, whose requests carry their resolved faces, or a
+        validated :class:`~stimuli.protocol.schema.ProtocolModel` (expanded here, faces not resolved).
+
+    Returns
+    -------
+    list of StimulusRequest
+    """
+    if isinstance(protocol, Protocol) and protocol.requests:
+        return list(protocol.requests)
     return [request for request, _ in expand_with_sources(protocol)]

@@ -19,16 +19,16 @@ dotted keys, inline tables and arrays, every string form) and maps each key path
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+import tomllib
 from pathlib import Path
 from typing import Annotated, Any, Union, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
-from stimuli.errors import FacsimError
-
-from .checks import Issue, as_rig, check_block, check_defaults, check_item, check_protocol, key_string
+from .checks import Issue, check_block, check_defaults, check_item, check_protocol, key_string
 from .hashing import sha256_hex
+from .loaded import Problem, Protocol, ProtocolError
+from .rig_view import as_rig
 from .schema import (
     DESIGNS,
     RESERVED_SECTIONS,
@@ -44,58 +44,8 @@ from .schema import (
     toml_type,
 )
 
-try:
-    import tomllib
-except ImportError:  # pragma: no cover - Python 3.10
-    import tomli as tomllib
-
 __all__ = ["Problem", "ProtocolError", "Protocol", "load_protocol", "validate_file", "check_file", "check_text",
            "key_lines"]
-
-
-@dataclass(frozen=True)
-class Problem:
-    """One problem of a protocol file: ``file``, ``key`` (a key path, ``""`` for the whole file), ``line``
-    (1-based, ``None`` where no line can be named) and ``message``. ``str()`` gives ``FILE:LINE: key: message``."""
-
-    file: str
-    key: str
-    line: int | None
-    message: str
-
-    def __str__(self) -> str:
-        where = f"{self.file}:{self.line}" if self.line is not None else self.file
-        return f"{where}: {self.key}: {self.message}" if self.key else f"{where}: {self.message}"
-
-
-class ProtocolError(FacsimError):
-    """A protocol file is invalid; ``problems`` lists every :class:`Problem` found."""
-
-    def __init__(self, problems: list[Problem]):
-        self.problems = list(problems)
-        files = sorted({p.file for p in self.problems})
-        head = f"{len(self.problems)} problem{'s' if len(self.problems) != 1 else ''} in protocol {', '.join(files)}"
-        super().__init__("\n".join([head + ":", *(str(p) for p in self.problems)]))
-
-
-@dataclass(frozen=True)
-class Protocol:
-    """A validated protocol: where it came from (``path``), the validated ``model``
-    (:class:`~stimuli.protocol.schema.ProtocolModel`) and its canonical ``hash`` (sha256 hex)."""
-
-    path: Path
-    model: ProtocolModel
-    hash: str
-
-    @property
-    def name(self) -> str:
-        """The study name (``[study].name``)."""
-        return self.model.study.name
-
-    @property
-    def stimuli(self):
-        """The validated ``[stimuli]`` section."""
-        return self.model.stimuli
 
 
 # -- line numbers ------------------------------------------------------------------------------------------------
@@ -476,7 +426,8 @@ def check_text(text: str, file: str = "<protocol>", *, path: "str | Path | None"
     problems.sort(key=lambda p: p.line or 0)
     if problems:
         return None, problems, []
-    protocol = Protocol(Path(path if path is not None else file), model, sha256_hex(model.canonical()))
+    protocol = Protocol(Path(path if path is not None else file), model, sha256_hex(model.canonical()),
+                        tuple(requests))
     return protocol, [], requests
 
 

@@ -19,7 +19,7 @@ from typing import Annotated, Literal, Optional, Union
 
 from pydantic import AfterValidator, Field
 
-from ._base import Model, did_you_mean, name_text
+from ._base import Model, did_you_mean, name_text, unknown
 
 __all__ = [
     "PLATFORMS",
@@ -69,8 +69,6 @@ def _identifier(value: str) -> str:
 
 
 def _demographic(value: object) -> str:
-    from ._base import unknown
-
     name = name_text(value, "a demographic question").lower()
     if name not in DEMOGRAPHICS:
         raise unknown("demographic question", name, DEMOGRAPHICS)
@@ -332,11 +330,13 @@ def _expressions_shown(model) -> list[str]:
     order."""
     out: list[str] = []
     for block in _blocks_shown(model):
-        names = getattr(block, "expressions", None)
-        if names is None and hasattr(block, "items"):
+        names = ()
+        if block.design == "factorial":
+            names = block.expressions
+        elif block.design == "list":
             names = [i.expression for i in block.items if i.expression is not None and i.map is None
                      and i.morph is None]
-        for name in names or ():
+        for name in names:
             if name not in out:
                 out.append(name)
     return out
@@ -352,7 +352,7 @@ def default_labels(model) -> list[str]:
         out.extend(n for n in names if n is not None and n not in out)
 
     for block in _blocks_shown(model):
-        design = getattr(block, "design", None)
+        design = block.design
         if design == "factorial":
             add(*block.expressions)
         elif design == "domain-map":

@@ -45,17 +45,25 @@ from pydantic import (
     model_validator,
 )
 
-from stimuli.blend.domain_map import DEFAULT_POLES
-
+from ..blend.domain_map import DEFAULT_POLES
+from ..colour.specs import COUPLING_SUFFIX, DEFAULT_SKIN, parse_skin, parse_tint
+from ..colour.tints import REGIONS, tint_names
+from ..errors import FacsimError
+from ..facs.notation import DEFAULT_SCALE, canonical_token, parse_au
+from ..facs.recipes import RECIPE_SETS
+from ..identity import identity_names
+from ..output.images import SAMPLE_TYPES, SET_FORMATS
+from ..render.camera import VIEWS
+from ..render.frame import MAX_TINTS, SAMPLES, SIZE_RANGE
+from ..render.lights import LIGHTS
 from ._base import Model as _Model
 from ._base import did_you_mean, toml_type
 from ._base import name_text as _name
 from ._base import unknown as _unknown
 from .analysis import AnalysisSection
 from .presentation import PresentationSection, RecruitmentSection, ResponsesSection
+from .rig_view import as_rig
 
-#: The skin of a picture that names none (:data:`stimuli.appearance.DEFAULT_SKIN`); stored as ``None``.
-DEFAULT_SKIN = "preset:ita-intermediate"
 
 __all__ = [
     "SCHEMA_VERSION",
@@ -92,17 +100,13 @@ DESIGNS = ("factorial", "list", "domain-map", "continuum")
 #: for a key in such a table stays ready for the next one.
 RESERVED_SECTIONS: dict[str, str] = {}
 
-FORMATS = ("png", "tif", "exr")
-DTYPES = ("uint8", "uint16", "float")
-SAMPLES = (0, 1, 2, 4, 8, 16)
+FORMATS = tuple(SET_FORMATS)
+DTYPES = SAMPLE_TYPES
 
 
 # -- names ---------------------------------------------------------------------------------------------------------
-# Registries are imported when first used: importing the schema must not pull in numpy-heavy or GL modules.
 
 def _recipe_set(value: object) -> str:
-    from stimuli.facs.recipes import RECIPE_SETS
-
     name = _name(value, "a recipe set")
     if name not in RECIPE_SETS:
         raise _unknown("recipe set", name, RECIPE_SETS)
@@ -110,8 +114,6 @@ def _recipe_set(value: object) -> str:
 
 
 def _all_expressions() -> list[str]:
-    from stimuli.facs.recipes import RECIPE_SETS
-
     names: list[str] = []
     for recipe_set in RECIPE_SETS.values():
         names.extend(n for n in recipe_set.recipes if n not in names)
@@ -127,8 +129,6 @@ def _expression(value: object) -> str:
 
 
 def _view(value: object) -> str:
-    from stimuli.render.camera import VIEWS
-
     name = _name(value, "a view").lower()
     if name not in VIEWS:
         raise _unknown("view", name, VIEWS)
@@ -136,8 +136,6 @@ def _view(value: object) -> str:
 
 
 def _identity(value: object) -> str:
-    from stimuli.identity import identity_names
-
     name = _name(value, "an identity").lower()
     valid = identity_names()
     if name not in valid:
@@ -146,8 +144,6 @@ def _identity(value: object) -> str:
 
 
 def _light(value: object) -> str:
-    from stimuli.render.lights import LIGHTS
-
     name = _name(value, "a light preset").lower()
     if name not in LIGHTS:
         raise _unknown("light preset", name, LIGHTS)
@@ -158,27 +154,15 @@ def canonical_au(token: object) -> str:
     """The canonical spelling of an AU token: side prefix, code, then a letter A-E when the weight is a letter's
     weight in the default scale, nothing for weight 1, else ``:`` and the weight (``"l14a"`` -> ``"L14A"``,
     ``"12:0.5"`` -> ``"12C"``, ``"AU25:0.40"`` -> ``"25:0.4"``)."""
-    from stimuli.errors import FacsimError
-    from stimuli.facs.notation import DEFAULT_SCALE, parse_au
-
     text = _name(token, "an AU token")
     try:
-        spec = parse_au(text)
+        return canonical_token(parse_au(text))
     except FacsimError as exc:
         raise ValueError(str(exc)) from None
-    head = f"{spec.side or ''}{spec.code}"
-    if spec.weight == 1.0:
-        return head
-    for letter, weight in zip(DEFAULT_SCALE.letters, DEFAULT_SCALE.weights):
-        if spec.weight == weight:
-            return head + letter
-    return f"{head}:{spec.weight!r}"
 
 
 def _au_token(value: object, info: ValidationInfo) -> str:
     """A canonical AU token that the rig in the validation context (default: the packaged head) can show."""
-    from .checks import as_rig
-
     token = canonical_au(value)
     rig = as_rig((info.context or {}).get("rig"))
     why = rig.au_problem(token)
@@ -188,8 +172,6 @@ def _au_token(value: object, info: ValidationInfo) -> str:
 
 
 def _au_sort_key(token: str) -> tuple:
-    from stimuli.facs.notation import parse_au
-
     spec = parse_au(token)
     return (spec.code, spec.side or "", spec.weight)
 
@@ -200,8 +182,6 @@ def _au_list(tokens: list[str]) -> list[str]:
 
 
 def _intensity(value: object) -> float:
-    from stimuli.facs.notation import DEFAULT_SCALE
-
     if isinstance(value, str):
         letter = value.strip().upper()
         if letter in DEFAULT_SCALE.letters:
@@ -264,9 +244,6 @@ def _skin(value: object) -> Optional[str]:
     """A skin string (:func:`stimuli.colour.specs.parse_skin`) in its canonical spelling: ``preset:NAME`` (name
     lower-case), ``L=..,a=..,b=..`` or ``melanin=..,haemoglobin=..`` (numbers in their shortest form). The default
     skin (:data:`DEFAULT_SKIN`) is stored as ``None``, so writing it and leaving it out are one protocol."""
-    from stimuli.colour.specs import parse_skin
-    from stimuli.errors import FacsimError
-
     text = _name(value, "a skin")
     try:
         spec = parse_skin(text)
@@ -291,10 +268,6 @@ def _tint(value: object) -> str:
     ``name:STRENGTH`` (the tint's default strength written out), a regional change as ``REGIONS:CHANGES``
     (regions lower-case, de-duplicated, in :data:`stimuli.colour.tints.REGIONS` order; only the non-zero
     ``dL``, ``da``, ``db`` in that order, or ``haemoglobin``), then ``@expression`` when coupled."""
-    from stimuli.colour.specs import COUPLING_SUFFIX, parse_tint
-    from stimuli.colour.tints import REGIONS, tint_names
-    from stimuli.errors import FacsimError
-
     text = _name(value, "a tint")
     try:
         spec = parse_tint(text)
@@ -315,8 +288,6 @@ def _tint(value: object) -> str:
 
 
 def _max_tints() -> int:
-    from stimuli.render.renderer import MAX_TINTS
-
     return MAX_TINTS
 
 
@@ -347,7 +318,7 @@ AUList = Annotated[list[AUToken], AfterValidator(_au_list)]
 Intensity = Annotated[float, PlainValidator(_intensity)]
 Background = Annotated[str, PlainValidator(_background)]
 Point = Annotated[list[float], PlainValidator(_point)]
-Size = Annotated[int, Field(ge=16, le=8192)]
+Size = Annotated[int, Field(ge=SIZE_RANGE[0], le=SIZE_RANGE[1])]
 Repetitions = Annotated[int, Field(ge=1, le=1000)]
 RecipeSets = Annotated[list[RecipeSetName], BeforeValidator(_one_or_list), Field(min_length=1), _unique()]
 Poles = Annotated[list[ExpressionName], Field(min_length=4, max_length=4)]

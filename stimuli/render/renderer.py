@@ -17,13 +17,16 @@ import numpy as np
 
 from ..blend.interpolation import blend, vertex_normals
 from ..errors import RenderError
+from ..output.colour_encoding import encode
+from .appearance import SURFACES, Appearance
 from .camera import Camera, frame_camera, view_yaw
+from .frame import MAX_TINTS, check_background, check_size
 from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
 from .triangle_order import cache_friendly_order
 
-__all__ = ["FaceRenderer", "Appearance"]
+__all__ = ["FaceRenderer", "MAX_TINTS"]
 
 
 def _shader(name: str) -> str:
@@ -40,48 +43,8 @@ def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, 
                        fragment_shader=head + _shader("surface.glsl") + _shader(fragment))
 
 
-MAX_TINTS = 4
 _GL_SRGB8_ALPHA8 = 0x8C43
 _GL_FRAMEBUFFER_SRGB = 0x8DB9
-
-
-class Appearance:
-    """Surface albedos in linear sRGB (0..1): skin, lips, brow hair, iris, upper-eyelid skin, sclera; and the
-    strength of the skin grain (pores and fine normal variation; 0 = smooth, 1 = default).
-
-    The constructor's defaults are an uncalibrated light-to-intermediate skin, used only to calibrate skins;
-    :func:`default_appearance` is the default face's (a calibrated preset with its derived surfaces).
-    """
-
-    _COLOURS = ("skin", "lip", "brow", "iris", "lid", "sclera")
-
-    def __init__(self, skin=(0.52, 0.33, 0.25), lip=(0.42, 0.16, 0.14), brow=(0.035, 0.022, 0.015),
-                 iris=(0.16, 0.085, 0.04), lid=None, sclera=(0.78, 0.74, 0.70), grain: float = 1.0):
-        lid = skin if lid is None else lid
-        for name, value in zip(self._COLOURS, (skin, lip, brow, iris, lid, sclera)):
-            c = tuple(float(x) for x in value)
-            if len(c) != 3 or not all(0.0 <= x <= 1.0 for x in c):
-                raise ValueError(f"appearance {name} must be 3 linear sRGB values in 0..1, got {value!r}")
-            setattr(self, name, c)
-        if not 0.0 <= float(grain) <= 4.0:
-            raise ValueError(f"appearance grain must lie in 0..4, got {grain!r}")
-        self.grain = float(grain)
-
-    def as_dict(self) -> dict:
-        return {**{name: getattr(self, name) for name in self._COLOURS}, "grain": self.grain}
-
-
-def default_appearance() -> Appearance:
-    """The default skin (:data:`stimuli.appearance.DEFAULT_SKIN`), calibrated, with its derived surfaces."""
-    global _DEFAULT_APPEARANCE
-    if _DEFAULT_APPEARANCE is None:
-        from ..appearance import resolve_look
-
-        _DEFAULT_APPEARANCE = resolve_look(None).appearance
-    return _DEFAULT_APPEARANCE
-
-
-_DEFAULT_APPEARANCE: Appearance | None = None
 
 
 class FaceRenderer:
@@ -91,12 +54,15 @@ class FaceRenderer:
     ----------
     rig : FaceRig
     size : int
-        Image width and height in pixels (16..8192).
+        Image width and height in pixels (:data:`~stimuli.render.frame.SIZE_RANGE`).
     samples : int
         MSAA samples (0 or 1 = off; capped at what the driver allows, recorded in :attr:`samples`).
     view, light : str
         Default view (:data:`~stimuli.render.camera.VIEWS`) and light preset (:data:`~stimuli.render.lights.LIGHTS`).
     background : (4,) floats in 0..1, linear RGBA; alpha 0 gives a transparent background.
+    appearance : Appearance
+        The surface colours (default: :class:`Appearance`'s plain, uncalibrated defaults; pictures set
+        calibrated ones through :meth:`set_appearance`).
     ctx : moderngl.Context, optional
         Borrow a context (it is not released on close); by default the renderer creates its own on EGL.
 
@@ -111,17 +77,19 @@ class FaceRenderer:
     """
 
     def __init__(self, rig, size: int = 512, samples: int = 4, view: str = "frontal", light: str = "neutral",
-                 background=(0.5, 0.5, 0.5, 1.0), appearance: Appearance | None = None, ctx=None):
-        if not (isinstance(size, (int, np.integer)) and 16 <= size <= 8192):
-            raise ValueError(f"size must be an integer in 16..8192, got {size!r}")
+                 background=(0.5, 0.5, 0.5, 1.0), appearance: Appearance = Appearance(), ctx=None):
+        self._objects: list = []
+        self.ctx = None
+        check_size(size)
         self.rig, self.size = rig, int(size)
         self.view_name = view
         view_yaw(view)  # validate early
         self.light = get_light(light)
-        self.background = _check_background(background)
-        self.appearance = appearance or default_appearance()
+        self.background = check_background(background)
+        self.appearance = appearance
+        self.tints: tuple = ()
+        self._preview = None
         self.camera: Camera = frame_camera(rig.landmarks)
-        self._objects: list = []
         self._owns_ctx = ctx is None
         self.ctx = ctx or create_context()
         try:
@@ -160,7 +128,6 @@ class FaceRenderer:
                         (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
                         (self.vbo_tint, "4f", "in_tint")]
         self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4))
-        self.tints: tuple = ()
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
         self.depth_rb = self._keep(ctx.depth_renderbuffer((s, s), samples=self.samples))
@@ -220,7 +187,7 @@ class FaceRenderer:
 
     def _apply_appearance(self, appearance: Appearance) -> None:
         self.appearance = appearance
-        for name in Appearance._COLOURS:
+        for name in SURFACES:
             self._uniform(f"u_{name}", getattr(appearance, name))
         self._uniform("u_grain", appearance.grain)
 
@@ -247,7 +214,7 @@ class FaceRenderer:
 
     def _write_tint_deltas(self) -> None:
         deltas = np.zeros((MAX_TINTS, 3), np.float32)
-        for i, (_, d) in enumerate(getattr(self, "tints", ())):
+        for i, (_, d) in enumerate(self.tints):
             deltas[i] = d
         self._uniform("u_tint_delta", data=deltas.tobytes())
 
@@ -294,7 +261,7 @@ class FaceRenderer:
             return self._draw(v, view, light, pose, dtype, measure)
 
     def _preview_fbo(self):
-        if getattr(self, "_preview", None) is None:
+        if self._preview is None:
             s = self.size
             colour = self._keep(self.ctx.texture((s, s), 4, dtype="f1", internal_format=_GL_SRGB8_ALPHA8))
             depth = self._keep(self.ctx.depth_renderbuffer((s, s)))
@@ -409,8 +376,8 @@ class FaceRenderer:
     # ------------------------------------------------------------------ lifetime
     def close(self) -> None:
         """Release every GL object (reverse creation order), then the context if this renderer made it."""
-        objects, self._objects = getattr(self, "_objects", []), []
-        ctx = getattr(self, "ctx", None)
+        objects, self._objects = self._objects, []
+        ctx = self.ctx
         if ctx is None:
             return
         with ctx:
@@ -467,23 +434,9 @@ def _inner_lip_pair(rig) -> tuple[int, int, float]:
     return up, low, float(p[up, 1] - p[low, 1])
 
 
-def _check_background(bg) -> tuple[float, float, float, float]:
-    b = tuple(float(c) for c in bg)
-    if len(b) == 3:
-        b = b + (1.0,)
-    if len(b) != 4 or not all(0.0 <= c <= 1.0 for c in b):
-        raise ValueError(f"background must be 3 or 4 numbers in 0..1 (linear RGBA), got {bg!r}")
-    if b[3] not in (0.0, 1.0):
-        raise ValueError(f"background alpha must be 1 (opaque) or 0 (transparent), got {b[3]}")
-    # over a transparent background the resolved MSAA colour is premultiplied by coverage: clear to zero
-    return (0.0, 0.0, 0.0, 0.0) if b[3] == 0.0 else b
-
-
 def _encode(img: np.ndarray, dtype: str) -> np.ndarray:
     if dtype == "float":
         return np.ascontiguousarray(img)
-    from ..output.colour_encoding import encode
-
     if dtype not in ("uint8", "uint16"):
         raise ValueError(f"dtype must be 'float', 'uint8' or 'uint16', got {dtype!r}")
     return encode(img, dtype)

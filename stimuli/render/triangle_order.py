@@ -9,9 +9,7 @@ the cache and has the fewest triangles left (or, at a dead end, to the most rece
 still has some). It runs in time linear in the mesh.
 
 The order changes no pixel (each triangle rasterises the same wherever it comes in the draw; the depth test
-keeps the nearest fragment), only the time: on the default face at 512² the region pass alone takes 1.5-1.6
-against 1.9-2.0 ms (three runs of 80-150 draws); in whole frames the gain, 0-2 %, is within the machine's
-scatter (``bench/README.md``).
+keeps the nearest fragment), only the vertex work (``bench/README.md`` has what it saves).
 """
 
 from __future__ import annotations
@@ -32,8 +30,7 @@ def cache_friendly_order(triangles: np.ndarray, cache_size: int = CACHE_SIZE) ->
     """A permutation of ``triangles`` ``(m, 3)`` (indices into it, ``(m,) int64``) for vertex-cache reuse.
 
     Every triangle appears exactly once; each keeps its own vertex order (so its winding, and culling, are
-    unchanged). Results are remembered per mesh, so renderers built on the same rig pay once (about 20 ms for
-    the default face's 9,548 triangles).
+    unchanged). Results are remembered per mesh, so renderers built on the same rig pay once.
     """
     tris = np.ascontiguousarray(triangles, np.int64)
     if tris.ndim != 2 or tris.shape[1] != 3:

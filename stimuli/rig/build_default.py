@@ -44,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..blend.interpolation import vertex_normals
 from ..output.files import file_sha256
 from .regions import compute_regions, landmarks_from_mesh
 
@@ -271,8 +272,6 @@ def _append_target(idx, d, remap, name, t_idx, t_val, t_off, dropped_ok, dropped
 
 
 def _normals(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    from ..blend.interpolation import vertex_normals
-
     return vertex_normals(p.astype(np.float32), tri)
 
 

@@ -13,6 +13,12 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from ..errors import RigError
+from ..output.files import write_atomically
+from .facerig import FaceRig
+from .gltf import write_glb
+from .importing import import_rig, mapping_template, save_rig
+
 __all__ = ["register"]
 
 
@@ -41,8 +47,6 @@ def register(subparsers) -> None:
 
 
 def _cmd_import(args) -> int:
-    from ..errors import RigError
-    from .importing import import_rig, mapping_template, save_rig
 
     if args.write_mapping_template is not None:
         if args.output is not None or args.mapping is not None:
@@ -68,9 +72,6 @@ def _cmd_import(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from . import FaceRig
-    from .gltf import write_glb
-
     rig = FaceRig.default() if str(args.rig).lower() == "default" else FaceRig.load(args.rig)
     write_glb(rig, args.output)
     print(f"{args.output}: {rig.n_vertices} vertices, {rig.n_targets} morph targets (units: decimetres)")
@@ -78,6 +79,4 @@ def _cmd_export(args) -> int:
 
 
 def _write_text(path: Path, text: str) -> None:
-    from ..output.files import write_atomically
-
     write_atomically(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))

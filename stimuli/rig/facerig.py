@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import RigError
+from ..errors import FACSError, RigError, UnknownNameError
+from ..facs.mapping import AUMapping
 
 __all__ = ["FaceRig", "DEFAULT_RIG_PATH"]
 
@@ -230,8 +231,6 @@ class FaceRig:
 
     def target_index(self, name: str) -> int:
         """Index of a target by name (raises :class:`~stimuli.errors.UnknownNameError`)."""
-        from ..errors import UnknownNameError
-
         try:
             return self.target_names.index(name)
         except ValueError:
@@ -239,8 +238,6 @@ class FaceRig:
 
     def region(self, name: str) -> np.ndarray:
         """``(n,) float32`` soft weight of a named region."""
-        from ..errors import UnknownNameError
-
         if name not in self.region_names:
             raise UnknownNameError("region", name, self.region_names)
         return self.region_weights[self.region_names.index(name)]
@@ -264,9 +261,6 @@ class FaceRig:
 def _check_mapping(where: str, text: str, target_names: tuple[str, ...]) -> None:
     """The rig's own AU mapping must parse and name only targets the rig has (or declare missing ones
     unsupported)."""
-    from ..errors import FACSError
-    from ..facs.mapping import AUMapping
-
     try:
         AUMapping.from_toml(text, origin=f"{where} [au_mapping_toml]").for_targets(target_names)
     except FACSError as exc:

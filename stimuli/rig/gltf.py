@@ -42,10 +42,14 @@ import os
 import struct
 from dataclasses import dataclass, field
 from pathlib import Path
+from urllib.parse import unquote
 
 import numpy as np
 
-from ..errors import RigError
+from ..blend.interpolation import vertex_normals
+from ..errors import OutputError, RigError
+from ..output.files import write_atomically
+from ..versions import facsim_version
 
 __all__ = ["GltfMesh", "FACSIM_VERTEX", "FORMAT_VERSION", "write_glb", "glb_bytes", "read_gltf"]
 
@@ -101,8 +105,6 @@ class _Builder:
 
 def glb_bytes(rig) -> bytes:
     """The bytes of the GLB file :func:`write_glb` writes for ``rig`` (a :class:`~stimuli.rig.FaceRig`)."""
-    from ..blend.interpolation import vertex_normals
-
     tri = rig.triangles.astype(np.int64)
     m = len(tri)
     # one glTF vertex per distinct (rig vertex, UV) pair: split at seams only
@@ -158,7 +160,7 @@ def glb_bytes(rig) -> bytes:
         },
     }
     doc = {
-        "asset": {"version": "2.0", "generator": f"facsim {_facsim_version()} (stimuli.rig.gltf)"},
+        "asset": {"version": "2.0", "generator": f"facsim {facsim_version()} (stimuli.rig.gltf)"},
         "scene": 0,
         "scenes": [{"nodes": [0]}],
         "nodes": [{"name": "facsim-face", "mesh": 0}],
@@ -183,23 +185,11 @@ def write_glb(rig, path: "str | os.PathLike") -> Path:
 
     Raises :class:`~stimuli.errors.OutputError` when the file cannot be written.
     """
-    from ..errors import OutputError
-    from ..output.files import write_atomically
-
     p = Path(path)
     if p.suffix.lower() != ".glb":
         raise OutputError(f"cannot write {str(p)!r}: a rig exports to a .glb file")
     data = glb_bytes(rig)
     return write_atomically(p, lambda tmp: tmp.write_bytes(data))
-
-
-def _facsim_version() -> str:
-    from importlib import metadata
-
-    try:
-        return metadata.version("facsim")
-    except metadata.PackageNotFoundError:  # pragma: no cover - facsim runs installed
-        return "unknown"
 
 
 # ---------------------------------------------------------------------------------------------------- reading
@@ -416,8 +406,6 @@ def _load_document(path: Path) -> tuple[dict, list[bytes]]:
             except (IndexError, ValueError) as exc:
                 raise RigError(f"{path}: buffer {i} has a bad data URI ({exc})") from exc
         else:
-            from urllib.parse import unquote
-
             file = path.parent / unquote(uri)
             try:
                 data = file.read_bytes()

@@ -49,10 +49,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FACSError, RigError
+from ..errors import FACSError, OutputError, RigError
+from ..facs.au_table import AU_TABLE
+from ..facs.mapping import ARKIT52_TARGETS, AUMapping, target_side
 from ..output.files import file_sha256
-from .build_default import MATERIALS, _triangulate
+from ..versions import facsim_version
+from .build_default import MATERIALS, _triangulate, save
 from .facerig import FaceRig
+from .gltf import read_gltf
+from .regions import compute_regions
 
 __all__ = ["IMPORTER_VERSION", "ImportedRig", "import_rig", "read_source", "mapping_template", "save_rig"]
 
@@ -213,8 +218,6 @@ def _read_obj_folder(folder: Path) -> _Source:
 
 
 def _read_gltf_file(path: Path) -> _Source:
-    from .gltf import read_gltf
-
     g = read_gltf(path)
     if not g.target_names:
         raise RigError(f"{path}: the mesh has no morph targets (shape keys); export them with the mesh")
@@ -410,8 +413,6 @@ def _arkit_text() -> str:
 
 def _choose_mapping(src: _Source, mapping, warnings: list[str]) -> tuple[str, object]:
     """The mapping text to store in the rig (``""`` when a shipped mapping covers it) and the mapping."""
-    from ..facs.mapping import ARKIT52_TARGETS, AUMapping
-
     names = src.target_names
     if mapping is not None:
         path = Path(mapping)
@@ -456,9 +457,6 @@ def mapping_template(path: "str | os.PathLike") -> str:
     every other AU is ``unsupported = "not mapped yet"`` with empty ``both``/``left``/``right`` tables in
     comments, to fill in (a filled entry drops its ``unsupported`` line).
     """
-    from ..facs.au_table import AU_TABLE
-    from ..facs.mapping import AUMapping, target_side
-
     src = read_source(path)
     names = src.target_names
     arkit = AUMapping.from_toml(_arkit_text(), origin="arkit52.toml").for_targets(names)
@@ -597,8 +595,6 @@ def _landmarks(p: np.ndarray, deltas: np.ndarray, groups: dict, vert_mat: np.nda
 
 
 def _regions(p: np.ndarray, vert_mat: np.ndarray, marks: dict, warnings: list[str]):
-    from .regions import compute_regions
-
     arrays = {"neutral": p.astype(np.float32), "vertex_material": vert_mat, "material_names": np.asarray(MATERIALS)}
     try:
         with np.errstate(all="ignore"):
@@ -701,7 +697,7 @@ def import_rig(path: "str | os.PathLike", mapping: "str | os.PathLike | None" = 
     provenance = {
         "builder": "stimuli.rig.importing",
         "importer_version": IMPORTER_VERSION,
-        "facsim_version": _facsim_version(),
+        "facsim_version": facsim_version(),
         "source": {"name": src.path.name, "kind": src.kind, "files_sha256": src.files},
         "units": "decimetres (facsim rig units); +y up, +z out of the face, +x the subject's left",
         "source_units": unit,
@@ -742,9 +738,6 @@ def import_rig(path: "str | os.PathLike", mapping: "str | os.PathLike | None" = 
 
 def save_rig(imported: ImportedRig, out: "str | os.PathLike") -> Path:
     """Write an imported rig as the ``.npz`` :meth:`FaceRig.load` reads (atomically); returns the path."""
-    from ..errors import OutputError
-    from .build_default import save
-
     p = Path(out)
     if p.suffix.lower() != ".npz":
         raise OutputError(f"cannot write {str(p)!r}: a rig is saved as a .npz file")
@@ -753,10 +746,4 @@ def save_rig(imported: ImportedRig, out: "str | os.PathLike") -> Path:
     except OSError as exc:
         raise OutputError(f"cannot write {str(p)!r}: {exc.strerror or exc}") from exc
     return p
-
-
-def _facsim_version() -> str:
-    from .gltf import _facsim_version as v
-
-    return v()
 

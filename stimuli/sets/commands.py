@@ -19,6 +19,9 @@ import signal
 import sys
 from pathlib import Path
 
+from ..output.files import file_sha256, write_atomically
+from ..rig import FaceRig
+
 __all__ = ["register", "DEFAULT_MAX_IMAGES"]
 
 DEFAULT_MAX_IMAGES = 2000
@@ -62,7 +65,7 @@ def register(subparsers) -> None:
 
 
 def _print_problems(exc) -> None:
-    problems = list(getattr(exc, "problems", None) or [])
+    problems = exc.problems
     if not problems:
         print(f"facsim: error: {exc}", file=sys.stderr)
         return
@@ -73,7 +76,7 @@ def _print_problems(exc) -> None:
 
 
 def _confirm(plan, limit: int, yes: bool) -> None:
-    from .render_set import StimulusSetError
+    from .render_set import StimulusSetError  # the renderer (moderngl) comes with it: only when planning
 
     if yes or plan.n_planned <= limit:
         return
@@ -95,20 +98,15 @@ def _confirm(plan, limit: int, yes: bool) -> None:
 
 
 def _cmd_stimuli(args) -> int:
+    # the command's work (the renderer, pydantic, pandas) is imported when it runs, so `facsim --help` stays light
+    from ..protocol import ProtocolError, expand, load_protocol
     from .render_set import parse_shard, render_set
 
-    try:
-        from ..protocol import ProtocolError, expand, load_protocol
-    except ImportError as exc:  # pragma: no cover - the protocol package ships with facsim
-        print(f"facsim: error: the protocol package is not available ({exc})", file=sys.stderr)
-        return 2
     shard = parse_shard(args.shard)
     jobs = args.jobs if args.jobs > 0 else (os.cpu_count() or 1)
     if args.max_images < 0:
         print(f"facsim: error: --max-images must be 0 or more, got {args.max_images}", file=sys.stderr)
         return 2
-    from ..rig import FaceRig
-
     rig = FaceRig.load(args.rig) if args.rig else None
     try:
         proto = load_protocol(args.protocol, rig=rig)
@@ -142,8 +140,7 @@ def _cmd_stimuli(args) -> int:
 
 
 def _verified(folder: Path):
-    from . import manifest as mf
-    from ..output.files import file_sha256
+    from . import manifest as mf  # pandas: only for the command that reads manifests
 
     frame = mf.read_manifest(folder)
     bad = []
@@ -163,8 +160,6 @@ def _verified(folder: Path):
 
 def _place(src: Path, dst: Path) -> None:
     """Put a copy of ``src`` at ``dst`` atomically (a hard link when both are on one file system)."""
-    from ..output.files import write_atomically
-
     if dst.exists() and os.path.samefile(src, dst):
         return
     def put(tmp: Path) -> None:
@@ -177,8 +172,7 @@ def _place(src: Path, dst: Path) -> None:
 
 
 def _cmd_merge(args) -> int:
-    from . import manifest as mf
-    from ..output.files import file_sha256
+    from . import manifest as mf  # pandas and the renderer: only for this command
     from .render_set import _Lock, _check_folder
 
     frames = [_verified(part) for part in args.parts]

@@ -83,6 +83,7 @@ from typing import TYPE_CHECKING
 
 from ..errors import FacsimError
 from ..output.files import write_atomically
+from ..output.images import jsonable
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -173,8 +174,6 @@ def _level(value):
         return value
     if hasattr(value, "item") and getattr(value, "ndim", 1) == 0:  # numpy scalar
         return value.item()
-    from ..output.images import jsonable
-
     return json.dumps(jsonable(value, "factor level"), sort_keys=True, separators=(",", ":"))
 
 
@@ -299,7 +298,7 @@ def normalise(frame: pd.DataFrame) -> pd.DataFrame:
     ``au.`` and ``shape.`` cells missing in a row (an AU another row uses) become 0; missing fixed cells are an
     error. Idempotent.
     """
-    import pandas as pd
+    import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 
     order = _column_order(frame.columns)
     weights = [c for c in order if c.startswith(("au.", "shape."))]
@@ -334,7 +333,7 @@ def normalise(frame: pd.DataFrame) -> pd.DataFrame:
 
 def make_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
     """A manifest :class:`~pandas.DataFrame` from rows made by :func:`make_row` (any order), normalised."""
-    import pandas as pd
+    import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 
     rows = sorted(rows, key=lambda r: r["index"])  # first-seen column order = design order
     if not rows:
@@ -373,7 +372,7 @@ def read_manifest(path: "str | os.PathLike") -> pd.DataFrame:
     Returns it normalised (:func:`normalise`). Raises :class:`ManifestError` when there is none or it
     cannot be read.
     """
-    import pandas as pd
+    import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 
     p = Path(path)
     if p.is_dir():
@@ -402,7 +401,7 @@ def merge(parts: Sequence[pd.DataFrame]) -> pd.DataFrame:
     part only with the same index and image hash (it is then listed once); two different stimuli may not
     claim the same ``index``. Raises :class:`ManifestError` naming the conflict.
     """
-    import pandas as pd
+    import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 
     parts = [normalise(p) for p in parts]
     if not parts:

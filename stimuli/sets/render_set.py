@@ -37,7 +37,9 @@ built once per process and cached); requests are handed out sorted by that key, 
 
 from __future__ import annotations
 
+import ctypes
 import errno
+import fcntl
 import json
 import multiprocessing
 import os
@@ -49,18 +51,24 @@ import threading
 import time
 import traceback
 from collections import OrderedDict
-from dataclasses import dataclass, field
-from importlib import metadata as _md
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Callable, Sequence
 
 from ..errors import FacsimError, OutputError
+from ..face import resolve
 from ..output.files import file_sha256, write_atomically
+from ..output.images import SET_FORMATS, sample_types
+from ..picture.image import render_image
+from ..protocol.design import StimulusRequest
+from ..render.renderer import FaceRenderer
+from ..rig import DEFAULT_RIG_PATH, FaceRig
+from ..versions import facsim_version
 from . import manifest as _mf
 from .progress import Progress
 
 __all__ = ["render_set", "plan_set", "SetPlan", "SetResult", "Task", "StimulusSetError", "parse_shard",
-           "facsim_version", "LOCK_NAME"]
+           "LOCK_NAME"]
 
 LOCK_NAME = ".facsim-stimuli.lock"
 _TEMP_PATTERN = re.compile(r"^\..+\.[0-9a-f]{32}\.(tmp|probe)$")
@@ -71,13 +79,6 @@ WORKER_ENV = {"OPENBLAS_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "MKL_NUM_THRE
 
 class StimulusSetError(FacsimError):
     """A stimulus set cannot be planned or rendered (bad requests, duplicate ids, a failed worker...)."""
-
-
-def facsim_version() -> str:
-    try:
-        return _md.version("facsim")
-    except _md.PackageNotFoundError:  # pragma: no cover - the package is installed to run at all
-        return "unknown"
 
 
 def parse_shard(text: "str | tuple[int, int] | None") -> tuple[int, int]:
@@ -101,12 +102,13 @@ def parse_shard(text: "str | tuple[int, int] | None") -> tuple[int, int]:
 
 @dataclass(frozen=True)
 class Task:
-    """One image to render: its position in the design, id, file (relative to the set folder) and request."""
+    """One image to render: its position in the design, id, file (relative to the set folder) and request
+    (with its resolved face)."""
 
     index: int
     id: str
     file: str
-    request: Any
+    request: StimulusRequest
 
 
 @dataclass
@@ -149,16 +151,9 @@ def _renderer_key(options) -> tuple:
     return (int(options.size), int(options.samples), tuple(float(c) for c in options.background))
 
 
-def _request_rig(request, rig):
-    """The rig a request is drawn on: its identity's rig (:meth:`StimulusRequest.on_rig`), else ``rig``."""
-    on_rig = getattr(request, "on_rig", None)
-    return on_rig(rig) if on_rig is not None else rig
-
-
-def _request_key(request) -> tuple:
+def _request_key(request: StimulusRequest) -> tuple:
     """What a renderer is bound to: the identity (its rig), then size, samples and background."""
-    return (str(getattr(request, "identity", "base")), bool(getattr(request, "calibrate_intensity", False)),
-            *_renderer_key(request.options))
+    return (request.identity, *_renderer_key(request.options))
 
 
 def _check_folder(folder: Path) -> None:
@@ -177,44 +172,48 @@ def _check_folder(folder: Path) -> None:
         raise OutputError(f"cannot write in the stimulus folder {str(folder)!r}: {exc.strerror or exc}") from exc
 
 
-def _validate_requests(requests: Sequence, rig) -> None:
-    """Every request's options and face are checked before anything is rendered; all problems are listed."""
-    from ..face import resolve
-
+def _resolved_requests(requests: Sequence[StimulusRequest], rig: FaceRig) -> list[StimulusRequest]:
+    """Every request checked before anything is rendered, and each face resolved once (requests from a
+    loaded protocol come resolved already); all problems are listed in one :class:`StimulusSetError`."""
     problems: list[str] = []
-    seen: dict[str, str | None] = {}
+    seen: dict = {}
+    out = []
     for index, req in enumerate(requests):
         try:
             req.options.validate()
-            if req.image_format not in ("png", "tif", "exr"):
-                raise ValueError(f"image format must be png, tif or exr, got {req.image_format!r}")
-            if req.image_format == "png" and req.options.dtype == "float":
-                raise ValueError("png cannot hold float samples; use tif or exr")
+            if req.image_format not in SET_FORMATS:
+                raise ValueError(f"image format must be {', '.join(SET_FORMATS)}, got {req.image_format!r}")
+            if req.options.dtype not in sample_types(req.image_format):
+                raise ValueError(f"{req.image_format} cannot hold {req.options.dtype} samples; use "
+                                 f"{' or '.join(sample_types(req.image_format))}")
         except (ValueError, FacsimError) as exc:
             problems.append(f"stimulus {index}: {exc}")
-        key = repr((req.face, getattr(req, "identity", "base"), getattr(req, "calibrate_intensity", False)))
-        if key not in seen:
-            try:
-                resolve(req.face, _request_rig(req, rig))
-                seen[key] = None
-            except (ValueError, FacsimError) as exc:
-                seen[key] = str(exc)
-        if seen[key] is not None:
-            problems.append(f"stimulus {index}: {seen[key]}")
+        if req.resolved is None or req.resolved.spec != req.face:  # unresolved, or its face was replaced since
+            key = (req.face, req.identity if req.calibrate_intensity else None)
+            if key not in seen:
+                try:
+                    seen[key] = (None, resolve(req.face, rig, calibration=req.calibration(rig)))
+                except (ValueError, FacsimError) as exc:
+                    seen[key] = (str(exc), None)
+            problem, face = seen[key]
+            if problem is not None:
+                problems.append(f"stimulus {index}: {problem}")
+                continue
+            req = replace(req, resolved=face)
+        out.append(req)
     if problems:
         shown = problems[:20] + ([f"... and {len(problems) - 20} more"] if len(problems) > 20 else [])
         raise StimulusSetError(f"{len(problems)} stimuli cannot be made:\n  " + "\n  ".join(shown))
+    return out
 
 
 def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: str, shard=None,
              rig=None) -> SetPlan:
     """Decide what a run in ``folder`` renders and keeps (see the module docstring, step 1).
 
-    Checks every request first (:class:`StimulusSetError` listing all problems) and reads the folder's
-    manifest if there is one; creates nothing.
+    Checks every request first and resolves its face (:class:`StimulusSetError` listing all problems) and
+    reads the folder's manifest if there is one; creates nothing.
     """
-    from ..rig import FaceRig
-
     folder = Path(folder)
     shard = parse_shard(shard)
     rig = rig or FaceRig.default()
@@ -228,7 +227,7 @@ def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: 
         ids[sid] = index
     order = list(ids)  # ids in design order
     mine = [i for i in range(len(order)) if i % shard[1] == shard[0]]
-    _validate_requests([requests[i] for i in mine], rig)
+    checked = dict(zip(mine, _resolved_requests([requests[i] for i in mine], rig)))
 
     old: dict[str, dict] = {}
     listed: list[set | None] = []  # the ids each manifest file lists (None: missing or unreadable)
@@ -247,7 +246,7 @@ def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: 
         listed.append(None if rows is None else set(rows))
     todo, kept, rewrite = [], [], []
     for i in mine:
-        sid, req = order[i], requests[i]
+        sid, req = order[i], checked[i]
         file = _mf.image_file(sid, req.image_format)
         row = old.get(sid)
         path = folder / file
@@ -328,22 +327,18 @@ class _Renderer:
     """Renders tasks into one folder, reusing a FaceRenderer per (identity, size, samples, background)."""
 
     def __init__(self, folder: Path, protocol_hash: str, rig=None):
-        from ..rig import FaceRig
-
         self.folder, self.protocol_hash = Path(folder), protocol_hash
         # a worker process gets the rig's file name (a FaceRig does not cross processes cheaply)
         self.rig = FaceRig.load(rig) if isinstance(rig, (str, Path)) else (rig or FaceRig.default())
         self._renderers: OrderedDict[tuple, Any] = OrderedDict()
 
-    def _renderer(self, request):
-        from ..render.renderer import FaceRenderer
-
+    def _renderer(self, request: StimulusRequest) -> FaceRenderer:
         key, options = _request_key(request), request.options
         r = self._renderers.get(key)
         if r is None:
             if len(self._renderers) >= _RENDERERS_PER_WORKER:
                 self._renderers.popitem(last=False)[1].close()
-            r = FaceRenderer(_request_rig(request, self.rig), size=options.size, samples=options.samples,
+            r = FaceRenderer(request.on_rig(self.rig), size=options.size, samples=options.samples,
                              view=options.view, light=options.light, background=options.background)
             self._renderers[key] = r
         else:
@@ -351,11 +346,9 @@ class _Renderer:
         return r
 
     def render(self, task: Task) -> dict:
-        from ..picture import render_image
-
         req = task.request
         path = self.folder / task.file
-        record = render_image(req.face, path, req.options, renderer=self._renderer(req))
+        record = render_image(req.resolved, path, req.options, renderer=self._renderer(req))
         try:
             sha, size = file_sha256(path), path.stat().st_size
         except OSError as exc:
@@ -374,8 +367,6 @@ class _Renderer:
 def _die_with_parent() -> None:
     if sys.platform.startswith("linux"):
         try:
-            import ctypes
-
             libc = ctypes.CDLL(None, use_errno=True)
             libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
         except (OSError, AttributeError):  # pragma: no cover - the parent-pid check still applies
@@ -434,8 +425,6 @@ class _Lock:
         self.fd = None
 
     def __enter__(self):
-        import fcntl
-
         try:
             self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         except OSError as exc:
@@ -671,8 +660,6 @@ def _run_here(todo: list[Task], folder: Path, protocol_hash: str, book: _Book, b
 
 def _run_workers(todo: list[Task], folder: Path, protocol_hash: str, book: _Book, bar, jobs: int,
                  stop: _StopRequest, rig=None) -> bool:
-    from ..rig import DEFAULT_RIG_PATH
-
     rig_file = None if rig is None or Path(rig.source) == DEFAULT_RIG_PATH else str(rig.source)
     if rig_file is not None and not Path(rig_file).is_file():
         raise _Stop("facsim", f"the rig {rig_file!r} is not a file, so worker processes cannot load it; use --jobs 1")

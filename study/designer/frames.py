@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from stimuli.face import resolve
+from stimuli.errors import FacsimError
 from stimuli.output.colour_encoding import encode
 
 from .state import DesignState
@@ -253,11 +253,11 @@ class _Drawer:
         self._renderers: dict[tuple, object] = {}
 
     def draw(self, state: DesignState, preview: bool) -> Frame:
-        from stimuli.picture import render_pixels, render_preview_pixels
+        # the renderer (moderngl) is loaded in the render process only, never in the server's
+        from stimuli.picture.image import render_pixels, render_preview_pixels
 
         t0 = time.perf_counter()
-        rig = state.rig_for(self.rig)
-        face = resolve(state.face, rig)
+        rig, face = state.resolve(self.rig)
         r = self._renderer(state, rig)
         if preview and not state.options.mask:
             rgba = render_preview_pixels(face, state.options, r)
@@ -269,19 +269,19 @@ class _Drawer:
                      fill=fill)
 
     def png(self, state: DesignState) -> tuple[bytes, str]:
-        from stimuli.picture import render_image
+        from stimuli.picture.image import render_image  # moderngl: in the render process only
 
-        rig = state.rig_for(self.rig)
+        rig, face = state.resolve(self.rig)
         renderer = self._renderer(state, rig)
         with tempfile.TemporaryDirectory(prefix="facsim-design-") as folder:
             path = Path(folder) / "face.png"
-            render_image(state.face, path, state.options, rig=rig, renderer=renderer)
+            render_image(face, path, state.options, rig=rig, renderer=renderer)
             data = path.read_bytes()
         return data, f"face-{hashlib.sha256(state.query().encode()).hexdigest()[:10]}.png"
 
     def _renderer(self, state: DesignState, rig):
         """The renderer for ``state`` on ``rig`` (it draws the previews too)."""
-        from stimuli.render.renderer import FaceRenderer
+        from stimuli.render.renderer import FaceRenderer  # moderngl: in the render process only
 
         o = state.options
         key = (id(rig), o.size, o.samples, tuple(o.background))
@@ -345,8 +345,6 @@ def _child_main(conn, rig, shared_name: str) -> None:
                 pickle.loads(pickle.dumps(exc))  # some error classes take other arguments than their message
                 reply = (False, exc)
             except Exception:
-                from stimuli.errors import FacsimError
-
                 kind = FacsimError if isinstance(exc, FacsimError) else RuntimeError
                 reply = (False, kind(str(exc)))
         conn.send(reply)

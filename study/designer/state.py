@@ -29,7 +29,6 @@ loader, and raises :class:`StateError` naming the key and the value, so a bad li
 
 from __future__ import annotations
 
-import argparse
 import shlex
 from dataclasses import dataclass, replace
 from typing import Mapping, Sequence
@@ -37,11 +36,14 @@ from urllib.parse import urlencode
 
 from stimuli.blend.domain_map import DEFAULT_POLES
 from stimuli.errors import FacsimError
-from stimuli.face import FaceSpec, resolve
-from stimuli.facs.notation import parse_au
-from stimuli.facs.recipes import expression_names, parse_expression_token, recipe_set_names
-from stimuli.picture import RenderOptions
-from stimuli.protocol.schema import canonical_au
+from stimuli.face import Expression, FaceSpec, parse_map_point, parse_poles, resolve
+from stimuli.facs.notation import canonical_token, parse_au
+from stimuli.facs.recipes import expression_names, recipe_set_names
+from stimuli.identity import get_identity, identity_rig
+from stimuli.identity.calibration import calibration_factors
+from stimuli.picture.options import RenderOptions, parse_background
+from stimuli.protocol._base import did_you_mean
+from stimuli.rig import FaceRig
 
 __all__ = ["DesignState", "StateError", "KEYS", "SIZE_RANGE"]
 
@@ -60,13 +62,6 @@ class StateError(FacsimError):
         self.key = key
 
 
-def _cli_parser(name: str):
-    # the command line's own value parsers, so a link and `facsim render` read a value the same way
-    from stimuli import cli
-
-    return getattr(cli, name)
-
-
 def _one(params: Mapping[str, Sequence[str]], key: str) -> str | None:
     values = params.get(key) or []
     if len(values) > 1:
@@ -82,13 +77,14 @@ def _number_text(x: float) -> str:
 @dataclass(frozen=True)
 class DesignState:
     """One face on the designer page: what to draw (:class:`~stimuli.face.FaceSpec`), how (the render options),
-    and the spellings it was given in (``background`` as typed, canonical AU tokens)."""
+    and the spellings it was given in (the expression with its intensity as typed, ``background`` as typed)."""
 
     face: FaceSpec
     options: RenderOptions
     background_text: str = _DEFAULT_BACKGROUND
     identity: str = "base"
     calibrate: bool = False
+    expression_text: str | None = None
 
     # ------------------------------------------------------------------ reading
     @classmethod
@@ -97,8 +93,6 @@ class DesignState:
         :class:`StateError` for an unknown key or a bad value, naming the key."""
         for key in params:
             if key not in KEYS:
-                from stimuli.protocol._base import did_you_mean
-
                 raise StateError(key, f"unknown key{did_you_mean(key, KEYS)}; the keys are {', '.join(KEYS)}")
         recipes = _one(params, "recipes") or FaceSpec().recipes
         if recipes not in recipe_set_names():
@@ -109,44 +103,43 @@ class DesignState:
             raise StateError("map", "give a map point or an expression, not both")
         if map_text is not None:
             try:
-                point = _cli_parser("_map_point")(map_text)
-            except argparse.ArgumentTypeError as exc:
-                raise StateError("map", str(exc).replace("--map", "map")) from None
+                point = parse_map_point(map_text)
+            except FacsimError as exc:
+                raise StateError("map", str(exc)) from None
             if not all(-1.0 <= c <= 1.0 for c in point):
                 raise StateError("map", f"x and y must lie in -1..1, got {map_text!r}")
             face = replace(face, map_point=point)
         poles = _one(params, "poles")
         if poles is not None:
             try:
-                names = _cli_parser("_poles")(poles)
-            except argparse.ArgumentTypeError as exc:
-                raise StateError("poles", str(exc).replace("--poles", "poles")) from None
+                names = parse_poles(poles)
+            except FacsimError as exc:
+                raise StateError("poles", str(exc)) from None
             valid = expression_names(recipes)
             for name in names:
-                if name.lower() not in valid:
+                if name not in valid:
                     raise StateError("poles", f"{name!r} is not an expression of {recipes}; valid: {', '.join(valid)}")
-            face = replace(face, poles=tuple(n.lower() for n in names))
+            face = replace(face, poles=names)
+        expression_text = None
         if expression is not None:
             try:
-                name, intensity = parse_expression_token(expression, recipes)
+                parsed = Expression.parse(expression, recipes)
             except FacsimError as exc:
                 raise StateError("expression", str(exc)) from None
             level = expression.partition(":")[2].strip()
             level = level.upper() if level.isalpha() else level
-            face = replace(face, expression=f"{name}:{level}" if level else name)
-        tokens = []
+            expression_text = f"{parsed.name}:{level}" if level else parsed.name
+            face = replace(face, expression=parsed)
+        aus = []
         for token in params.get("au", []):
             try:
-                spec = parse_au(token)
+                aus.append(parse_au(token))
             except FacsimError as exc:
                 raise StateError("au", str(exc)) from None
-            tokens.append((spec.code, spec.side or "", spec.weight, canonical_au(token)))
-        # the protocol's spelling and order (AUs combine order-free), so a saved item loads as this very face
-        face = replace(face, aus=tuple(t[-1] for t in sorted(tokens)))
+        # the protocol's order (AUs combine order-free), so a saved item loads as this very face
+        face = replace(face, aus=tuple(sorted(aus, key=lambda a: (a.code, a.side or "", a.weight))))
         options = cls._options(params)
         identity = (_one(params, "identity") or "base").strip().lower()
-        from stimuli.identity import get_identity
-
         try:
             identity = get_identity(identity).name  # the library's check: its message lists the valid names
         except FacsimError as exc:
@@ -154,20 +147,21 @@ class DesignState:
         calibrate = _one(params, "calibrate")
         if calibrate not in (None, "0", "1"):
             raise StateError("calibrate", f"must be 0 or 1, got {calibrate!r}")
-        state = cls(face, options, _one(params, "background") or _DEFAULT_BACKGROUND, identity, calibrate == "1")
+        state = cls(face, options, _one(params, "background") or _DEFAULT_BACKGROUND, identity, calibrate == "1",
+                    expression_text)
         state.check(rig)
         return state
 
     def rig_for(self, rig=None):
         """The rig this state's face is drawn on: ``rig`` (default: the packaged head) with the identity."""
-        from stimuli.rig import FaceRig
+        return identity_rig(rig or FaceRig.default(), self.identity)
 
-        rig = rig or FaceRig.default()
-        if self.identity == "base" and not self.calibrate:
-            return rig
-        from stimuli.identity import identity_rig
-
-        return identity_rig(rig, self.identity, calibrate=self.calibrate)
+    def resolve(self, rig=None):
+        """``(rig, resolved face)``: the face resolved on :meth:`rig_for` with the identity's intensity
+        calibration when asked for."""
+        base = rig or FaceRig.default()
+        calibration = calibration_factors(base, self.identity) if self.calibrate else None
+        return self.rig_for(base), resolve(self.face, base, calibration=calibration)
 
     @staticmethod
     def _options(params) -> RenderOptions:
@@ -190,11 +184,11 @@ class DesignState:
             if background.strip().lower() == "transparent":
                 raise StateError("background", "the designer shows opaque backgrounds: a grey level 0..255 or #RRGGBB")
             try:
-                kw["background"] = _cli_parser("_background")(background)
-            except argparse.ArgumentTypeError as exc:
-                raise StateError("background", str(exc).replace("--background", "background")) from None
+                kw["background"] = parse_background(background)
+            except FacsimError as exc:
+                raise StateError("background", str(exc)) from None
         else:
-            kw["background"] = _cli_parser("_background")(_DEFAULT_BACKGROUND)
+            kw["background"] = parse_background(_DEFAULT_BACKGROUND)
         mask = _one(params, "mask")
         if mask is not None:
             if mask not in ("0", "1"):
@@ -216,11 +210,11 @@ class DesignState:
         """Resolve the face on ``rig`` (default: the packaged head), so an AU the rig cannot show is a
         :class:`StateError` now rather than a failed frame."""
         try:
-            identity_rig = self.rig_for(rig)
+            self.rig_for(rig)
         except FacsimError as exc:
             raise StateError("identity", str(exc)) from None
         try:
-            resolve(self.face, identity_rig)
+            self.resolve(rig)
         except FacsimError as exc:
             raise StateError("au" if self.face.aus else "expression", str(exc)) from None
 
@@ -230,7 +224,8 @@ class DesignState:
         f = self.face
         o = self.options
         return {"recipes": f.recipes, "map": list(f.map_point) if f.map_point else None, "poles": list(f.poles),
-                "expression": f.expression, "au": list(f.aus), "identity": self.identity,
+                "expression": self.expression_text, "au": [canonical_token(a) for a in f.aus],
+                "identity": self.identity,
                 "calibrate": self.calibrate, "view": o.view, "light": o.light, "skin": o.skin,
                 "tint": list(o.tints), "size": o.size, "background": self.background_text, "mask": o.mask}
 
@@ -244,9 +239,9 @@ class DesignState:
             out.append(("map", ",".join(_number_text(c) for c in f.map_point)))
         if tuple(f.poles) != DEFAULT_POLES:
             out.append(("poles", ",".join(f.poles)))
-        if f.expression is not None:
-            out.append(("expression", f.expression))
-        out += [("au", t) for t in f.aus]
+        if self.expression_text is not None:
+            out.append(("expression", self.expression_text))
+        out += [("au", canonical_token(a)) for a in f.aus]
         if self.identity != "base":
             out.append(("identity", self.identity))
         if self.calibrate:
@@ -291,8 +286,8 @@ class DesignState:
             return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
         lines = ["[[stimuli.blocks.items]]"]
-        if f.expression is not None:
-            name, _, level = f.expression.partition(":")
+        if self.expression_text is not None:
+            name, _, level = self.expression_text.partition(":")
             lines.append(f"expression = {q(name)}")
             if level:
                 lines.append(f"intensity = {level if not level.isalpha() else q(level)}")
@@ -300,7 +295,7 @@ class DesignState:
             lines.append(f"map = [{', '.join(repr(float(c)) for c in f.map_point)}]")
             lines.append(f"poles = [{', '.join(q(p) for p in f.poles)}]")
         if f.aus:
-            lines.append(f"aus = [{', '.join(q(t) for t in f.aus)}]")
+            lines.append(f"aus = [{', '.join(q(canonical_token(a)) for a in f.aus)}]")
         if self.identity != "base":
             lines.append(f"identity = {q(self.identity)}")
         lines += [f"recipes = {q(f.recipes)}", f"view = {q(o.view)}", f"light = {q(o.light)}",

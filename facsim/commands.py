@@ -1,7 +1,10 @@
-"""``facsim simulate PROTOCOL --stimuli DIR --participants N -o EXPORT_DIR``: simulated participants into the
-export format, through the real server and browser (``--via browser``, the default) or straight into a store
-(``--via direct``). See :mod:`analysis.simulate.runner` and, for the observer file,
-:mod:`analysis.simulate.observer_file`.
+"""The commands that span the packages.
+
+* ``facsim simulate PROTOCOL --stimuli DIR --participants N -o EXPORT_DIR``: simulated participants into the
+  export format, through the real server and browser (``--via browser``, the default) or straight into a
+  store (``--via direct``); see :mod:`facsim.simulation` and, for the observer file,
+  :mod:`analysis.simulate.observer_file`;
+* ``facsim demo -o DIR``: the whole pipeline on the seed paper's study (:mod:`facsim.demo`).
 """
 
 from __future__ import annotations
@@ -9,11 +12,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-__all__ = ["register"]
+#: Simulated participants in the demo.
+DEMO_PARTICIPANTS = 30
+
+__all__ = ["register", "DEMO_PARTICIPANTS"]
 
 
 def register(subparsers) -> None:
-    """Add ``simulate`` to the ``facsim`` command line."""
+    """Add ``simulate`` and ``demo`` to the ``facsim`` command line."""
     p = subparsers.add_parser(
         "simulate", help="simulated participants with known parameters through a study, into the export format",
         description="Simulate N participants of PROTOCOL's study answering as an observer model says (recognition "
@@ -40,10 +46,11 @@ def register(subparsers) -> None:
     p.add_argument("--jobs", "-j", type=int, default=4, metavar="J", help="browser pages at a time (default 4)")
     p.add_argument("--quiet", "-q", action="store_true", help="no progress lines")
     p.set_defaults(func=_cmd_simulate)
+    _register_demo(subparsers)
 
 
 def _cmd_simulate(args) -> int:
-    from .runner import simulate_study
+    from .simulation import simulate_study  # the server, the store and Playwright: only for this command
 
     done = [0]
 
@@ -59,4 +66,27 @@ def _cmd_simulate(args) -> int:
                             via=args.via, seed=args.seed, db=args.db, jobs=args.jobs, progress=progress)
     print(report.summary(), file=sys.stderr)
     print(report.out)
+    return 0
+
+
+def _register_demo(subparsers) -> None:
+    p = subparsers.add_parser(
+        "demo", help="the main job: the seed paper's study end to end (render, simulated participants in the "
+                     "browser, export, analysis, report)",
+        description="Render protocols/alkawaz2015.toml, run simulated participants through the real study server "
+                    "and headless Chromium, export the records, analyse them and print the report's path.")
+    p.add_argument("-o", "--output", type=Path, default=Path("demo-out"), metavar="DIR",
+                   help="the demo's folder (default demo-out)")
+    p.add_argument("--participants", type=int, default=DEMO_PARTICIPANTS, metavar="N",
+                   help=f"simulated participants (default {DEMO_PARTICIPANTS})")
+    p.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
+    p.add_argument("--via", choices=("browser", "direct"), default="browser",
+                   help="browser: through the real server and Chromium (default); direct: into the store")
+    p.set_defaults(func=_cmd_demo)
+
+
+def _cmd_demo(args) -> int:
+    from .demo import run_demo  # the whole pipeline (renderer, server, browser, analysis): only for the demo
+
+    run_demo(args.output, participants=args.participants, seed=args.seed, via=args.via)
     return 0

@@ -47,10 +47,21 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from stimuli.errors import FacsimError
+from urllib.parse import urlencode
 
-from .observer_file import ObserverFile, load_observer
-from .respond import Answer, Respondent, plan_seed
+from analysis.simulate.observer_file import ObserverFile, load_observer
+from analysis.simulate.respond import Answer, Respondent, plan_seed
+from stimuli.errors import FacsimError
+from stimuli.protocol import load_protocol
+from stimuli.protocol.presentation import PLATFORM_PARAMETERS
+from study.catalogue import Catalogue
+from study.commands import wait_until_up
+from study.export import write_dataset
+from study.export.psychds import LAYOUT
+from study.plan import OTHER_LABEL, build_plan, choose_condition, labels
+from study.plan.conditions import blocks_shown
+from study.server.bodies import RECORD_MODELS, NodeSpec, check_against_node
+from study.store import RecordIn, Store
 
 __all__ = ["simulate_study", "SimulationSetup", "SimulationReport", "SimulateError", "VIA", "CHROMIUM_ARGS",
            "participant_id", "open_sessions", "run_direct", "run_browser", "check_stored", "find_chromium"]
@@ -92,11 +103,6 @@ class SimulationSetup:
     @classmethod
     def make(cls, protocol_path, stimuli_dir, n: int, *, observer=None, seed: int = 0,
              cache_dir=None) -> "SimulationSetup":
-        from stimuli.protocol import load_protocol
-        from stimuli.protocol.presentation import PLATFORM_PARAMETERS
-        from study.catalogue import Catalogue
-        from study.plan import OTHER_LABEL, labels
-        from study.plan.conditions import blocks_shown
 
         if isinstance(n, bool) or not isinstance(n, int) or n < 1:
             raise SimulateError(f"--participants must be a whole number >= 1, got {n!r}")
@@ -171,7 +177,6 @@ def open_sessions(store, setup: SimulationSetup, via: str) -> list:
     """Open every participant's session in ``store`` (in participant order, each in the least-filled
     condition, with its plan seed); returns their :class:`~study.store.SessionRow`\\ s. A participant who
     already has a session of this study is an error (use a fresh database)."""
-    from study.plan import build_plan, choose_condition
 
     protocol, catalogue = setup.protocol, setup.catalogue
     platform = protocol.model.recruitment.platform
@@ -219,8 +224,6 @@ def _trial_data(node: Mapping, answer: Answer) -> dict:
 
 
 def _records(row, trial: Mapping[int, Answer], other: Mapping[int, dict], now_ms: float) -> list:
-    from study.server.bodies import RECORD_MODELS, NodeSpec, check_against_node
-    from study.store import RecordIn
 
     out = []
     for node in row.plan:
@@ -317,12 +320,11 @@ class _Server:
 
     def __enter__(self):
         env = dict(os.environ, FACSIM_TOKEN=secrets.token_urlsafe(24), PYTHONUNBUFFERED="1")
-        cmd = [sys.executable, "-m", "stimuli.cli", "serve", str(self.setup.protocol_path.resolve()), "--stimuli",
+        cmd = [sys.executable, "-m", "facsim", "serve", str(self.setup.protocol_path.resolve()), "--stimuli",
                str(self.setup.stimuli_dir.resolve()), "--db", self.db_url, "--port", str(self.port), "--host",
                "127.0.0.1"]
         with open(self.log, "ab") as log:
             self.proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT)
-        from study.commands import wait_until_up
 
         state = wait_until_up(self.url, 60, self.proc)
         if state == "up":
@@ -372,9 +374,8 @@ def _check_page_nodes(row, nodes, urls: Mapping[str, set]) -> None:
 
 async def _browse(base: str, setup: SimulationSetup, rows: Sequence, jobs: int,
                   progress: "Callable[[str], None] | None") -> None:
-    from urllib.parse import urlencode
 
-    from playwright.async_api import async_playwright
+    from playwright.async_api import async_playwright  # Playwright's driver: only for the browser way
 
     urls: dict[str, set] = {}
     for sid in setup.catalogue.ids:
@@ -444,7 +445,6 @@ def run_browser(setup: SimulationSetup, db_url: str, *, jobs: int = 4, workdir: 
         import playwright.async_api  # noqa: F401 - only to say what is missing
     except ImportError:
         raise SimulateError("--via browser needs Playwright (pip install playwright), or use --via direct") from None
-    from study.store import Store
 
     find_chromium()
     timings = {} if timings is None else timings
@@ -475,8 +475,6 @@ def simulate_study(protocol, stimuli, participants: int, out, *, observer=None, 
     as the observer file ``observer`` (default: ``protocols/observers/default.toml``) says, ``via`` the browser
     or directly, and write the export to ``out`` (as ``facsim export``). ``db``: the database (default: a
     SQLite file in a temporary folder beside ``out``, removed afterwards). Same arguments, same answers."""
-    from study.export import write_dataset
-    from study.store import Store
 
     if via not in VIA:
         raise SimulateError(f"unknown --via {via!r}; valid values: {', '.join(VIA)}")
@@ -485,7 +483,6 @@ def simulate_study(protocol, stimuli, participants: int, out, *, observer=None, 
     if isinstance(participants, bool) or not isinstance(participants, int) or participants < 1:
         raise SimulateError(f"--participants must be a whole number >= 1, got {participants!r}")
     out = Path(out)
-    from study.export.psychds import LAYOUT
 
     if out.exists() and (not out.is_dir() or any(entry.name not in LAYOUT for entry in out.iterdir())):
         raise SimulateError(f"{out} exists and holds other files than an earlier export: give an empty or new "

@@ -4,7 +4,7 @@
    Table 2, at five intensities) into ``DIR/stimuli`` (:func:`stimuli.sets.render_set.render_set`);
 2. **Participants**: simulated observers with known recognition parameters (``protocols/observers/default.toml``)
    answer through the real study server and the real browser client in headless Chromium (jsPsych's simulate
-   mode; :func:`analysis.simulate.runner.simulate_study`), every record stored in ``DIR/study.db``;
+   mode; :func:`facsim.simulation.simulate_study`), every record stored in ``DIR/study.db``;
 3. **Export**: the Psych-DS dataset in ``DIR/export`` (:func:`study.export.write_dataset`);
 4. **Analysis**: the report in ``DIR/report/report.html`` with every table as CSV and JSON
    (:func:`analysis.report.build.make_report`).
@@ -20,13 +20,18 @@ import sys
 import time
 from pathlib import Path
 
-__all__ = ["DEMO_PROTOCOL", "DEMO_PARTICIPANTS", "run_demo", "register"]
+from analysis.report.build import make_report
+from stimuli.protocol import expand, load_protocol
+from stimuli.sets.render_set import render_set
+
+from .commands import DEMO_PARTICIPANTS
+from .simulation import simulate_study
+
+__all__ = ["DEMO_PROTOCOL", "DEMO_PARTICIPANTS", "run_demo"]
 
 _ROOT = Path(__file__).resolve().parents[1]
 #: The seed paper's replication protocol.
 DEMO_PROTOCOL = _ROOT / "protocols" / "alkawaz2015.toml"
-#: Simulated participants in the demo.
-DEMO_PARTICIPANTS = 30
 
 
 def _say(message: str) -> None:
@@ -36,12 +41,6 @@ def _say(message: str) -> None:
 def run_demo(out, *, participants: int = DEMO_PARTICIPANTS, seed: int = 0, protocol=DEMO_PROTOCOL,
              via: str = "browser", jobs: int = 4) -> Path:
     """Run the demo into folder ``out``; returns the report's path (``out/report/report.html``)."""
-    from stimuli.protocol import expand, load_protocol
-    from stimuli.sets.render_set import render_set
-
-    from analysis.report.build import make_report
-    from analysis.simulate.runner import simulate_study
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     proto = load_protocol(protocol)  # a ProtocolError names the file and every problem
@@ -72,21 +71,3 @@ def run_demo(out, *, participants: int = DEMO_PARTICIPANTS, seed: int = 0, proto
     _say(f"done in {time.perf_counter() - started:.0f} s")
     print(html.resolve())
     return html
-
-
-def register(subparsers) -> None:
-    """Add ``demo`` to the ``facsim`` command line."""
-    p = subparsers.add_parser(
-        "demo", help="the main job: the seed paper's study end to end (render, simulated participants in the "
-                     "browser, export, analysis, report)",
-        description="Render protocols/alkawaz2015.toml, run simulated participants through the real study server "
-                    "and headless Chromium, export the records, analyse them and print the report's path.")
-    p.add_argument("-o", "--output", type=Path, default=Path("demo-out"), metavar="DIR",
-                   help="the demo's folder (default demo-out)")
-    p.add_argument("--participants", type=int, default=DEMO_PARTICIPANTS, metavar="N",
-                   help=f"simulated participants (default {DEMO_PARTICIPANTS})")
-    p.add_argument("--seed", type=int, default=0, help="the simulation's seed (default 0)")
-    p.add_argument("--via", choices=("browser", "direct"), default="browser",
-                   help="browser: through the real server and Chromium (default); direct: into the store")
-    p.set_defaults(func=lambda args: run_demo(args.output, participants=args.participants, seed=args.seed,
-                                              via=args.via) and 0)

@@ -1,4 +1,4 @@
-"""Where a skin and tint request becomes surface albedos: calibration against the rendered colour.
+"""Where a skin and tint request becomes surface albedos: calibration against the rendered colour, once per look.
 
 A requested skin colour is a colour to be *seen* (CIELAB under the display's D65 white), but the renderer takes
 an *albedo*: shading (the lights, the wrapped diffuse, specular highlights) makes the two differ. So the albedo
@@ -11,18 +11,29 @@ from the skin (:func:`stimuli.colour.surface_colours`), corrected by the same pe
 Tints are resolved the same way: the tinted colour of the skin (its CIELAB plus the tint's shift at the
 requested strength) is calibrated too, and the renderer adds the albedo difference, weighted by the regions'
 soft falloff, to the skin.
+
+The calibration frames are drawn by a small renderer of the default head of its own, on the caller's GL
+context when one is given (a picture's renderer's), else on a context made for it; each colour is calibrated
+once per process (cached by its CIELAB).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 
-from .errors import FacsimError
+from ..colour.cielab import delta_e_2000, lab_to_linear_srgb, linear_srgb_to_lab
+from ..colour.skin_presets import surface_colours
+from ..colour.specs import DEFAULT_SKIN, parse_skin, parse_tint
+from ..errors import FacsimError
+from ..face import ResolvedFace
+from ..render.appearance import Appearance
+from ..render.renderer import FaceRenderer
+from ..rig import FaceRig
 
-__all__ = ["Calibration", "calibrate_skin", "CALIBRATION_PATCH", "CALIBRATION_SIZE", "CalibrationError"]
+__all__ = ["Calibration", "calibrate_skin", "CALIBRATION_PATCH", "CALIBRATION_SIZE", "CalibrationError", "Look",
+           "resolve_look", "DEFAULT_SKIN"]
 
 CALIBRATION_PATCH = ("forehead", "cheeks")
 CALIBRATION_SIZE = 160  # px: the patch's mean colour is the same at any size (checked in the tests)
@@ -63,8 +74,6 @@ class Calibration:
 
 def _patch_colour(renderer, albedo) -> np.ndarray:
     """Mean linear colour of the calibration patch with a skin albedo (the renderer's other colours kept)."""
-    from .render.renderer import Appearance
-
     ap = renderer.appearance
     renderer.set_appearance(Appearance(skin=albedo, lip=ap.lip, brow=ap.brow, iris=ap.iris, lid=albedo,
                                        sclera=ap.sclera, grain=ap.grain))
@@ -81,49 +90,55 @@ def _patch_colour(renderer, albedo) -> np.ndarray:
     return total / count
 
 
-def calibrate_skin(target_lab, renderer=None, tolerance: float = CALIBRATION_TOLERANCE) -> Calibration:
+def calibrate_skin(target_lab, ctx=None, tolerance: float = CALIBRATION_TOLERANCE) -> Calibration:
     """Solve for the skin albedo whose rendered patch colour is ``target_lab`` (L* 0..100, a*, b*).
 
-    Raises :class:`CalibrationError` when the target lies outside the sRGB gamut; a target the shading cannot
-    reach within ``tolerance`` comes back clipped with the achieved CIEDE2000 and a note (the caller records it
-    or refuses it).
+    Parameters
+    ----------
+    target_lab : (3,) floats
+        The requested CIELAB (D65).
+    ctx : moderngl.Context, optional
+        The GL context to draw the calibration frames on (a new one when needed and none is given).
+    tolerance : float
+        CIEDE2000 beyond which the result carries a note.
+
+    Returns
+    -------
+    Calibration
+        Cached per target and tolerance: the same colour is calibrated once per process. A target the shading
+        cannot reach within ``tolerance`` comes back clipped with the achieved CIEDE2000 and a note (the caller
+        records it or refuses it).
+
+    Raises
+    ------
+    CalibrationError
+        A target outside the sRGB gamut.
     """
-    key = tuple(round(float(c), 4) for c in np.asarray(target_lab, float).reshape(3))
-    if renderer is not None:
-        return _calibrate(key, renderer, tolerance)
-    return _calibrate_cached(key, tolerance)
+    key = (tuple(round(float(c), 4) for c in np.asarray(target_lab, float).reshape(3)), float(tolerance))
+    if key not in _CALIBRATIONS:
+        with FaceRenderer(FaceRig.default(), size=CALIBRATION_SIZE, samples=0, ctx=ctx) as r:
+            _CALIBRATIONS[key] = _calibrate(key[0], r, key[1])
+    return _CALIBRATIONS[key]
 
 
-@lru_cache(maxsize=256)
-def _calibrate_cached(key: tuple, tolerance: float) -> Calibration:
-    from .render.renderer import Appearance, FaceRenderer
-    from .rig import FaceRig
-
-    with FaceRenderer(FaceRig.default(), size=CALIBRATION_SIZE, samples=0, appearance=Appearance()) as r:
-        return _calibrate(key, r, tolerance)
+_CALIBRATIONS: dict[tuple, Calibration] = {}
 
 
 def _calibrate(target: tuple, r, tolerance: float) -> Calibration:
-    from .colour.cielab import delta_e_2000, lab_to_linear_srgb, linear_srgb_to_lab
-
     want = np.asarray(lab_to_linear_srgb(np.asarray(target, float)), float)
     if not (np.isfinite(want).all() and (want >= -1e-6).all() and (want <= 1 + 1e-6).all()):
         raise CalibrationError(f"skin colour L*={target[0]}, a*={target[1]}, b*={target[2]} lies outside the "
                                f"sRGB gamut (linear RGB {np.round(want, 4).tolist()})")
-    saved = r.appearance
-    try:
-        a0 = np.clip(want * 0.9, 0.02, 1.0)
-        a1 = np.clip(a0 * 0.6, 0.01, 1.0)
-        m0, m1 = _patch_colour(r, a0), _patch_colour(r, a1)
-        gain = (m0 - m1) / (a0 - a1)
-        offset = m0 - gain * a0
-        solved = (want - offset) / gain
-        clipped = bool((solved < 0).any() or (solved > 1).any())
-        albedo = np.clip(solved, 0.0, 1.0)
-        achieved = np.asarray(linear_srgb_to_lab(np.clip(_patch_colour(r, albedo), 0, None)), float)
-        de = float(np.atleast_1d(delta_e_2000(achieved, np.asarray(target)))[0])
-    finally:
-        r.set_appearance(saved)
+    a0 = np.clip(want * 0.9, 0.02, 1.0)
+    a1 = np.clip(a0 * 0.6, 0.01, 1.0)
+    m0, m1 = _patch_colour(r, a0), _patch_colour(r, a1)
+    gain = (m0 - m1) / (a0 - a1)
+    offset = m0 - gain * a0
+    solved = (want - offset) / gain
+    clipped = bool((solved < 0).any() or (solved > 1).any())
+    albedo = np.clip(solved, 0.0, 1.0)
+    achieved = np.asarray(linear_srgb_to_lab(np.clip(_patch_colour(r, albedo), 0, None)), float)
+    de = float(np.atleast_1d(delta_e_2000(achieved, np.asarray(target)))[0])
     notes = []
     if clipped:
         notes.append(f"albedo {np.round(solved, 4).tolist()} needed, clipped to 0..1: the patch shows "
@@ -134,26 +149,17 @@ def _calibrate(target: tuple, r, tolerance: float) -> Calibration:
 
 
 # ---------------------------------------------------------------------------------------------- the look
-DEFAULT_SKIN = "preset:ita-intermediate"
 
 
 @dataclass
 class Look:
-    """Everything about a picture's colours: the renderer's :class:`~stimuli.render.renderer.Appearance`, its
-    tints as ``(vertex_weights, albedo_delta)`` pairs, the record for the image's metadata, and warnings."""
+    """Everything about a picture's colours: the renderer's :class:`~stimuli.render.appearance.Appearance`,
+    its tints as ``(vertex_weights, albedo_delta)`` pairs, the record for the image's metadata, and warnings."""
 
-    appearance: object
+    appearance: Appearance
     tints: list
     record: dict
     warnings: list
-
-
-def expression_weight(face) -> float:
-    """The weight a coupled tint follows: the strongest non-neutral expression weight of a resolved face
-    (the requested intensity; on the domain map, the larger pole weight; on a continuum, the larger end), or
-    0 for the neutral face."""
-    weights = [w for name, w in face.expression_weights.items() if not name.endswith("neutral")]
-    return float(max(weights, default=0.0))
 
 
 TINT_SMOOTHING = 40  # Laplacian passes over the mesh: a flush fades over ~2 cm, it has no edge
@@ -181,36 +187,51 @@ def _region_weights(rig, regions) -> np.ndarray:
     return np.where(skin, w, 0.0).astype(np.float32)
 
 
-def resolve_look(skin: str | None, tints: tuple = (), rig=None, face=None, renderer=None) -> Look:
-    """Resolve a skin string (``preset:NAME``, ``L=..,a=..,b=..`` or ``melanin=..,haemoglobin=..``; default
-    :data:`DEFAULT_SKIN`) and tint strings (see :mod:`stimuli.colour.specs`) for ``rig``. ``face`` (a
-    :class:`~stimuli.face.ResolvedFace`) gives the expression weight for coupled tints."""
-    from .colour.cielab import lab_to_linear_srgb
-    from .colour.skin_presets import surface_colours
-    from .colour.specs import parse_skin, parse_tint
-    from .render.renderer import Appearance
-    from .rig import FaceRig
+def resolve_look(skin: str | None, tints: tuple = (), rig: FaceRig | None = None,
+                 face: ResolvedFace | None = None, ctx=None) -> Look:
+    """Resolve a skin and tints into the renderer's colours.
 
+    Parameters
+    ----------
+    skin : str or None
+        ``preset:NAME``, ``L=..,a=..,b=..`` or ``melanin=..,haemoglobin=..``; default :data:`DEFAULT_SKIN`.
+    tints : tuple of str
+        Tint strings (:mod:`stimuli.colour.specs`).
+    rig : FaceRig, optional
+        The rig the tints' region weights are made for (default: the packaged head).
+    face : ResolvedFace, optional
+        Gives the expression weight for tints coupled to it (``...@expression``).
+    ctx : moderngl.Context, optional
+        Where to draw calibration frames that are not cached yet (:func:`calibrate_skin`).
+
+    Returns
+    -------
+    Look
+
+    Raises
+    ------
+    stimuli.errors.ColourError, CalibrationError
+        A skin or tint that cannot be read, or a colour outside the sRGB gamut.
+    """
     rig = rig or FaceRig.default()
     spec = parse_skin(skin or DEFAULT_SKIN)
     target = np.asarray(spec.target_lab(), float)
-    cal = calibrate_skin(target, renderer)
+    cal = calibrate_skin(target, ctx)
     warnings = list(spec.warnings) + list(cal.notes)
     # the calibration's per-channel correction (albedo / colour seen) applies to every skin-shaded surface
     correction = np.asarray(cal.albedo) / np.maximum(np.asarray(lab_to_linear_srgb(target), float), 1e-6)
     surfaces = surface_colours(target)
-    # every surface's colour is a colour to be seen, as the skin's is (the brows and sclera were once taken as
-    # albedos: the neutral light then showed the sclera at L* 94-100, clipped to white on 10-53 % of its pixels)
+    # every surface's colour is a colour to be seen, as the skin's is
     lip, lid, brow, sclera = (np.clip(surfaces[name] * correction, 0, 1)
                               for name in ("lips", "upper_lids", "brows", "sclera"))
     appearance = Appearance(skin=cal.albedo, lip=lip, lid=lid, brow=brow, sclera=sclera)
-    weight = expression_weight(face) if face is not None else 0.0
+    weight = face.expression_weight() if face is not None else 0.0
     resolved, tint_records = [], []
     for text in tints:
         tspec = parse_tint(text)
         strength = tspec.effective_strength(weight)
         shift, notes = tspec.tint.lab_shift_with_notes(target, strength)
-        tinted = calibrate_skin(target + shift, renderer) if strength > 0 else cal
+        tinted = calibrate_skin(target + shift, ctx) if strength > 0 else cal
         if tinted.clipped:
             notes.append(f"tint {tspec.tint.name!r}: the tinted skin needs an albedo outside 0..1 and is clipped "
                          f"(CIEDE2000 {tinted.delta_e00:.2f} from the tinted colour requested)")

@@ -1,0 +1,32 @@
+"""Where a face becomes a picture: the render options, the calibrated look (skin and tints) and the image file.
+
+* :mod:`stimuli.picture.options` -- :class:`RenderOptions`, the background's text form, the oval mask (light:
+  no OpenGL);
+* :mod:`stimuli.picture.look` -- skin and tints calibrated into the renderer's albedos, once per look;
+* :mod:`stimuli.picture.image` -- :func:`render_image` and the mesh export, with their parameter records.
+
+The names are imported on first use (PEP 562), so that the light parts do not pull in the renderer.
+"""
+
+import importlib
+
+_EXPORTS = {
+    "RenderOptions": ".options", "parse_background": ".options", "oval_mask": ".options", "apply_mask": ".options",
+    "Look": ".look", "resolve_look": ".look", "calibrate_skin": ".look", "Calibration": ".look",
+    "CalibrationError": ".look", "DEFAULT_SKIN": ".look",
+    "render_image": ".image", "render_pixels": ".image", "render_preview_pixels": ".image",
+    "picture_record": ".image", "export_face_mesh": ".image",
+}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'stimuli.picture' has no attribute {name!r}")
+    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
