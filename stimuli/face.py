@@ -172,6 +172,11 @@ class ResolvedFace:
         Expression name -> weight (the intensity; map poles; morph ends).
     intensity_calibration : dict or None
         The record of the per-identity AU factors used (:mod:`stimuli.identity.calibration`).
+    au_weights : dict
+        ``(code, side) -> weight`` (side ``None``, ``'L'`` or ``'R'``): how strongly each AU acts on the face
+        from every source, combined as the shape weights are (the expression's and the extra AUs summed, the
+        map's poles and a morph's ends weighted by their weights), after the intensity calibration, each
+        clipped to 0..1. Appearance that follows AUs rather than shapes (expression wrinkles) reads this.
     """
 
     spec: FaceSpec
@@ -181,6 +186,7 @@ class ResolvedFace:
     warnings: list[str] = field(default_factory=list)
     expression_weights: dict[str, float] = field(default_factory=dict)
     intensity_calibration: dict | None = None
+    au_weights: dict = field(default_factory=dict)
 
     def expression_weight(self) -> float:
         """The weight a coupled tint follows: the strongest non-neutral expression weight (the requested
@@ -214,6 +220,14 @@ def domain_map(rig, recipes: str = "alkawaz2015", poles=DEFAULT_POLES, mapping: 
     factors = None if calibration is None else calibration.factors
     rows = [_shape_weights(mapping, recipe_activations(recipes, pole, 1.0), rig, factors)[0] for pole in poles]
     return DomainMap(tuple(poles), np.asarray(rows, np.float32))
+
+
+def _add_au_weights(total: dict, acts, scale: float = 1.0, factors=None) -> None:
+    """Add ``scale`` times the (calibrated) weights of ``acts`` to ``total`` (``(code, side) -> weight``)."""
+    if factors is not None:
+        acts, _ = scale_activations(acts, factors)
+    for a in acts:
+        total[a.key] = total.get(a.key, 0.0) + scale * float(a.weight)
 
 
 def _shape_weights(mapping: AUMapping, acts, rig, factors) -> tuple[np.ndarray, list[str]]:
@@ -260,6 +274,8 @@ def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None, *,
         expr_weights[e.name] = float(e.intensity)
     acts = expr_aus + tuple(spec.aus)
     weights, warnings = _shape_weights(mapping, acts, rig, factors)
+    au_weights: dict = {}
+    _add_au_weights(au_weights, acts, 1.0, factors)
     if spec.map_point is not None:
         x, y = (float(c) for c in spec.map_point)
         try:
@@ -271,7 +287,9 @@ def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None, *,
         expr_weights.update(pole_weights)
         for pole, w in pole_weights.items():
             if w:
-                warnings.extend(_shape_weights(mapping, recipe_activations(spec.recipes, pole, 1.0), rig, factors)[1])
+                pole_acts = recipe_activations(spec.recipes, pole, 1.0)
+                warnings.extend(_shape_weights(mapping, pole_acts, rig, factors)[1])
+                _add_au_weights(au_weights, pole_acts, w, factors)
         # the map is Algorithm 1 verbatim; extra AUs add on top, then the usual clamp to 0..1
         weights = np.clip(weights + map_w, 0.0, 1.0) if acts else map_w
     if spec.morph is not None:
@@ -280,15 +298,19 @@ def resolve(spec: FaceSpec, rig, mapping: AUMapping | None = None, *,
         if not (np.isfinite(t) and 0.0 <= t <= 1.0):
             raise WeightRangeError(f"morph position t must lie in [0, 1], got {t}")
         ends = []
-        for end in (m.a, m.b):
-            w, warn = _shape_weights(mapping, recipe_activations(spec.recipes, end.name, end.intensity), rig, factors)
+        for end, share in ((m.a, 1.0 - t), (m.b, t)):
+            end_acts = recipe_activations(spec.recipes, end.name, end.intensity)
+            w, warn = _shape_weights(mapping, end_acts, rig, factors)
             ends.append(w)
             warnings.extend(warn)
+            _add_au_weights(au_weights, end_acts, share, factors)
         morph_w = np.float32(1.0 - t) * ends[0] + np.float32(t) * ends[1]
         expr_weights.update({f"morph:{m.a.token()}": 1.0 - t, f"morph:{m.b.token()}": t})
         weights = np.clip(weights + morph_w, 0.0, 1.0)
     if not np.isfinite(weights).all():
         raise FACSError("resolved shape weights are not finite")
     pose = mapping.head_pose(acts)
+    au_weights = {k: min(1.0, w) for k, w in sorted(au_weights.items(), key=lambda kv: (kv[0][0], kv[0][1] or ""))
+                  if w > 0.0}
     return ResolvedFace(spec, acts, np.asarray(weights, np.float32), dict(pose), sorted(set(warnings)), expr_weights,
-                        None if calibration is None else calibration.record())
+                        None if calibration is None else calibration.record(), au_weights)
