@@ -4,6 +4,8 @@ of the analysis's parameter-recovery tests and of the demo.
 * :mod:`analysis.simulate.observer` -- :class:`Observer`, the population (psychometric functions, confusion
   structure, variation, ratings) with its analytic truth, its vectorised :meth:`Observer.simulate` of a whole
   tidy table, and one participant at a time (:meth:`Observer.draw_participant`, :meth:`Observer.sample`);
+* :mod:`analysis.simulate.rows` -- the answers :meth:`Observer.simulate` draws, laid out as the export's tidy
+  table;
 * :mod:`analysis.simulate.observer_file` -- observer files (TOML; ``protocols/observers/default.toml``):
   ``load_observer``, ``ObserverFile``, ``ObserverFileError``;
 * :mod:`analysis.simulate.respond` -- ``Respondent``: one participant's answers to their own plan;

@@ -22,8 +22,8 @@ has no neutral). A morph from a to b at t is seen as a with probability 1 - t an
 
 :meth:`Observer.simulate` turns a list of trials (one row per face of the design: ``stimulus_id``,
 ``factor.expression``, ``factor.intensity``, ...; :func:`factorial_trials` makes one) into the rows of the tidy
-export for ``n_participants`` participants, every column of :mod:`study.export.columns` with its dtype,
-reproducibly from ``seed``, without per-row Python (a million rows take seconds). One participant at a time (for
+export for ``n_participants`` participants, every column of :mod:`study.export.columns` with its dtype
+(:mod:`analysis.simulate.rows`), reproducibly from ``seed``, without per-row Python. One participant at a time (for
 ``facsim simulate``, which answers each participant's own plan): :meth:`Observer.draw_participant` draws a
 participant's deviations from the typical one, :meth:`Observer.sample` draws their answers to a list of trials.
 The analytic truth:
@@ -45,6 +45,7 @@ from scipy.special import expit, logit
 
 from ..errors import AnalysisError
 from ..models.functions import psi, validate_function
+from .rows import Drawn, tidy_rows
 
 __all__ = ["Observer", "Psychometric", "Rating", "factorial_trials", "map_trials", "DEFAULT_POLES"]
 # also public, for Observer.draw_participant and Observer.sample: ParticipantEffects, Answers
@@ -119,11 +120,29 @@ def _opaque_id(parts) -> str:
 def factorial_trials(expressions: Sequence[str], intensities: Sequence[float] = (1.0,), *,
                      neutral: bool = True, factors: "Mapping[str, Sequence] | None" = None,
                      repetitions: int = 1, block: str = "main") -> pd.DataFrame:
-    """A trial list crossing ``expressions`` x ``intensities`` x each of ``factors`` (name -> levels, e.g.
-    ``{"tints": ["", "anger-flush:1@expression"]}``), plus ``neutral`` (intensity 0) once per level of the
-    factors when asked; each ``repetitions`` times. Columns: ``stimulus_id`` (opaque, like a manifest's),
-    ``block``, ``factor.block, factor.design, factor.expression, factor.intensity, factor.<name>...,
-    factor.repetition``."""
+    """A factorial trial list: every expression at every intensity, crossed with every level of each factor.
+
+    Parameters
+    ----------
+    expressions : sequence of str
+        The expressions shown.
+    intensities : sequence of float
+        Their intensities.
+    neutral : bool
+        Add ``neutral`` (intensity 0) once per combination of the factors' levels.
+    factors : mapping of str to sequence, optional
+        Factor name -> its levels (e.g. ``{"tints": ["", "anger-flush:1@expression"]}``): ``factor.<name>``.
+    repetitions : int
+        How many times each face is listed (``factor.repetition`` 0, 1, ...).
+    block : str
+        The ``block`` and ``factor.block`` of every row.
+
+    Returns
+    -------
+    DataFrame
+        One row per face: ``stimulus_id`` (opaque, like a manifest's), ``block``, ``factor.block,
+        factor.design, factor.expression, factor.intensity, factor.<name>..., factor.repetition``.
+    """
     factors = dict(factors or {})
     rows = []
     names = list(factors)
@@ -145,8 +164,23 @@ def factorial_trials(expressions: Sequence[str], intensities: Sequence[float] = 
 
 def map_trials(n: int = 5, *, poles: Sequence[str] = DEFAULT_POLES, block: str = "grid") -> pd.DataFrame:
     """The trial list of an ``n`` x ``n`` domain-map grid over [-1, 1]^2 (row-major in y, then x, as
-    :func:`stimuli.protocol.design.grid_points`): ``stimulus_id, block, factor.block, factor.design,
-    factor.map_x, factor.map_y, factor.poles, factor.repetition``."""
+    :func:`stimuli.protocol.design.grid_points`).
+
+    Parameters
+    ----------
+    n : int
+        Points per side.
+    poles : sequence of str
+        The four pole expressions: +y, -y, +x, -x.
+    block : str
+        The ``block`` and ``factor.block`` of every row.
+
+    Returns
+    -------
+    DataFrame
+        One row per point: ``stimulus_id, block, factor.block, factor.design, factor.map_x, factor.map_y,
+        factor.poles, factor.repetition``.
+    """
     coords = [(2 * i - (n - 1)) / (n - 1) for i in range(n)]
     rows = []
     for y in coords:
@@ -172,13 +206,32 @@ def _column(frame: pd.DataFrame, name: str, numeric: bool = False):
 class Observer:
     """A population of simulated participants with known parameters (see the module docstring).
 
-    ``labels``: the labels offered (k; the guess rate is 1/k). ``emotions``: emotion -> :class:`Psychometric`
-    or a fixed probability correct. ``errors``: a ``(k, k)`` array over ``labels``, or emotion -> {label:
-    weight}; the diagonal is ignored; default uniform over the other labels. ``function``: the shape of F
-    (``logistic`` or ``weibull``). ``threshold_sd``, ``log_slope_sd``, ``participant_logit_sd``: per-participant
-    variation (0: every participant is the typical one). ``stimulus_logit_sd``: per-stimulus logit offsets.
-    ``effects``: column -> {level: log-odds added to the probability correct}. ``ratings``: name ->
-    :class:`Rating`.
+    Parameters
+    ----------
+    labels : sequence of str
+        The labels offered (k, at least 2, distinct; the guess rate is 1/k).
+    emotions : mapping of str to Psychometric or float
+        Emotion (one of ``labels``) -> its psychometric function, or a fixed probability correct.
+    errors : array or mapping, optional
+        A ``(k, k)`` array over ``labels``, or emotion -> {label: weight}; the diagonal is ignored; default
+        uniform over the other labels.
+    function : str
+        The shape of F: ``logistic`` or ``weibull``.
+    threshold_sd, log_slope_sd, participant_logit_sd : float
+        Per-participant variation (0: every participant is the typical one).
+    stimulus_logit_sd : float
+        The SD of per-stimulus logit offsets.
+    effects : mapping, optional
+        Column -> {level: log-odds added to the probability correct}.
+    ratings : mapping of str to Rating, optional
+        Name -> the model of ``rating.<name>``.
+
+    Raises
+    ------
+    AnalysisError
+        Fewer than 2 or repeated labels, an emotion that is not a label, a lapse that leaves no room above
+        1/k, a probability outside 0..1, an unknown function, or an error matrix of the wrong shape, with a
+        negative weight or a row without weight.
     """
 
     def __init__(self, labels: Sequence[str], emotions: Mapping[str, "Psychometric | float"], *,
@@ -238,7 +291,25 @@ class Observer:
 
     def p_correct(self, emotion: str, intensity) -> np.ndarray:
         """The typical participant's probability of labelling a face of ``emotion`` at ``intensity``
-        correctly (no factor effects)."""
+        correctly (no factor effects).
+
+        Parameters
+        ----------
+        emotion : str
+            One of the observer's emotions.
+        intensity : float or array_like
+            Expression intensity (ignored for an emotion with a fixed probability).
+
+        Returns
+        -------
+        ndarray
+            The probabilities, in the shape of ``intensity``.
+
+        Raises
+        ------
+        AnalysisError
+            An emotion the observer has no parameters for.
+        """
         spec = self._spec(emotion)
         x = np.asarray(intensity, dtype=float)
         if isinstance(spec, Psychometric):
@@ -364,7 +435,17 @@ class Observer:
 
     def draw_participant(self, rng: np.random.Generator) -> ParticipantEffects:
         """One participant's deviations (``threshold_sd``, ``log_slope_sd``, ``participant_logit_sd``), drawn
-        from ``rng`` in that order (a zero sd draws nothing)."""
+        from ``rng`` in that order (a zero sd draws nothing).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The participant's stream.
+
+        Returns
+        -------
+        ParticipantEffects
+        """
         k = self.k
         shift_t = rng.normal(0.0, self.threshold_sd, k) if self.threshold_sd else np.zeros(k)
         shift_s = rng.normal(0.0, self.log_slope_sd, k) if self.log_slope_sd else np.zeros(k)
@@ -377,7 +458,28 @@ class Observer:
         from ``rng``: which component each face is seen as, then a correct answer with probability p (the
         psychometric function with ``participant``'s deviations, plus the factor effects, ``logit_offsets``
         per row and the participant's logit offset on the log-odds), else a wrong label drawn from the error
-        row. ``participant`` None: the typical participant. Same trials, same rng state, same answers."""
+        row. Same trials, same rng state, same answers.
+
+        Parameters
+        ----------
+        trials : DataFrame
+            The trial rows, as for :meth:`simulate`.
+        rng : numpy.random.Generator
+            The stream the answers are drawn from.
+        participant : ParticipantEffects, optional
+            The participant's deviations (:meth:`draw_participant`); None: the typical participant.
+        logit_offsets : array_like, optional
+            Per row, log-odds added to the probability correct (a stimulus's own offset).
+
+        Returns
+        -------
+        Answers
+
+        Raises
+        ------
+        AnalysisError
+            A trial the observer cannot answer, or an effect's column the trials lack.
+        """
         trials = trials.reset_index(drop=True)
         emo_t, x_t, w_t, _ = self._components(trials)
         n = len(trials)
@@ -407,8 +509,19 @@ class Observer:
                        np.where(known, p, np.nan))
 
     def response_probabilities(self, trials: pd.DataFrame) -> np.ndarray:
-        """``(len(trials), k)``: the typical participant's probability of each label for each trial row
-        (factor effects included; no participant or stimulus variation)."""
+        """The typical participant's probability of each label for each trial row (factor effects included; no
+        participant or stimulus variation).
+
+        Parameters
+        ----------
+        trials : DataFrame
+            The trial rows, as for :meth:`simulate`.
+
+        Returns
+        -------
+        ndarray
+            ``(len(trials), k)``, each row summing to 1, columns in the order of ``labels``.
+        """
         emo, x, w, _ = self._components(trials)
         p = self._p_matrix(emo, x)
         eta = self._effect_logits(trials)
@@ -426,8 +539,22 @@ class Observer:
         return out
 
     def expected_confusion(self, trials: pd.DataFrame, repetitions: int = 1) -> np.ndarray:
-        """``(k, k)`` expected counts for one typical participant answering ``trials`` ``repetitions``
-        times: row = the trial's correct label (rows without one left out), column = the label chosen."""
+        """The expected confusion matrix of one typical participant answering ``trials`` ``repetitions``
+        times.
+
+        Parameters
+        ----------
+        trials : DataFrame
+            The trial rows, as for :meth:`simulate`.
+        repetitions : int
+            How many times each row is answered.
+
+        Returns
+        -------
+        ndarray
+            ``(k, k)`` expected counts: row = the trial's correct label (rows without one left out), column =
+            the label chosen.
+        """
         probs = self.response_probabilities(trials)
         _, _, _, correct = self._components(trials)
         out = np.zeros((self.k, self.k))
@@ -437,7 +564,18 @@ class Observer:
 
     def true_unbiased_hit_rates(self, trials: pd.DataFrame) -> dict[str, float]:
         """Wagner's Hu_i = a_ii^2 / (n_i. n_.i) of :meth:`expected_confusion`: the value the pooled Hu
-        converges to (and, for many trials per participant, the participant mean too), per emotion shown."""
+        converges to (and, for many trials per participant, the participant mean too).
+
+        Parameters
+        ----------
+        trials : DataFrame
+            The trial rows, as for :meth:`simulate`.
+
+        Returns
+        -------
+        dict of str to float
+            Per label with trials (a row of the expected confusion matrix), its Hu.
+        """
         a = self.expected_confusion(trials)
         row, col = a.sum(1), a.sum(0)
         return {lab: float(a[i, i] ** 2 / (row[i] * col[i])) for i, lab in enumerate(self.labels) if row[i] > 0}
@@ -446,24 +584,61 @@ class Observer:
     def simulate(self, trials: pd.DataFrame, n_participants: int, *, seed: int = 0, repetitions: int = 1,
                  shuffle: bool = True, button_order: str = "participant", study: str = "simulated",
                  condition: str = "", protocol_hash: str = "0" * 64, first_participant: int = 0) -> pd.DataFrame:
-        """The tidy rows of ``n_participants`` participants answering every row of ``trials``
-        ``repetitions`` times (in a random order per participant when ``shuffle``), as the export writes
-        them: the columns of :mod:`study.export.columns`, in its order and dtypes, ``phase == "test"``,
-        ``simulated`` true. ``button_order``: ``participant`` (one shuffle each), ``trial`` or ``fixed``.
-        Same arguments and seed, same table."""
-        from study.export.columns import DTYPES, LEADING, RATING_PARTS, RESPONSE, TRAILING
+        """The tidy rows of a population answering a trial list, as the export writes them.
 
+        Parameters
+        ----------
+        trials : DataFrame
+            The trial list (:func:`factorial_trials`, :func:`map_trials`, or a manifest's rows): one row per
+            face, ``stimulus_id`` and its ``factor.*`` columns, optionally ``block`` and ``correct_label``.
+        n_participants : int
+            How many participants answer (at least 1).
+        seed : int
+            The seed of every draw: same arguments and seed, same table.
+        repetitions : int
+            How many times each participant answers every row of ``trials``.
+        shuffle : bool
+            Each participant answers in their own random order (else in the order of ``trials``).
+        button_order : str
+            ``participant`` (one shuffle of the buttons each), ``trial`` (one per trial) or ``fixed``.
+        study, condition, protocol_hash : str
+            The values of those columns.
+        first_participant : int
+            The number of the first participant (``sim-00000`` for 0).
+
+        Returns
+        -------
+        DataFrame
+            The columns of :mod:`study.export.columns`, in its order and dtypes
+            (:func:`~analysis.simulate.rows.tidy_rows`), ``phase == "test"``, ``simulated`` true.
+
+        Raises
+        ------
+        AnalysisError
+            ``n_participants`` below 1, an unknown ``button_order``, or a trial the observer cannot answer (an
+            emotion or label it does not know, no expression, map point or morph).
+        """
         if n_participants < 1:
             raise AnalysisError(f"n_participants must be at least 1, got {n_participants}")
         if button_order not in ("participant", "trial", "fixed"):
             raise AnalysisError(f"unknown button_order {button_order!r}; valid values: participant, trial, fixed")
-        rng = np.random.default_rng(seed)
         trials = trials.reset_index(drop=True)
+        drawn = self._draw(trials, int(n_participants), np.random.default_rng(seed), repetitions=repetitions,
+                           shuffle=shuffle, button_order=button_order)
+        return tidy_rows(trials, drawn, self.labels, n_participants=n_participants,
+                         seeds=np.random.default_rng([seed, 1]).integers(0, 2**31, int(n_participants)),
+                         study=study, condition=condition, protocol_hash=protocol_hash,
+                         first_participant=first_participant)
+
+    def _draw(self, trials: pd.DataFrame, P: int, rng: np.random.Generator, *, repetitions: int, shuffle: bool,
+              button_order: str) -> Drawn:
+        """Every draw of :meth:`simulate`, from ``rng`` in a fixed order: the trial orders, the stimulus and
+        participant deviations, the component each face is seen as, the answers, the button orders, the
+        response times and onsets, then each rating."""
         emo_t, x_t, w_t, correct_t = self._components(trials)
         eta_t = self._effect_logits(trials)
         n_t = len(trials)
         per = n_t * repetitions
-        P = int(n_participants)
         N = P * per
         base = np.tile(np.arange(per) % n_t, (P, 1))
         order = rng.permuted(base, axis=1) if shuffle else base
@@ -516,8 +691,6 @@ class Observer:
         inverse = np.argsort(strings, axis=1)
         position = inverse[perm_code, response]
 
-        labels_arr = np.array(self.labels, dtype=object)
-        has_correct = np.array([c is not None for c in correct_t], dtype=bool)[tix]
         correct_idx = np.full(n_t, -1)
         for i, c in enumerate(correct_t):
             if c is not None:
@@ -525,42 +698,11 @@ class Observer:
                     raise AnalysisError(f"correct_label {c!r} of trial row {i} is not one of the observer's labels",
                                         column="correct_label")
                 correct_idx[i] = self.labels.index(c)
-        is_correct = response == correct_idx[tix]
 
         trial_no = np.tile(np.arange(1, per + 1), P)
         rt = rng.lognormal(7.0, 0.35, N)
         onset = trial_no * 3000.0 + rng.uniform(0, 16.7, N)
-        names = np.array([f"sim-{first_participant + i:05d}" for i in range(P)], dtype=object)
-        sessions = np.array([f"ses-{first_participant + i:05d}" for i in range(P)], dtype=object)
-        seeds = np.random.default_rng([seed, 1]).integers(0, 2**31, P)
-
-        cols: dict[str, object] = {}
-        cols["study"] = _const(study, N)
-        cols["protocol_hash"] = _const(protocol_hash, N)
-        cols["participant"] = _cat(pid, names)
-        cols["session"] = _cat(pid, sessions)
-        cols["condition"] = _const(condition, N)
-        cols["status"] = _const("complete", N)
-        cols["seed"] = seeds[pid]
-        cols["phase"] = _const("test", N)
-        cols["block"] = _take(trials, "block", tix) if "block" in trials.columns else _const("main", N)
-        cols["trial"] = trial_no
-        cols["node_index"] = trial_no + 2
-        cols["stimulus_id"] = _cat(stim_codes[tix], np.asarray(stim_ids, dtype=object))
-        factor_cols = [c for c in trials.columns if str(c).startswith("factor.")]
-        for c in factor_cols:
-            cols[c] = _take(trials, c, tix)
-        response_text = np.array([lab.capitalize() for lab in self.labels], dtype=object)
-        cols.update({
-            "response_label": _cat(response, labels_arr),
-            "response_text": _cat(response, response_text),
-            "correct_label": _cat(np.where(has_correct, correct_idx[tix], -1), labels_arr),
-            "correct": pd.array(np.where(has_correct, is_correct, False), dtype="boolean"),
-            "button_position": position, "n_buttons": np.full(N, k), "button_order": _cat(perm_code, order_text),
-            "rt_ms": rt, "onset_ms": onset, "offset_ms": onset + rt, "duration_ms": rt,
-            "frame_interval_ms": np.full(N, 1000 / 60), "stimulus_ms": np.zeros(N, dtype=np.int64),
-        })
-        cols["correct"][~has_correct] = pd.NA
+        ratings = {}
         for name, model in self.ratings.items():
             noise = rng.normal(0.0, model.sd, N) if model.sd else np.zeros(N)
             if model.participant_sd:
@@ -571,85 +713,8 @@ class Observer:
                     offset += np.where(emo == self.labels.index(e_name), float(off), 0.0)
             value = model.intercept + model.slope * x + offset + noise
             value = np.clip(np.round(value / model.step) * model.step, model.minimum, model.maximum)
-            cols[f"rating.{name}"] = value
-            cols[f"rating.{name}.start"] = np.round(rng.uniform(model.minimum, model.maximum, N))
-            cols[f"rating.{name}.moved"] = np.ones(N, dtype=bool)
-            cols[f"rating.{name}.rt_ms"] = rng.lognormal(7.3, 0.3, N)
-        cols.update({
-            "free_text": _const(None, N), "attention_passed": _const(None, N), "browser": _const("chrome", N),
-            "browser_version": _const("120.0", N), "os": _const("linux", N), "mobile": np.zeros(N, dtype=bool),
-            "screen_width": np.full(N, 1920), "screen_height": np.full(N, 1080), "window_width": np.full(N, 1920),
-            "window_height": np.full(N, 1000), "fullscreen_exits": np.zeros(N, dtype=np.int64),
-            "fullscreen_exits_total": np.zeros(N, dtype=np.int64), "simulated": np.ones(N, dtype=bool),
-            "client_time": 1.7e12 + onset, "server_time": 1.7e9 + onset / 1000.0,
-        })
-        typed = {**{c: DTYPES[kind] for c, (kind, _) in {**LEADING, **RESPONSE, **TRAILING}.items()}}
-        for name in self.ratings:
-            for part, (kind, _) in RATING_PARTS.items():
-                typed[f"rating.{name}{part}"] = DTYPES[kind]
-        data = {}
-        for c, v in cols.items():
-            dtype = typed.get(c)
-            data[c] = _typed(v, dtype)
-        order_cols = [*LEADING, *factor_cols, *RESPONSE,
-                      *(f"rating.{n}{part}" for n in self.ratings for part in RATING_PARTS), *TRAILING]
-        return pd.DataFrame({c: data[c] for c in order_cols})
-
-
-def _const(value, n: int):
-    if value is None:
-        return np.full(n, None, dtype=object)
-    return pd.Categorical.from_codes(np.zeros(n, dtype=np.int64), categories=[value])
-
-
-def _cat(codes: np.ndarray, categories: np.ndarray):
-    """A column from integer codes into ``categories`` (code -1: empty), built without per-row Python."""
-    cats = pd.Index(categories)
-    if cats.has_duplicates:
-        uniq, inv = np.unique(np.asarray(categories, dtype=object).astype(str), return_inverse=True)
-        codes = np.where(codes >= 0, inv[np.clip(codes, 0, None)], -1)
-        cats = pd.Index(uniq)
-    return pd.Categorical.from_codes(np.asarray(codes, dtype=np.int64), categories=cats)
-
-
-def _take(trials: pd.DataFrame, column: str, index: np.ndarray):
-    col = trials[column]
-    if pd.api.types.is_integer_dtype(col.dtype) and not col.isna().any():
-        return col.to_numpy(dtype=np.int64)[index]
-    if pd.api.types.is_numeric_dtype(col.dtype) and not pd.api.types.is_bool_dtype(col.dtype):
-        return col.to_numpy(dtype=float, na_value=np.nan)[index]
-    codes, uniques = pd.factorize(col, use_na_sentinel=True)
-    return _cat(codes[index], np.asarray(uniques, dtype=object))
-
-
-def _typed(values, dtype: "str | None"):
-    """A column in the export's nullable dtype (``string``, ``Int64``, ``Float64``, ``boolean``)."""
-    if isinstance(values, pd.Categorical):
-        if dtype is None:
-            cats = values.categories
-            if all(isinstance(c, bool) for c in cats):
-                dtype = "boolean"
-            elif all(isinstance(c, (int, np.integer)) and not isinstance(c, bool) for c in cats):
-                dtype = "Int64"
-            elif all(isinstance(c, (int, float, np.number)) and not isinstance(c, bool) for c in cats):
-                dtype = "Float64"
-            else:
-                dtype = "string"
-        if dtype == "string":
-            cats = pd.Index([str(c) for c in values.categories])
-            values = pd.Categorical.from_codes(values.codes, categories=cats)
-        return pd.Series(values).astype(dtype)
-    if isinstance(values, pd.arrays.BooleanArray) or (hasattr(values, "dtype") and str(values.dtype) in (
-            "string", "boolean", "Int64", "Float64")):
-        return pd.Series(values)
-    arr = np.asarray(values)
-    if arr.dtype == object and all(v is None for v in arr[:1]) and pd.isna(arr).all():
-        return pd.Series(pd.array([None] * len(arr), dtype=dtype or "string"))
-    if dtype is None:
-        dtype = "Float64" if arr.dtype.kind == "f" else ("Int64" if arr.dtype.kind in "iu" else
-                                                         "boolean" if arr.dtype.kind == "b" else "string")
-    if dtype == "Int64":
-        return pd.Series(arr.astype(np.int64), dtype="Int64")
-    if dtype == "Float64":
-        return pd.Series(pd.array(arr.astype(float), dtype="Float64"))
-    return pd.Series(arr).astype(dtype)
+            start = np.round(rng.uniform(model.minimum, model.maximum, N))
+            ratings[name] = (value, start, rng.lognormal(7.3, 0.3, N))
+        return Drawn(participant=pid, trial_row=tix, trial_no=trial_no, response=response,
+                     correct=correct_idx[tix], is_correct=response == correct_idx[tix], button_code=perm_code,
+                     button_orders=order_text, button_position=position, rt=rt, onset=onset, ratings=ratings)
