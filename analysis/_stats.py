@@ -30,7 +30,7 @@ def divide(a, b) -> np.ndarray:
 def wilson(count, n, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """Wilson (1927) score interval of the proportion ``count / n`` (statsmodels ``proportion_confint``,
     ``method="wilson"``); NaN where ``n == 0``."""
-    from statsmodels.stats.proportion import proportion_confint
+    from statsmodels.stats.proportion import proportion_confint  # statsmodels is heavy to import: loaded on first use
 
     count = np.asarray(count, dtype=float)
     n = np.asarray(n, dtype=float)
@@ -117,7 +117,7 @@ def resample_sums(arrays: Sequence[np.ndarray], n_boot: int, rng: np.random.Gene
 def holm(p: np.ndarray) -> np.ndarray:
     """Holm (1979) step-down adjusted p values of the finite entries of ``p`` (statsmodels
     ``multipletests(method="holm")``); NaN stays NaN and is not part of the family."""
-    from statsmodels.stats.multitest import multipletests
+    from statsmodels.stats.multitest import multipletests  # statsmodels is heavy to import: loaded on first use
 
     p = np.asarray(p, dtype=float)
     out = np.full(p.shape, np.nan)

@@ -10,6 +10,7 @@ naming the file and the column or value at fault, and nothing is written.
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -41,9 +42,7 @@ def register(subparsers) -> None:
 
 
 def _cmd_analyse(args: argparse.Namespace) -> int:
-    import json
-
-    from .report import make_report
+    from .report import make_report  # pandas, scipy, statsmodels and matplotlib: only when the command runs
 
     out = make_report(args.protocol, args.data, args.stimuli, args.output, include_simulated=args.include_simulated,
                       accept_hashes=args.accept_hash)

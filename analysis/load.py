@@ -48,6 +48,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from stimuli.protocol import protocol_model
+from stimuli.protocol.analysis import DEFAULT_EFFECT_FACTORS
+from stimuli.sets.manifest import CSV_NAME, PARQUET_NAME, read_manifest
+from study.export.columns import describe_column
+from study.export.psychds import keyword_value
+from study.plan import OTHER_LABEL, conditions, labels
+from study.plan.conditions import blocks_shown
+from study.plan.errors import PlanError
+
 from .errors import AnalysisError
 from .run import AnalysisConfig
 from .trials import REQUIRED_COLUMNS, require_columns
@@ -97,8 +106,6 @@ def find_data_file(export_dir: "str | Path", study: str) -> Path:
     """The tidy table of ``study`` in the export folder ``export_dir``: the CSV that
     ``dataset_description.json`` lists for it (``distribution``), else ``data/study-<name>_data.csv``.
     :class:`AnalysisError` naming the studies the export holds when there is none."""
-    from study.export.psychds import keyword_value
-
     folder = Path(export_dir)
     if not folder.is_dir():
         raise AnalysisError(f"{folder}: not a folder (--data takes the folder written by 'facsim export')")
@@ -130,8 +137,6 @@ def _declared_types(path: Path) -> dict[str, str]:
 
 def _column_type(name: str, declared: dict[str, str]) -> "str | None":
     """The dtype of a column: as declared, else as the export's dictionary has it (None: infer)."""
-    from study.export.columns import describe_column
-
     if name in declared:
         return declared[name]
     if name.startswith(("factor.", "demographic.")):
@@ -230,7 +235,7 @@ class Exclusions:
 
 
 def _rule(rules, name: str, default):
-    return getattr(rules, name, default) if rules is not None else default
+    return getattr(rules, name) if rules is not None else default
 
 
 def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | None" = None,
@@ -441,21 +446,19 @@ def _participants(frame, pid, is_test, is_att, passed, fast, slow, alive, simula
 
 # ------------------------------------------------------------------------------------------------ the config
 def _levels(block, plural: str, singular: str) -> set:
-    values = getattr(block, plural, None)
-    if values is not None:
-        return {tuple(v) if isinstance(v, list) else v for v in values}
-    items = getattr(block, "items", None) or ()
-    return {tuple(v) if isinstance(v, list) else v for v in (getattr(i, singular, None) for i in items)}
+    """The levels a block shows of a factor: a list block's items' own values, any other block's list."""
+    if block.design == "list":
+        values = [getattr(item, singular) for item in block.items]
+    else:
+        values = getattr(block, plural)
+    return {tuple(v) if isinstance(v, list) else v for v in values}
 
 
 def default_factors(protocol) -> list[str]:
     """The effects factors of a protocol without ``[analysis] factors``: those of
     :data:`~stimuli.protocol.analysis.DEFAULT_EFFECT_FACTORS` that the blocks some condition shows cross
     at two or more levels (skins, tint combinations, recipe sets, views), in that order."""
-    from stimuli.protocol.analysis import DEFAULT_EFFECT_FACTORS
-    from study.plan.conditions import blocks_shown
-
-    model = getattr(protocol, "model", protocol)
+    model = protocol_model(protocol)
     shown = set(blocks_shown(model))
     blocks = [b for b in model.stimuli.blocks if b.name in shown]
     plural = {"skin": "skins", "tints": "tints", "recipes": "recipes", "view": "views", "identity": "identities"}
@@ -473,10 +476,7 @@ def study_labels(protocol, manifest: pd.DataFrame, trials: "pd.DataFrame | None"
     """The forced-choice labels in the protocol's order (:func:`study.plan.labels`, then ``none`` when the
     protocol offers the "other" choice), followed by any other label the trials' ``button_order`` offers
     (an earlier protocol version admitted with ``accept_hashes``)."""
-    from study.plan import OTHER_LABEL, labels
-    from study.plan.errors import PlanError
-
-    model = getattr(protocol, "model", protocol)
+    model = protocol_model(protocol)
     try:
         out = list(labels(protocol, manifest))
     except PlanError as exc:
@@ -494,9 +494,7 @@ def analysis_config(protocol, *, labels: "Sequence[str] | None" = None) -> Analy
     from :func:`default_factors` when the table names none, ``split_by`` as the trial table's column
     (``condition``, ``block``, else ``factor.<name>``), the protocol's conditions when split by condition (a
     condition without trials then gets rows marked not estimable), and ``labels``."""
-    from study.plan import conditions
-
-    model = getattr(protocol, "model", protocol)
+    model = protocol_model(protocol)
     section = model.analysis
     settings = section.model_dump(exclude={"exclusions"})
     if settings["factors"] is None:
@@ -534,8 +532,6 @@ def load_study(protocol, export_dir: "str | Path", stimuli_dir: "str | Path", *,
     """Read the export and the stimulus set of ``protocol`` (a :class:`~stimuli.protocol.Protocol`), check
     them against each other and apply the exclusions (see the module docstring). ``include_simulated``
     keeps simulated participants whatever the protocol says (the report says so)."""
-    from stimuli.sets.manifest import CSV_NAME, PARQUET_NAME, read_manifest
-
     model = protocol.model
     data_file = find_data_file(export_dir, protocol.name)
     trials = read_trials(data_file)

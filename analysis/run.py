@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from stimuli.versions import facsim_version
+
 from ._stats import choose
 from .domain import domain_choices, domain_recognition
 from .errors import AnalysisError
@@ -38,7 +40,7 @@ from .scores.hits import hit_rates
 from .scores.ratings import rating_means
 from .scores.stimuli import MEASURES, stimulus_table
 from .scores.unbiased import TESTS, unbiased_hit_rate_tests, unbiased_hit_rates
-from .trials import Trials, numeric_column, prepare_trials, rating_names
+from .trials import Trials, numeric_column, prepare_trials, rating_names, require_columns
 
 __all__ = ["AnalysisConfig", "AnalysisResults", "Table", "TABLES", "analyse"]
 
@@ -231,14 +233,6 @@ class AnalysisResults:
                    skipped=obj.get("skipped", {}), provenance=obj.get("provenance", {}))
 
 
-def _version() -> str:
-    try:
-        from importlib.metadata import version
-        return version("facsim")
-    except Exception:  # not installed (a source checkout): say so rather than fail
-        return "unknown"
-
-
 def analyse(trials: pd.DataFrame, *, manifest=None, config: "AnalysisConfig | Mapping | None" = None,
             **settings) -> AnalysisResults:
     """Run every table of :data:`TABLES` that applies (or those of ``config.tables``) on the test rows of
@@ -266,7 +260,7 @@ def analyse(trials: pd.DataFrame, *, manifest=None, config: "AnalysisConfig | Ma
         tables, skipped = _split(t, config, names)
     hashes = sorted(map(str, t.frame["protocol_hash"].dropna().unique())) if "protocol_hash" in t.frame else []
     studies = sorted(map(str, t.frame["study"].dropna().unique())) if "study" in t.frame else []
-    provenance = {"facsim_version": _version(), "protocol_hashes": hashes, "studies": studies,
+    provenance = {"facsim_version": facsim_version(), "protocol_hashes": hashes, "studies": studies,
                   "n_rows": int(len(trials)), "n_test_rows": int(len(t.frame)),
                   "n_participants": t.n_participants, "n_stimuli": len(t.stimuli), "labels": list(t.labels),
                   "n_no_response": t.n_no_response}
@@ -276,8 +270,7 @@ def analyse(trials: pd.DataFrame, *, manifest=None, config: "AnalysisConfig | Ma
 def _split(t: Trials, config: AnalysisConfig, names: Sequence[str]):
     column = config.split_by
     if column not in t.frame.columns:
-        from .trials import require_columns
-        require_columns(t.frame, [column], "split_by")
+            require_columns(t.frame, [column], "split_by")
     values = t.frame[column].astype("string").fillna("")
     levels = list(config.conditions) if config.conditions is not None else sorted(values.unique())
     parts: dict[str, list[pd.DataFrame]] = {n: [] for n in names}

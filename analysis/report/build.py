@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
-import importlib.metadata as _md
 import json
 import platform
 import shutil
@@ -30,6 +29,7 @@ from collections.abc import Iterable
 from pathlib import Path
 
 from stimuli.output.files import check_replaceable, replace_folder
+from stimuli.versions import facsim_version, package_version
 from stimuli.protocol import Protocol, load_protocol
 from study.plan.conditions import blocks_shown
 
@@ -159,17 +159,10 @@ def _shown_manifest(study: StudyData) -> pd.DataFrame:
 
 def _versions() -> dict:
     """The versions of facsim, Python and the analysis's libraries."""
-    out = {"facsim": _version("facsim"), "python": platform.python_version()}
+    out = {"facsim": facsim_version(), "python": platform.python_version()}
     for name in ("numpy", "pandas", "scipy", "statsmodels", "matplotlib"):
-        out[name] = _version(name)
+        out[name] = package_version(name)
     return out
-
-
-def _version(name: str) -> str:
-    try:
-        return _md.version(name)
-    except _md.PackageNotFoundError:
-        return "unknown"
 
 
 def _provenance(study: StudyData) -> dict:

@@ -19,6 +19,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from ..errors import AnalysisError
+
 __all__ = ["OKABE_ITO", "MARKERS", "HEATMAP", "colour_of", "png", "confusion_figure", "recognition_figure",
            "psychometric_figure", "effects_figure", "domain_recognition_figure", "domain_choice_figure",
            "stimuli_figure", "ratings_figure"]
@@ -43,12 +45,10 @@ def colour_of(index: int) -> tuple[str, str]:
 
 def _figure(width: float, height: float):
     try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.backends.backend_agg import FigureCanvasAgg  # matplotlib is heavy: loaded when a figure is drawn
         from matplotlib.figure import Figure
     except ImportError as exc:  # a dependency of facsim; say what to install rather than fail obscurely
-        from ..errors import AnalysisError
-
-        raise AnalysisError(f"the report's figures need matplotlib ({exc}): pip install matplotlib") from exc
+            raise AnalysisError(f"the report's figures need matplotlib ({exc}): pip install matplotlib") from exc
 
     fig = Figure(figsize=(width, height), layout="constrained")
     FigureCanvasAgg(fig)
@@ -65,7 +65,7 @@ def png(fig, dpi: int = 150) -> bytes:
 def _text_colour(value: float) -> str:
     """The text colour with the larger contrast on the heat-map cell of ``value`` (0..1): black where the
     cell's relative luminance exceeds 0.179 (where black and white contrast equally, WCAG 2), else white."""
-    from matplotlib import colormaps
+    from matplotlib import colormaps  # matplotlib is heavy: loaded when a figure is drawn
 
     if not np.isfinite(value):
         return "black"
@@ -174,7 +174,7 @@ def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.Dat
                         colours: dict, title: str = ""):
     """One panel per emotion with a fitted function: the observed proportions correct per intensity
     (Wilson intervals), the fitted curve, the guess rate 1/k, and the threshold with its interval."""
-    from matplotlib.lines import Line2D
+    from matplotlib.lines import Line2D  # matplotlib is heavy: loaded when a figure is drawn
 
     n = len(emotions)
     ncols = 2 if n in (2, 4) else min(3, n)
@@ -258,7 +258,7 @@ def effects_figure(effects: pd.DataFrame, title: str = ""):
 
 def _odds_ticks(ax, rows: pd.DataFrame) -> None:
     """Plain-number ticks on the log odds-ratio axis (0.5, 1, 2 ...), not powers of ten."""
-    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator
+    from matplotlib.ticker import FixedLocator, FuncFormatter, NullFormatter, NullLocator  # matplotlib is heavy: loaded when a figure is drawn
 
     values = np.concatenate([rows[c].to_numpy(float) for c in ("odds_ratio", "or_ci_low", "or_ci_high")] + [[1.0]])
     values = values[np.isfinite(values) & (values > 0)]

@@ -97,7 +97,7 @@ def cohen_kappa(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | Non
     error of the pooled kappa (trials as independent). Each is NaN in the other row ("not applicable" in the
     note).
     """
-    from statsmodels.stats.inter_rater import cohens_kappa as sm_cohens_kappa
+    from statsmodels.stats.inter_rater import cohens_kappa as sm_cohens_kappa  # statsmodels is heavy to import: loaded on first use
 
     t = prepare_trials(trials, labels=labels)
     conf = t.confusion()
@@ -173,7 +173,7 @@ def fleiss_kappa(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | No
     ci_low, ci_high, ci_method, method, n_boot, estimable, note``. Not estimable: no stimulus with 2 ratings,
     or every rating the same label (P_e = 1).
     """
-    from statsmodels.stats.inter_rater import fleiss_kappa as sm_fleiss_kappa
+    from statsmodels.stats.inter_rater import fleiss_kappa as sm_fleiss_kappa  # statsmodels is heavy to import: loaded on first use
 
     t = prepare_trials(trials, labels=labels)
     sel = t.response >= 0

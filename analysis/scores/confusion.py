@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from .._stats import divide
+from ..errors import AnalysisError
 from ..results import not_estimable
 from ..trials import Trials, prepare_trials
 
@@ -53,8 +54,7 @@ def confusion_wide(table: pd.DataFrame, value: str = "count") -> pd.DataFrame:
     """A :func:`confusion_matrix` table as a matrix: emotions shown as the index, labels as the columns,
     ``value`` (``"count"`` or ``"proportion"``) in the cells, both in the table's order."""
     if value not in ("count", "proportion"):
-        from ..errors import AnalysisError
-        raise AnalysisError(f"unknown confusion value {value!r}; valid values: count, proportion")
+            raise AnalysisError(f"unknown confusion value {value!r}; valid values: count, proportion")
     emotions = list(dict.fromkeys(table["emotion"]))
     labels = list(dict.fromkeys(table["label"]))
     wide = table.pivot(index="emotion", columns="label", values=value)

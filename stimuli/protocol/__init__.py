@@ -19,7 +19,7 @@ section into one request per image:
 ``protocols/README.md`` documents the file layout with examples.
 """
 
-from .design import FACTOR_KEYS, StimulusRequest, expand
+from .design import FACTOR_KEYS, StimulusRequest, expand, protocol_model
 from .hashing import canonical_json
 from .loader import Problem, Protocol, ProtocolError, check_file, load_protocol, validate_file
 from .schema import SCHEMA_VERSION, ProtocolModel
@@ -29,6 +29,7 @@ __all__ = [
     "validate_file",
     "check_file",
     "expand",
+    "protocol_model",
     "Problem",
     "ProtocolError",
     "Protocol",

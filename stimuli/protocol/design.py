@@ -65,7 +65,7 @@ from .schema import (
     StimuliSection,
 )
 
-__all__ = ["FACTOR_KEYS", "StimulusRequest", "expand", "expand_with_sources", "grid_points", "continuum_steps"]
+__all__ = ["FACTOR_KEYS", "StimulusRequest", "expand", "protocol_model", "expand_with_sources", "grid_points", "continuum_steps"]
 
 #: The factor keys of every request, in this order.
 FACTOR_KEYS = ("block", "design", "recipes", "expression", "intensity", "aus", "map_x", "map_y", "poles",
@@ -312,17 +312,18 @@ def _continuum(block: ContinuumBlock, path: tuple) -> Iterator[tuple[dict, FaceS
 _DESIGNS = {FactorialBlock: _factorial, ListBlock: _list, DomainMapBlock: _domain_map, ContinuumBlock: _continuum}
 
 
-def _model(protocol: "Protocol | ProtocolModel") -> ProtocolModel:
+def protocol_model(protocol: "Protocol | ProtocolModel") -> ProtocolModel:
+    """The validated model of a loaded :class:`~stimuli.protocol.Protocol`, or the model itself."""
     if isinstance(protocol, Protocol):
         return protocol.model
     if not isinstance(protocol, ProtocolModel):
-        raise TypeError(f"expand takes a loaded protocol (stimuli.protocol.load_protocol), got {type(protocol).__name__}")
+        raise TypeError(f"expected a loaded protocol (stimuli.protocol.load_protocol), got {type(protocol).__name__}")
     return protocol
 
 
 def expand_with_sources(protocol) -> list[tuple[StimulusRequest, tuple]]:
     """Like :func:`expand`, each request paired with the key path (a tuple) of the protocol entry that made it."""
-    stimuli = _model(protocol).stimuli
+    stimuli = protocol_model(protocol).stimuli
     maker = _Maker(stimuli)
     out = []
     for b, block in enumerate(stimuli.blocks):

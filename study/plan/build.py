@@ -40,9 +40,11 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
+from stimuli.protocol import protocol_model
+
 from . import nodes as N
 from .choices import button_text, choice_list, labels, order_choices, other_choice, rating_nodes
-from .conditions import condition_blocks, conditions, model_of
+from .conditions import condition_blocks, conditions
 from .errors import PlanError
 
 __all__ = ["Plan", "build_plan"]
@@ -152,7 +154,7 @@ def build_plan(protocol, catalogue, *, seed: int, condition: str) -> Plan:
     Raises :class:`PlanError` for an unknown condition, a block the set lacks, or too few labels."""
     if isinstance(seed, bool) or not isinstance(seed, int):
         raise PlanError(f"a plan's seed is an integer, got {seed!r}")
-    model = model_of(protocol)
+    model = protocol_model(protocol)
     if condition not in conditions(model):
         raise PlanError(f"unknown condition {condition!r}; the conditions are {', '.join(conditions(model))}")
     pres, resp = model.presentation, model.responses

@@ -12,7 +12,9 @@ from __future__ import annotations
 import random
 from typing import TYPE_CHECKING
 
-from .conditions import blocks_shown, model_of
+from stimuli.protocol import protocol_model
+
+from .conditions import blocks_shown
 from .errors import PlanError
 
 if TYPE_CHECKING:
@@ -31,7 +33,7 @@ def _present(value: object) -> bool:
 def labels(protocol, manifest: "pd.DataFrame") -> list[str]:
     """The forced-choice labels (see the module docstring). :class:`PlanError` when the stimuli shown name
     fewer than two expressions and ``responses.labels`` is not set."""
-    model = model_of(protocol)
+    model = protocol_model(protocol)
     if model.responses.labels is not None:
         return list(model.responses.labels)
     shown = set(blocks_shown(model))
@@ -63,7 +65,7 @@ def labels(protocol, manifest: "pd.DataFrame") -> list[str]:
 
 def button_text(protocol, label: str) -> str:
     """The text of ``label``'s button."""
-    resp = model_of(protocol).responses
+    resp = protocol_model(protocol).responses
     if label in resp.label_text:
         return resp.label_text[label]
     if label == OTHER_LABEL and resp.other:
@@ -85,7 +87,7 @@ def order_choices(protocol, choices: list[dict], rng: random.Random) -> list[dic
 
 def other_choice(protocol) -> list[dict]:
     """``[{"label": "none", "text": other_text}]`` with ``responses.other``, else ``[]``."""
-    return choice_list(protocol, [OTHER_LABEL]) if model_of(protocol).responses.other else []
+    return choice_list(protocol, [OTHER_LABEL]) if protocol_model(protocol).responses.other else []
 
 
 def rating_nodes(protocol, rng: random.Random) -> list[dict]:
@@ -94,7 +96,7 @@ def rating_nodes(protocol, rng: random.Random) -> list[dict]:
     from ``rng`` (so it is recorded with the plan), ``middle`` is ``(min + max) // 2``. A Likert scale has
     ``min`` 1, ``max`` = ``points`` and ``start`` ``None``."""
     out = []
-    for rating in model_of(protocol).responses.ratings:
+    for rating in protocol_model(protocol).responses.ratings:
         if rating.scale == "slider":
             low, high = rating.min, rating.max
             if rating.start == "random":

@@ -10,22 +10,19 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
+from stimuli.protocol import protocol_model
+
 from .errors import PlanError
 
-__all__ = ["DEFAULT_CONDITION", "conditions", "choose_condition", "condition_blocks", "blocks_shown", "model_of"]
+__all__ = ["DEFAULT_CONDITION", "conditions", "choose_condition", "condition_blocks", "blocks_shown"]
 
 #: The name of the one condition of a protocol that declares none.
 DEFAULT_CONDITION = "main"
 
 
-def model_of(protocol):
-    """The :class:`~stimuli.protocol.ProtocolModel` of a :class:`~stimuli.protocol.Protocol` (or the model)."""
-    return getattr(protocol, "model", protocol)
-
-
 def conditions(protocol) -> list[str]:
     """The condition names, in protocol order (``["main"]`` when none is declared)."""
-    declared = model_of(protocol).presentation.conditions
+    declared = protocol_model(protocol).presentation.conditions
     return [c.name for c in declared] or [DEFAULT_CONDITION]
 
 
@@ -34,7 +31,7 @@ def choose_condition(protocol, counts: Mapping[str, int]) -> str | None:
     so far per condition; a missing name counts 0), ties to the first listed. ``None`` when
     ``recruitment.target`` is above 0 and every condition has reached it."""
     names = conditions(protocol)
-    target = model_of(protocol).recruitment.target
+    target = protocol_model(protocol).recruitment.target
     filled = {name: int(counts.get(name, 0)) for name in names}
     open_ = [name for name in names if target == 0 or filled[name] < target]
     if not open_:
@@ -45,7 +42,7 @@ def choose_condition(protocol, counts: Mapping[str, int]) -> str | None:
 def condition_blocks(protocol, condition: str) -> list[str]:
     """The stimulus blocks ``condition`` shows, in protocol order: its ``blocks``, else
     ``presentation.blocks``, else every block of ``[stimuli]``. :class:`PlanError` for an unknown condition."""
-    model = model_of(protocol)
+    model = protocol_model(protocol)
     names = conditions(model)
     if condition not in names:
         raise PlanError(f"unknown condition {condition!r}; the conditions are {', '.join(names)}")
@@ -59,6 +56,6 @@ def condition_blocks(protocol, condition: str) -> list[str]:
 
 def blocks_shown(protocol) -> list[str]:
     """Every block some condition shows, in ``[stimuli]`` order."""
-    model = model_of(protocol)
+    model = protocol_model(protocol)
     used = {b for name in conditions(model) for b in condition_blocks(model, name)}
     return [block.name for block in model.stimuli.blocks if block.name in used]
