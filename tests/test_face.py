@@ -34,7 +34,7 @@ def test_extra_aus_add_and_clamp(rig):
     more = resolve(FaceSpec.parse(expression="happiness", recipes="emfacs", aus=("12E", "L14A")), rig)
     k = rig.target_index("mouthSmileLeft")
     assert base.shape_weights[k] == 1.0 and more.shape_weights[k] == 1.0  # summed, then clamped
-    assert more.shape_weights[rig.target_index("mouthDimpleLeft")] > 0
+    assert more.shape_weights[rig.target_index("fx/strict/mouthDimpleLeft")] > 0  # L14: strictly one-sided
     assert more.shape_weights[rig.target_index("mouthDimpleRight")] == 0
 
 
@@ -47,6 +47,6 @@ def test_map_point_matches_algorithm_1(rig):
 
 
 def test_approximations_are_recorded(rig):
-    face = resolve(FaceSpec.parse(expression="sadness"), rig)  # alkawaz2015 sadness uses AU23, an approximation
-    assert any("AU23" in w for w in face.warnings)
+    face = resolve(FaceSpec.parse(expression="sadness", aus=("41C",)), rig)  # AU41 is a declared approximation
+    assert any("AU41" in w for w in face.warnings)
     assert face.record(rig.target_names)["warnings"] == face.warnings

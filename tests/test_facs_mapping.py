@@ -46,7 +46,19 @@ MH = [
         "nose-right-elevation"
     ).split()
 ]
-TARGETS = tuple(ARKIT + MH)
+# the procedural targets of stimuli.rig.corrective, as the default-rig build appends them
+FX = ["fx/" + n for n in (
+    "brow-inner-up-left brow-inner-up-right brow-outer-up-left brow-outer-up-right brow-lower-left brow-lower-right "
+    "lip-press-left lip-press-right lip-tighten-left lip-tighten-right chin-raise-left chin-raise-right dimple-left "
+    "dimple-right corner-depress-left corner-depress-right strict/browDownLeft strict/browDownRight "
+    "strict/eyeBlinkLeft strict/eyeBlinkRight strict/eyeSquintLeft strict/eyeSquintRight strict/eyeWideLeft "
+    "strict/eyeWideRight strict/cheekSquintLeft strict/cheekSquintRight strict/noseSneerLeft strict/noseSneerRight "
+    "strict/mouthDimpleLeft strict/mouthDimpleRight strict/mouthFrownLeft strict/mouthFrownRight "
+    "strict/mouthLowerDownLeft strict/mouthLowerDownRight strict/mouthPressLeft strict/mouthPressRight "
+    "strict/mouthSmileLeft strict/mouthSmileRight strict/mouthStretchLeft strict/mouthStretchRight "
+    "strict/mouthUpperUpLeft strict/mouthUpperUpRight"
+).split()]
+TARGETS = tuple(ARKIT + MH + FX)
 INDEX = {n: i for i, n in enumerate(TARGETS)}
 FACIAL = [c for c, u in AU_TABLE.items() if u.kind not in ("head", "eye")]
 
@@ -60,8 +72,8 @@ def nonzero(weights: np.ndarray) -> set[str]:
     return {TARGETS[i] for i in np.flatnonzero(weights)}
 
 
-def test_target_list_is_the_86_rig_names():
-    assert len(TARGETS) == 86 == len(set(TARGETS)) and len(ARKIT) == 52 and len(MH) == 34
+def test_target_list_is_the_128_rig_names():
+    assert len(TARGETS) == 128 == len(set(TARGETS)) and len(ARKIT) == 52 and len(MH) == 34 and len(FX) == 42
 
 
 def test_default_mapping_validates_on_the_real_names(m):
@@ -94,7 +106,7 @@ def test_every_recipe_au_is_covered(m, set_name):
     for expr in expression_names(set_name):
         acts = recipe_activations(set_name, expr)
         weights, warnings = m.shape_weights(acts, TARGETS)
-        assert weights.dtype == np.float32 and weights.shape == (86,)
+        assert weights.dtype == np.float32 and weights.shape == (128,)
         assert ((weights >= 0) & (weights <= 1)).all()
         assert isinstance(warnings, list)
         if expr == "neutral":
@@ -125,7 +137,8 @@ def test_single_au_weights(m):
     w, _ = m.shape_weights([parse_au("61")], TARGETS)
     assert nonzero(w) == {"eyeLookOutLeft", "eyeLookInRight"}
     w, _ = m.shape_weights([parse_au("1")], TARGETS)
-    assert w[INDEX["browInnerUp"]] == 1.0 and w[INDEX["mh/eyebrows-left-inner-up"]] == pytest.approx(0.5)
+    assert nonzero(w) == {"fx/brow-inner-up-left", "fx/brow-inner-up-right"}
+    assert w[INDEX["fx/brow-inner-up-left"]] == 1.0 == w[INDEX["fx/brow-inner-up-right"]]
 
 
 def test_order_independence(m):
@@ -153,7 +166,8 @@ def test_sum_then_clamp(m):
     w, _ = m.shape_weights([AUSpec(12, None, 0.8), AUSpec(12, None, 0.8)], TARGETS)
     assert w[left] == 1.0, "and the sum is clamped to 1"
     w, _ = m.shape_weights([AUSpec(12, "L", 0.5), AUSpec(12, None, 0.25)], TARGETS)
-    assert w[left] == pytest.approx(0.75) and w[INDEX["mouthSmileRight"]] == pytest.approx(0.25)
+    assert w[INDEX["fx/strict/mouthSmileLeft"]] == pytest.approx(0.5) and w[left] == pytest.approx(0.25)
+    assert w[INDEX["mouthSmileRight"]] == pytest.approx(0.25)
     # different AUs on one target: AU26 (0.6) + AU27 (1.0) on jawOpen -> 1.6 -> 1.0
     w, _ = m.shape_weights(parse_aus("26 27"), TARGETS)
     assert w[INDEX["jawOpen"]] == 1.0
@@ -173,11 +187,11 @@ def test_mapping_input_form(m):
 
 def test_left_drives_only_left_shapes(m):
     w, warnings = m.shape_weights([parse_au("L12")], TARGETS)
-    assert nonzero(w) == {"mouthSmileLeft"} and warnings == []
+    assert nonzero(w) == {"fx/strict/mouthSmileLeft"} and warnings == []
     w, _ = m.shape_weights([parse_au("R12A")], TARGETS)
-    assert nonzero(w) == {"mouthSmileRight"} and w[INDEX["mouthSmileRight"]] == pytest.approx(0.1)
+    assert nonzero(w) == {"fx/strict/mouthSmileRight"} and w[INDEX["fx/strict/mouthSmileRight"]] == pytest.approx(0.1)
     w, _ = m.shape_weights([parse_au("L1")], TARGETS)
-    assert nonzero(w) == {"mh/eyebrows-left-inner-up"}, "the midline browInnerUp is not used for L1"
+    assert nonzero(w) == {"fx/brow-inner-up-left"}, "L1 is the left half of the brow field only"
 
 
 @pytest.mark.parametrize("side", ["L", "R"])
@@ -197,11 +211,33 @@ def test_every_unilateral_entry_stays_on_its_side(m, side):
     assert checked >= 20
 
 
+def _unstrict(weights: np.ndarray) -> np.ndarray:
+    """Shape weights with each strictly one-sided copy's weight moved onto its shipped original."""
+    out = weights.copy()
+    for i, name in enumerate(TARGETS):
+        if name.startswith("fx/strict/"):
+            out[INDEX[name.removeprefix("fx/strict/")]] += out[i]
+            out[i] = 0.0
+    return out
+
+
 def test_left_plus_right_equals_bilateral_where_no_midline_shapes(m):
-    for code in (2, 4, 5, 6, 7, 9, 12, 14, 15, 20, 38, 42, 43):
+    for code in (1, 2, 4, 5, 6, 7, 9, 12, 14, 15, 20, 38, 42, 43):
         both, _ = m.shape_weights([AUSpec(code)], TARGETS)
         lr, _ = m.shape_weights([AUSpec(code, "L"), AUSpec(code, "R")], TARGETS)
-        assert np.array_equal(both, lr), code
+        # one-sided AUs use strictly one-sided copies of the shipped targets; bilateral ones the originals
+        assert np.array_equal(both, _unstrict(lr)), code
+
+
+def test_one_sided_aus_move_only_their_side(m, rig):
+    """L/R use targets whose displacement on the other side of the midline band is zero."""
+    x = rig.neutral[:, 0]
+    for code in (1, 2, 4, 5, 6, 7, 9, 10, 11, 12, 14, 15, 16, 20, 43, 44, 46):
+        for side, sign in (("L", 1.0), ("R", -1.0)):
+            w, _ = m.shape_weights([AUSpec(code, side)], TARGETS)
+            d = np.linalg.norm(np.tensordot(w, rig.deltas, axes=1), axis=1)
+            other = d[sign * x < -0.025]
+            assert d.max() > 0.001 and other.max(initial=0.0) == 0.0, (code, side, float(other.max(initial=0.0)))
 
 
 @pytest.mark.parametrize("token", ["L21", "R13", "L13C"])
@@ -252,7 +288,9 @@ def test_warnings_for_declared_approximations(m):
     _, warnings = m.shape_weights(recipe_activations("alkawaz2015", "sadness", 0.0), TARGETS)
     assert warnings == []
     _, warnings = m.shape_weights(recipe_activations("alkawaz2015", "sadness", 0.5), TARGETS)
-    assert any(w.startswith("AU23 Lip Tightener") for w in warnings)
+    assert warnings == [], "AU23 is a lip-tightening field of its own, no longer an approximation"
+    _, warnings = m.shape_weights(recipe_activations("emfacs", "surprise", 0.5) + (AUSpec(41, None, 0.5),), TARGETS)
+    assert [w.split(":")[0] for w in warnings] == ["AU41 Lid Droop"]
 
 
 def test_head_pose(m):
@@ -275,7 +313,7 @@ def test_target_side():
                                      "mh/nose-right-elevation", "browInnerUp", "mh/mouth-compression", "jawLeft")] == [
         "L", "R", "L", "R", None, None, "L"]
     sides = [target_side(n) for n in TARGETS]
-    assert sides.count("L") == sides.count("R") == 29  # 20 ARKit pairs, 9 MakeHuman pairs
+    assert sides.count("L") == sides.count("R") == 50  # 20 ARKit pairs, 9 MakeHuman pairs, 21 fx pairs
 
 
 # -- loading and validating mapping files ------------------------------------------------------------------------
@@ -361,7 +399,8 @@ def test_every_default_entry_cites_and_explains(m):
 
 def test_describe_and_table(m):
     text = m.describe(1)
-    assert "AU1 Inner Brow Raiser" in text and "browInnerUp 1" in text and "left : mh/eyebrows-left-inner-up 1" in text
+    assert "AU1 Inner Brow Raiser" in text and "fx/brow-inner-up-right 1" in text
+    assert "left : fx/brow-inner-up-left 1" in text
     assert "unsupported:" in m.describe(37)
     assert "pose: yaw_deg +30" in m.describe("AU51")
     assert "approximation:" in m.describe(41)

@@ -18,6 +18,7 @@ import numpy as np
 from ..blend.interpolation import blend, vertex_normals
 from ..errors import RenderError
 from ..output.colour_encoding import encode
+from ..rig.features import brow_shape, lip_shape
 from .appearance import SURFACES, Appearance
 from .camera import Camera, frame_camera, view_yaw
 from .frame import MAX_TINTS, check_background, check_size
@@ -161,13 +162,9 @@ class FaceRenderer:
         self._apply_appearance(ap)
         self._uniform("u_eye_l", tuple(float(c) for c in lm["eye_l"]))
         self._uniform("u_eye_r", tuple(float(c) for c in lm["eye_r"]))
-        eye_x = float(lm["eye_l"][0])
-        # brow: inner end over the inner canthus, tail past the outer canthus; base 0.19 above the eye centre
-        self._uniform("u_brow_l", (eye_x * 0.28, eye_x * 1.95, 0.175, 0.075))
-        self._uniform("u_brow_thickness", 0.085)
-        seam = lm.get("lip_seam", lm["mouth_center"])
-        self._uniform("u_mouth", (float(seam[1]), 0.235, 0.105, 0.10))
-        self._uniform("u_mouth_z", float(lm["mouth_center"][2]))
+        # the procedural brow hair and lip red, on the curves the corrective targets move the skin along
+        for name, value in {**brow_shape(lm).uniforms(), **lip_shape(lm).uniforms()}.items():
+            self._uniform(name, value)
         self._write_tint_deltas()
         self._apply_light(self.light)
 

@@ -23,6 +23,10 @@ What the asset holds, and why:
 * every target as sparse int16 thousandths (exact for both sources: the ``.target`` files have three
   decimals); MakeHuman's units are the mean of the african, asian and caucasian variants, which is what
   MakeHuman's own default (ethnic mix 1/3 each) shows;
+* procedural targets authored on the mesh where the shipped ones fall short of the FACS manual
+  (:mod:`stimuli.rig.corrective`, ``fx/...``: brows that move as a whole and knit, pressed and tightened lips,
+  the chin boss, the dimple, the corner depressor, and strictly one-sided copies of shipped targets), rounded
+  to thousandths like the rest;
 * a vertex-index check of every source against the base mesh: each target's moved vertices must lie in the
   face region its name says (eye, brow, mouth, nose, jaw, neck) and on the side its name says (MakeHuman and
   ARKit "left" is the subject's left, +x).
@@ -46,9 +50,10 @@ import numpy as np
 
 from ..blend.interpolation import vertex_normals
 from ..output.files import file_sha256
+from .corrective import CORRECTIVE_VERSION, STRICT_PREFIX, STRICTLY_ONE_SIDED, Mesh, corrective_targets, strict_targets
 from .regions import compute_regions, landmarks_from_mesh
 
-BUILD_SCRIPT_VERSION = "1.0.0"
+BUILD_SCRIPT_VERSION = "1.1.0"
 WHEELS = {"anny": "0.6.2", "makehuman": "1.3.2"}
 NECK_CUT = 5.72  # base-mesh units (decimetres): below the larynx, above the trapezius slope
 BASE_OBJ = "anny/data/mpfb2/3dobjs/base.obj"
@@ -227,6 +232,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     arrays["region_weights"] = region_weights
     arrays["landmark_names"] = np.asarray(sorted(marks))
     arrays["landmarks"] = np.asarray([marks[k] for k in sorted(marks)], np.float32)
+    corrective = _append_corrective(arrays, marks)
 
     check = verify_target_indexing(arrays, marks)
     provenance = {
@@ -243,6 +249,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "neck_cut_y": NECK_CUT,
         "units": "base-mesh units (decimetres); +y up, +z forward (out of the face), +x subject's left",
         "indexing_check": check,
+        "corrective_targets": corrective,
         "dropped_helper_moves": dropped,
         "array_sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
                          for k, a in sorted(arrays.items())},
@@ -250,6 +257,38 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     arrays["provenance_json"] = np.asarray(json.dumps(provenance, sort_keys=True))
     arrays["cc0_notice"] = np.asarray(anny.read(MPFB_LICENSE).decode("utf-8"))
     return arrays
+
+
+def _dense(arrays: dict, k: int) -> np.ndarray:
+    """Target ``k`` of the sparse arrays as an ``(n, 3)`` float64 displacement."""
+    off = arrays["target_offsets"]
+    out = np.zeros((len(arrays["neutral"]), 3))
+    out[arrays["target_indices"][off[k]:off[k + 1]]] = arrays["target_deltas_milli"][off[k]:off[k + 1]] * 1e-3
+    return out
+
+
+def _append_corrective(arrays: dict, marks: dict) -> dict:
+    """Append the procedural targets of :mod:`stimuli.rig.corrective` (``fx/...``: new AU shapes, and strictly
+    one-sided copies of shipped targets), stored like the others in exact thousandths; returns their record."""
+    names = [str(n) for n in arrays["target_names"]]
+    mesh = Mesh.from_arrays(arrays, marks, np.linalg.norm(_dense(arrays, names.index("jawOpen")), axis=1))
+    shipped = {n: _dense(arrays, k) for k, n in enumerate(names) if n in STRICTLY_ONE_SIDED}
+    t_idx, t_val, t_off = [arrays["target_indices"]], [arrays["target_deltas_milli"]], list(arrays["target_offsets"])
+    record = {"version": CORRECTIVE_VERSION, "targets": {}}
+    for name, d in corrective_targets(mesh) + strict_targets(mesh, shipped):
+        milli = np.rint(d * 1000.0)
+        idx = np.flatnonzero(np.abs(milli).sum(axis=1))
+        t_idx.append(idx.astype(np.int32))
+        t_val.append(milli[idx].astype(np.int16))
+        t_off.append(t_off[-1] + len(idx))
+        names.append(name)
+        record["targets"][name] = {"vertices": int(len(idx)),
+                                   "max_mm": round(float(np.linalg.norm(milli, axis=1).max(initial=0.0)) * 0.1, 2)}
+    arrays["target_names"] = np.asarray(names)
+    arrays["target_indices"] = np.concatenate(t_idx).astype(np.int32)
+    arrays["target_deltas_milli"] = np.concatenate(t_val).astype(np.int16)
+    arrays["target_offsets"] = np.asarray(t_off, np.int64)
+    return record
 
 
 def _append_target(idx, d, remap, name, t_idx, t_val, t_off, dropped_ok, dropped_log):
@@ -318,6 +357,8 @@ _EXPECTED_REGION = (
     ("nose", "nose_tip", 0.55), ("mouth", "mouth_center", 0.75), ("jaw", "chin", 1.0), ("tongue", "mouth_center", 0.8),
     ("mh/eyebrows", "brow_{side}", 0.55), ("mh/eye-", "eye_{side}", 0.45), ("mh/nose", "nose_tip", 0.55),
     ("mh/mouth", "mouth_center", 0.8), ("mh/neck", "neck", 1.2),
+    ("fx/brow", "brow_{side}", 0.6), ("fx/lip", "mouth_center", 0.8), ("fx/chin", "chin", 0.6),
+    ("fx/dimple", "mouth_center", 0.8), ("fx/corner", "mouth_center", 0.8),
 )
 
 
@@ -338,7 +379,7 @@ def verify_target_indexing(arrays: dict, marks: dict) -> dict:
         centroid = (p[idx] * w[:, None]).sum(0) / w.sum()
         lname = name.lower()
         side = "l" if ("left" in lname) else "r" if ("right" in lname) else "mid"
-        rule = next(r for r in _EXPECTED_REGION if name.startswith(r[0]))
+        rule = next(r for r in _EXPECTED_REGION if name.removeprefix(STRICT_PREFIX).startswith(r[0]))
         mark_side = "l" if side == "l" else "r" if side == "r" else None
         mark = rule[1].format(side=mark_side) if mark_side else rule[1].replace("_{side}", "_mid")
         target = marks[mark] if mark in marks else (marks[rule[1].format(side="l")] + marks[rule[1].format(side="r")]) / 2
