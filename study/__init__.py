@@ -12,7 +12,7 @@ Where a click becomes a stored row:
 * :mod:`study.server` -- the Starlette app: the participant API, the stimulus files, the pages, the
   experimenter dashboard, and the security around them;
 * ``study/web/`` -- the browser client: jsPsych 8 and its stock plugins from npm (``npm ci``), and
-  ``client.js``, which maps plan nodes onto those plugins and keeps an outbox of unsent records;
+  the ES modules of ``client/``, which map plan nodes onto those plugins and keep an outbox of unsent records;
 * :mod:`study.export` -- the tidy table, the raw records and the Psych-DS layout;
 * :mod:`study.commands` -- ``facsim serve`` and ``facsim export``.
 """

@@ -2,7 +2,7 @@
 real study server (``python -m stimuli.cli serve``) as a subprocess, Debian's Chromium through Playwright, a
 reader of the study database, and a driver that answers whatever screen the client shows by clicking it.
 
-The client's test hooks (``window.facsim``) are documented at the top of ``study/web/client.js``.
+The client's test hooks (``window.facsim``) are documented at the top of ``study/web/client/boot.js``.
 """
 
 from __future__ import annotations

@@ -237,9 +237,15 @@ def test_stimuli_are_served_without_metadata_and_without_traversal(client):
     for bad in ("/stimuli/" + "0" * 64 + ".png", "/stimuli/..%2f..%2fmanifest.csv.png", "/stimuli/../manifest.csv",
                 "/static/npm/jspsych/../../package.json", "/static/npm/jspsych/package.json",
                 "/static/npm/left-pad/dist/index.js", "/static/facsim/../package.json",
-                "/static/facsim/package-lock.json", "/static/npm/jspsych/dist/../../../server/app.py"):
+                "/static/facsim/package-lock.json", "/static/npm/jspsych/dist/../../../server/app.py",
+                "/static/facsim/client/../package.json", "/static/facsim/client/nothing.js",
+                "/static/facsim/node_modules/jspsych/package.json", "/static/facsim/client/boot.js/x"):
         assert client.get(bad).status_code == 404, bad
     assert client.get("/static/npm/jspsych/dist/index.browser.min.js").status_code == 200
+    # the client's ES modules: a browser runs a module only when it comes as JavaScript
+    for module in ("/static/facsim/client/boot.js", "/static/facsim/client/outbox.js", "/static/facsim/lab.js"):
+        r = client.get(module)
+        assert r.status_code == 200 and r.headers["content-type"] == "text/javascript; charset=utf-8", module
 
 
 def test_every_response_carries_the_security_headers(client):

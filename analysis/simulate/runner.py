@@ -15,7 +15,7 @@
     The real server (``facsim serve`` in a subprocess on a free port) and the real client in headless
     Chromium (Playwright), ``jobs`` pages at a time, each at ``/study?<participant parameter>=<id>&
     simulate=data-only``: jsPsych's own simulation runs the whole timeline, and the client takes each
-    trial's answer from ``window.facsimObserver`` (exposed by Playwright, see ``study/web/client.js``), so
+    trial's answer from ``window.facsimObserver`` (exposed by Playwright, see ``study/web/client/boot.js``), so
     the stored records carry the observer's choices, RTs and ratings instead of jsPsych's random ones.
 
 In both, the sessions are opened here, through the store, before any page is loaded (same participant ids,
@@ -427,7 +427,7 @@ async def _browse(base: str, setup: SimulationSetup, rows: Sequence, jobs: int,
                         raise SimulateError(f"participant {pid}: the server refused {state['rejected']} record(s)")
                     if not called or not state.get("observed"):
                         raise SimulateError(f"participant {pid}: the client did not ask window.facsimObserver for the "
-                                            "answers (is study/web/client.js up to date?)")
+                                            "answers (is study/web/client/boot.js up to date?)")
                     if progress:
                         progress(pid)
 

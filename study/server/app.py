@@ -179,7 +179,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
         Route("/api/sessions/{session}/records", api.records, methods=["POST"]),
         Route("/api/sessions/{session}/complete", api.complete, methods=["POST"]),
         Route("/stimuli/{digest}.png", stimulus),
-        Route("/static/facsim/{name}", web.own_file),
+        Route("/static/facsim/{name:path}", web.own_file),
         Route("/static/npm/{path:path}", web.npm_file),
         Route("/experimenter", pages.dashboard),
         Route("/experimenter/style.css", pages.css),

@@ -16,8 +16,11 @@ from stimuli.errors import FacsimError
 
 __all__ = ["WEB_DIR", "WebFiles", "WebSetupError"]
 
-#: The client's folder: ``client.js``, the pages, ``package.json`` and (after ``npm ci``) ``node_modules``.
+#: The client's folder: the pages, ``lab.js``, ``client/`` (the participant client's ES modules),
+#: ``package.json`` and (after ``npm ci``) ``node_modules``.
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+#: The folders under ``WEB_DIR`` whose files are served too, as ``/static/facsim/FOLDER/NAME``.
+_OWN_FOLDERS = ("client",)
 _OWN = re.compile(r"^[a-z][a-z0-9_-]{0,40}\.(js|css|html|svg|png)$")
 _HASH = re.compile(r"^[0-9a-f]{64}$")
 _TYPES = {".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8",
@@ -54,6 +57,10 @@ class WebFiles:
                                     f"run `npm ci --prefix {web_dir}`")
             self.packages[name] = folder.resolve()
         self.own = {p.name: p for p in web_dir.iterdir() if p.is_file() and _OWN.match(p.name)}
+        for folder in _OWN_FOLDERS:
+            if (web_dir / folder).is_dir():
+                self.own.update({f"{folder}/{p.name}": p for p in (web_dir / folder).iterdir()
+                                 if p.is_file() and _OWN.match(p.name)})
 
     def page(self, name: str) -> Response:
         path = self.own.get(name)
