@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import pytest
 
+from .client_js import check_declared
 from .study_browser import browser, new_page  # noqa: F401 - fixtures
 from .study_browser import (BRIEF, LAB, RICH, TIMED, Driver, StudyServer, expected_nodes, make_study,
                             require_browser, session_row, stored, wait_done, wait_state)
@@ -52,12 +53,15 @@ def plan_of(server, session):
 
 
 def check_complete(server, h):
-    """Every expected record stored exactly once, the session complete, nothing left in the browser."""
+    """Every expected record stored exactly once, each with the fields its node builder declares, the session
+    complete, nothing left in the browser."""
     assert h["state"] == "complete", h
     assert h["outbox"] == 0 and h["rejected"] == []
     rows = stored(server.db, h["session"])
     nodes = [n for n, _, _ in rows]
     assert nodes == expected_nodes(server.db, h["session"])  # all of them, none twice
+    for n, kind, data in rows:
+        check_declared(kind, data, f"node {n} ({kind})")
     assert session_row(server.db, h["session"])["status"] == "complete"
     return {n: (kind, data) for n, kind, data in rows}
 
@@ -200,6 +204,7 @@ def test_a_window_too_small_is_recorded_and_ends_the_study(rich, new_page):
     assert [(n, kind) for n, kind, _ in rows] == [(0, "consent"), (1, "browser-check")]
     check = rows[1][2]
     assert check["passed"] is False and (check["width"], check["height"]) == (640, 480)
+    check_declared("browser-check", check)
     assert console.errors == []
 
 

@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from .client_js import check_declared
 from .study_browser import browser  # noqa: F401 - a fixture
 from .study_browser import (RICH, Console, Driver, StudyServer, expected_nodes, hooks, make_study, require_browser,
                             session_row, stored, wait_done, wait_state)
@@ -53,6 +54,8 @@ def check_complete(server, page):
     assert page.text_content("#facsim-code") == "FACSIM-TEST-1"
     rows = stored(server.db, h["session"])
     assert [n for n, _, _ in rows] == expected_nodes(server.db, h["session"])  # every record, none twice
+    for n, kind, data in rows:
+        check_declared(kind, data, f"node {n} ({kind})")
     assert session_row(server.db, h["session"])["status"] == "complete"
     return h, rows
 
