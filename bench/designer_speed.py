@@ -21,8 +21,11 @@ For each mode (interleaved, the order rotating from repeat to repeat):
 Modes: ``latest`` is the page as shipped: up to three requests in flight, inputs folded, the server skipping
 a request when a newer one from the page waits, preview frames (no multisampling) while the cursor moves and
 the exact frame 120 ms after it rests (reported as ``settle``: last input to the exact frame on the canvas);
-``exact`` is the same with exact (4x MSAA) frames throughout; ``one`` is ``latest`` with one request in
-flight; ``queue`` is the naive peer this design avoids: every input gets its own exact frame, drawn in order.
+``exact`` is the same with exact (4x MSAA) frames throughout; ``one`` and ``two`` are ``latest`` with one or
+two requests in flight; ``queue`` is the naive peer this design avoids: every input gets its own exact frame,
+drawn in order. The other modes are options of the page's ``startDesigner`` (``designer.js``) that the page as
+served never sets: for them Playwright answers the page's request for its boot module (``static/boot.js``)
+with one that starts the designer with the mode's options (:data:`MODES`).
 
 Targets (issue 7): at least 20 frames/s at 512 x 512, p95 input-to-image at most 100 ms, frames dropped not
 queued (``queue``'s latency grows with the path's length; ``latest``'s does not).
@@ -42,7 +45,14 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 CHROMIUM = os.environ.get("FACSIM_CHROMIUM", "/usr/bin/chromium")
-FRAGMENTS = {"latest": "", "exact": "#exact", "one": "#inflight=1", "two": "#inflight=2", "queue": "#queue"}
+#: Each mode's options of startDesigner (study/designer/web/designer.js); None: the page's own boot.
+MODES = {"latest": None, "exact": {"exactOnly": True}, "one": {"maxInflight": 1}, "two": {"maxInflight": 2},
+         "queue": {"queue": True}}
+
+
+def boot_module(options: dict) -> str:
+    """A boot module for the designer page that starts it with ``options``."""
+    return f'import {{ startDesigner }} from "./designer.js";\nstartDesigner({json.dumps(options)});\n'
 
 
 def free_port() -> int:
@@ -73,8 +83,20 @@ def run_mode(browser, port: int, mode: str, seconds: float, size: int, rate: flo
     page = browser.new_page(viewport={"width": 1400, "height": 950})
     errors = []
     page.on("pageerror", lambda e: errors.append(str(e)))
-    page.goto(f"http://127.0.0.1:{port}/?size={size}{FRAGMENTS[mode]}")
+    booted = []
+    if MODES[mode] is not None:
+        body = boot_module(MODES[mode])
+
+        def serve_boot(route):
+            booted.append(route.request.url)
+            route.fulfill(status=200, content_type="text/javascript; charset=utf-8", body=body,
+                          headers={"cache-control": "no-store"})
+
+        page.route("**/static/boot.js", serve_boot)
+    page.goto(f"http://127.0.0.1:{port}/?size={size}")
     page.wait_for_function("() => window.facsimDesigner && window.facsimDesigner.stats.frames >= 1", timeout=120000)
+    if MODES[mode] is not None and not booted:
+        raise SystemExit(f"mode {mode}: the page did not load its boot module from static/boot.js")
     page.wait_for_timeout(300)
     page.evaluate("() => { const s = window.facsimDesigner.stats; s.inputs = 0; s.frames = 0; s.latencies = [];"
                   " s.renderMs = []; s.frameTimes = []; s.skipped = 0; s.stale = 0; s.requests = 0; s.settle = [];"
@@ -128,7 +150,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=8.0)
     ap.add_argument("--size", type=int, default=512)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--modes", nargs="+", default=["latest", "exact", "queue"], choices=list(FRAGMENTS))
+    ap.add_argument("--modes", nargs="+", default=["latest", "exact", "queue"], choices=list(MODES))
     ap.add_argument("--rate", type=float, default=60.0, help="cursor moves per second (default 60)")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)

@@ -208,16 +208,21 @@ def test_a_bad_link_gives_a_clear_message_and_a_working_page(page, server, query
     assert [e for e in page.console.errors if "status of 400" not in e] == []
 
 
-def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, server):
-    open_page(page, server, "size=512")
-    points = [(0.9 * np.sin(i / 20), 0.9 * np.cos(i / 13)) for i in range(300)] + [(0.3, -0.6)]
-    # 300 moves within one task of the page: far faster than frames can be drawn
+def rush(page, points):
+    """Press on the map at the first point, move through the others and release, all within one task of the
+    page: far faster than frames can be drawn."""
     page.evaluate("""(points) => { const pad = document.getElementById('pad'), r = pad.getBoundingClientRect();
         const at = ([x, y]) => ({clientX: r.left + r.width * (x + 1) / 2, clientY: r.top + r.height * (1 - y) / 2,
                                  pointerId: 7, bubbles: true});
         pad.dispatchEvent(new PointerEvent('pointerdown', at(points[0])));
         for (const p of points.slice(1)) pad.dispatchEvent(new PointerEvent('pointermove', at(p)));
         pad.dispatchEvent(new PointerEvent('pointerup', at(points[points.length - 1]))); }""", points)
+
+
+def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, server):
+    open_page(page, server, "size=512")
+    points = [(0.9 * np.sin(i / 20), 0.9 * np.cos(i / 13)) for i in range(300)] + [(0.3, -0.6)]
+    rush(page, points)  # 300 moves
     settle(page)
     page.wait_for_timeout(300)  # the link follows the state within 200 ms
     st = page.evaluate("() => window.facsimDesigner.stats")
@@ -238,6 +243,20 @@ def test_when_the_browser_falls_behind_frames_are_dropped_not_queued(page, serve
     page.goto(f"{server}/?size=512")
     wait_frames(page, 1)
     assert (shown(page) != final).any()
+
+
+def test_the_shipped_page_takes_no_benchmark_switches(page, server):
+    """The designs the benchmark compares (exact frames throughout, more requests in flight, one exact frame
+    per input in order) are options of startDesigner that bench/designer_speed.py sets in its own boot; the
+    page as served keeps its design whatever its link says."""
+    open_page(page, server, "size=128#queue&exact&inflight=100")
+    rush(page, [(0.9 * np.sin(i / 10), 0.9 * np.cos(i / 7)) for i in range(100)])
+    settle(page)
+    st = page.evaluate("() => window.facsimDesigner.stats")
+    assert st["inputs"] >= 100
+    assert st["requests"] <= 10  # folded: not one request per input (queue), nor up to 100 at once (inflight)
+    assert st["exactFrames"] < st["frames"]  # previews while the cursor moved (not exact throughout)
+    assert page.console.errors == []
 
 
 def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(browser, tmp_path):

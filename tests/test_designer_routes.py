@@ -39,7 +39,9 @@ def test_the_page_and_its_files_are_served_with_the_security_headers(client):
     r = client.get("/")
     assert r.status_code == 200 and "facsim designer" in r.text
     assert "script-src 'self'" in r.headers["content-security-policy"]
-    assert client.get("/static/designer.js").headers["content-type"].startswith("text/javascript")
+    for module in ("/static/boot.js", "/static/designer.js"):  # a browser runs a module only if it is JavaScript
+        assert client.get(module).headers["content-type"].startswith("text/javascript"), module
+    assert 'type="module" src="static/boot.js"' in r.text
     assert client.get("/static/../state.py").status_code == 404
     assert client.get("/static/nothing.js").status_code == 404
 

@@ -4,7 +4,7 @@
 route (under the prefix)    answer
 ==========================  ==========================================================================================
 ``/``                       the page (``web/designer.html``)
-``/static/{name}``          the page's own script and style
+``/static/{name}``          the page's own modules (``boot.js``, ``designer.js``) and style
 ``/api/options``            JSON: recipe sets and expressions, action units the rig can show (FACS names, sides,
                             intensity letters), views, lights, skin presets, named tints, default poles
 ``/api/state?QUERY``        JSON: the state's canonical fields and query, the ``facsim render`` command and the
@@ -42,7 +42,8 @@ from .state import KEYS, SIZE_RANGE, DesignState, StateError
 __all__ = ["DesignerRoutes", "WEB_DIR"]
 
 WEB_DIR = Path(__file__).resolve().parent / "web"
-_FILES = {"designer.js": "text/javascript; charset=utf-8", "designer.css": "text/css; charset=utf-8"}
+_FILES = {"boot.js": "text/javascript; charset=utf-8", "designer.js": "text/javascript; charset=utf-8",
+          "designer.css": "text/css; charset=utf-8"}
 _NO_STORE = {"cache-control": "no-store"}
 Guard = Callable[[Request], Optional[Response]]
 

@@ -1,23 +1,26 @@
 // The facsim designer page: the domain control map, AU sliders and look controls, drawn live by the server.
 //
 // Every change updates the page's URL (the same keys as `facsim render`) and asks the server for a frame.
-// At most MAX_INFLIGHT requests are on their way at once; changes made meanwhile are folded into the next
+// At most `maxInflight` requests are on their way at once; changes made meanwhile are folded into the next
 // request, and the server skips a request when a newer one from this page is waiting, so the renderer is
 // always drawing the newest face: when the browser or the renderer falls behind, intermediate faces are
 // dropped, never queued. window.facsimDesigner.stats records frames, drops and the time from each input to
 // the frame that shows it.
 //
 // While the cursor keeps moving (inputs less than REST_MS apart) the page asks for preview frames: the same
-// picture without multisampling, a third of the CPU time on llvmpipe. REST_MS after the last input it asks for
-// the exact frame, the pixels `facsim render` writes; the label beside the face says which one is shown.
-// For benchmarks only, the URL's fragment can set "#exact" (exact frames throughout), "#inflight=N" or
-// "#queue" (every input gets its own exact frame, in order: the naive design this page avoids).
-"use strict";
-(() => {
-  const FRAGMENT = new URLSearchParams(location.hash.slice(1));
-  const QUEUE = FRAGMENT.has("queue");
-  const EXACT_ONLY = QUEUE || FRAGMENT.has("exact");
-  const MAX_INFLIGHT = QUEUE ? 1e9 : Number(FRAGMENT.get("inflight") || 3);
+// picture without multisampling, cheaper to draw. REST_MS after the last input it asks for the exact frame,
+// the pixels `facsim render` writes; the label beside the face says which one is shown.
+//
+// This module only defines the page; boot.js starts it with the defaults. The options are for comparing
+// designs (bench/designer_speed.py serves its own boot): `maxInflight` (default 3), `exactOnly` (exact
+// frames throughout), `queue` (every input gets its own exact frame, in order: the naive design this page
+// avoids).
+
+/** Start the designer on this page (designer.html). */
+export function startDesigner({ maxInflight = 3, exactOnly = false, queue = false } = {}) {
+  const QUEUE = queue;
+  const EXACT_ONLY = queue || exactOnly;
+  const MAX_INFLIGHT = queue ? Infinity : maxInflight;
   const REST_MS = 120;
   const DEFAULT_RECIPES = "alkawaz2015";
   const DEFAULT_BACKGROUND = "188";
@@ -522,4 +525,4 @@
   }
 
   start();
-})();
+}
