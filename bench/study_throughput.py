@@ -16,8 +16,10 @@ For every backend x commit mode x load (interleaved, the order rotating from rep
    server of ``$FACSIM_BENCH_POSTGRES`` (its user must be allowed to create databases) or, when that is unset,
    on a throwaway cluster this script makes with ``initdb`` in a temp folder (``fsync = on``, the default
    ``synchronous_commit``), started once and stopped at the end;
-2. the real server as a subprocess: ``python -m stimuli.cli serve PROTOCOL --stimuli DIR --db URL --port P
-   --commit group|each`` (``FACSIM_TOKEN`` set), waited for on ``/healthz``;
+2. the real server as a subprocess (``FACSIM_TOKEN`` set), waited for on ``/healthz``: for group commit
+   ``python -m stimuli.cli serve PROTOCOL --stimuli DIR --db URL --port P``, the server as shipped; for one
+   commit per request ``python bench/study_server.py PROTOCOL ... --commit each``, the same app and server
+   settings with the store opened as ``Store(URL, commit="each")`` (``facsim serve`` has no such switch);
 3. the load generator in a separate process (``python bench/study_throughput.py --generator CONFIG``; asyncio,
    uvloop when installed, one aiohttp client with keep-alive connections): ``--participants`` simulated
    participants. Each first opens its session (``POST /api/sessions``); the clock starts once all have one
@@ -59,7 +61,8 @@ runs Python on one core at a time, so that is where its throughput goes.
 
 ``--server-wrapper FILE`` is for experiments: the server is started as ``python FILE serve ...`` instead of
 ``python -m stimuli.cli serve ...``, so a script can patch something (a cache lifetime, say) and then call
-``stimuli.cli.main()``; nothing in the repository is changed.
+``stimuli.cli.main()``; nothing in the repository is changed. It starts the group-commit rows only
+(``--modes group``).
 
 The protocol (``PROTOCOL`` below: 31 faces at 32 px, each shown 10 times: 310 trials per participant) is
 rendered once with ``facsim stimuli`` into ``--cache`` (default ``~/.cache/facsim/bench-study``) and reused.
@@ -504,9 +507,11 @@ def start_server(protocol: Path, stimuli: Path, db: str, mode: str, port: int, l
                  wrapper: Path | None = None):
     env = dict(os.environ, FACSIM_TOKEN=TOKEN, PYTHONUNBUFFERED="1")
     env.pop("FACSIM_DB", None)
-    entry = [str(wrapper)] if wrapper else ["-m", "stimuli.cli"]
-    cmd = [sys.executable, *entry, "serve", str(protocol), "--stimuli", str(stimuli), "--db", db,
-           "--port", str(port), "--commit", mode]
+    where = [str(protocol), "--stimuli", str(stimuli), "--db", db, "--port", str(port)]
+    if mode == "group":  # facsim serve as shipped
+        cmd = [sys.executable, *([str(wrapper)] if wrapper else ["-m", "stimuli.cli"]), "serve", *where]
+    else:
+        cmd = [sys.executable, str(Path(__file__).resolve().parent / "study_server.py"), *where, "--commit", mode]
     preexec = (lambda: os.sched_setaffinity(0, {0})) if pin else None
     proc = subprocess.Popen(cmd, env=env, stdout=log.open("w"), stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                             preexec_fn=preexec)
@@ -785,7 +790,7 @@ def main(argv=None) -> int:
                          "cpu: every thread that is running")
     ap.add_argument("--server-wrapper", type=Path, metavar="FILE",
                     help="for experiments: run `python FILE serve ...` instead of `python -m stimuli.cli serve ...` "
-                         "(a script that patches something, then calls stimuli.cli.main())")
+                         "(a script that patches something, then calls stimuli.cli.main()); with --modes group")
     ap.add_argument("--cache", type=Path, default=Path.home() / ".cache" / "facsim" / "bench-study",
                     help="where the protocol and its stimulus set are kept between runs (default "
                          "~/.cache/facsim/bench-study)")
@@ -796,6 +801,8 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     if args.quick:
         args.repeats, args.warmup, args.seconds = 1, 2.0, 5.0
+    if args.server_wrapper and set(args.modes) != {"group"}:
+        ap.error("--server-wrapper runs `facsim serve`, which stores with group commit only: add --modes group")
     if args.pin and (os.cpu_count() or 1) < 2:
         ap.error("--pin needs two cores")
     args.workdir.mkdir(parents=True, exist_ok=True)

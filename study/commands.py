@@ -20,7 +20,7 @@ import time
 import urllib.request
 from pathlib import Path
 
-__all__ = ["register", "kiosk_command", "find_browser", "wait_until_up", "DEFAULT_DB"]
+__all__ = ["register", "kiosk_command", "find_browser", "wait_until_up", "run_server", "DEFAULT_DB"]
 
 DEFAULT_DB = "sqlite:///facsim-study.db"
 #: uvicorn's keep-alive (s): its default of 5 s gave sporadic client read errors under load in a probe.
@@ -46,9 +46,6 @@ def register(subparsers) -> None:
                    help="lab mode: also open Chromium in kiosk mode on the participant-id prompt")
     p.add_argument("--browser", metavar="PATH", help="the browser for --kiosk (default: chromium on PATH)")
     p.add_argument("--new-token", action="store_true", help="make and print a new experimenter token")
-    p.add_argument("--commit", choices=("group", "each"), default="group",
-                   help="group: one durable commit for all records arriving together (default); each: one "
-                        "commit per request (slower; for comparison)")
     p.set_defaults(func=_cmd_serve)
 
     p = subparsers.add_parser(
@@ -101,19 +98,35 @@ def wait_until_up(url: str, timeout: float = 30.0, proc: "subprocess.Popen | Non
     return "timeout"
 
 
+def run_server(app, host: str, port: int) -> None:
+    """Serve ``app`` under uvicorn until Ctrl-C, as ``facsim serve`` does."""
+    import uvicorn
+
+    config = uvicorn.Config(app, host=host, port=port, timeout_keep_alive=KEEP_ALIVE_S,
+                            access_log=False, log_level="warning", lifespan="on")
+    # Everything loaded so far (the libraries, the protocol, the catalogue) lives as long as the server:
+    # keep it out of the garbage collector's full collections, which otherwise scan it all and stall
+    # every request for hundreds of milliseconds under load.
+    # Full collections also come 100 times less often than CPython's default (every 1,000 rather than 10
+    # middle-generation collections): a request's garbage is freed by reference counting, so cycles are
+    # rare, and one full pass under load costs a whole batch of requests their latency.
+    gc.collect()
+    gc.freeze()
+    gc.set_threshold(700, 10, 1000)
+    uvicorn.Server(config).run()
+
+
 def _cmd_serve(args) -> int:
     import logging
-
-    import uvicorn
 
     from study.server.app import create_app, resolve_token
     from study.store import Store
 
     logging.basicConfig(level=logging.INFO, format="facsim serve: %(message)s")
-    store = Store(args.db, commit=args.commit)
+    store = Store(args.db)
     try:
         digest, token = resolve_token(store, new=args.new_token)
-        app = create_app(args.protocol, args.stimuli, store=store, token_hash_value=digest, commit=args.commit)
+        app = create_app(args.protocol, args.stimuli, store=store, token_hash_value=digest)
         base = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '::') else args.host}:{args.port}"
         print(f"facsim serve: study at {base}/study, lab prompt at {base}/lab, dashboard at {base}/experimenter",
               file=sys.stderr)
@@ -133,18 +146,7 @@ def _cmd_serve(args) -> int:
                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
             threading.Thread(target=launch, daemon=True).start()
-        config = uvicorn.Config(app, host=args.host, port=args.port, timeout_keep_alive=KEEP_ALIVE_S,
-                                access_log=False, log_level="warning", lifespan="on")
-        # Everything loaded so far (the libraries, the protocol, the catalogue) lives as long as the server:
-        # keep it out of the garbage collector's full collections, which otherwise scan it all and stall
-        # every request for hundreds of milliseconds under load.
-        # Full collections also come 100 times less often than CPython's default (every 1,000 rather than 10
-        # middle-generation collections): a request's garbage is freed by reference counting, so cycles are
-        # rare, and one full pass under load costs a whole batch of requests their latency.
-        gc.collect()
-        gc.freeze()
-        gc.set_threshold(700, 10, 1000)
-        uvicorn.Server(config).run()
+        run_server(app, args.host, args.port)
         if browser is not None and browser.poll() is None:
             browser.terminate()
     finally:
