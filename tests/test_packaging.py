@@ -9,6 +9,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _matches(inner: str, pattern: str) -> bool:
+    """Whether setuptools' package-data glob ``pattern`` takes ``inner``: a ``*`` stays within one folder
+    (``*.js`` takes ``a.js``, not ``client/a.js``), where fnmatch's would cross a ``/``."""
+    names, parts = inner.split("/"), pattern.split("/")
+    return len(names) == len(parts) and all(fnmatch.fnmatch(n, p) for n, p in zip(names, parts))
+
+
 def test_every_non_python_file_in_the_packages_is_package_data():
     config = tomllib.loads((ROOT / "pyproject.toml").read_text())
     globs = config["tool"]["setuptools"]["package-data"]
@@ -25,7 +32,7 @@ def test_every_non_python_file_in_the_packages_is_package_data():
             for pkg, patterns in globs.items():
                 if owner.startswith(pkg) or ".".join(rel.parts[:len(pkg.split("."))]) == pkg:
                     inner = "/".join(rel.parts[len(pkg.split(".")):])
-                    declared |= any(fnmatch.fnmatch(inner, p) for p in patterns)
+                    declared |= any(_matches(inner, p) for p in patterns)
             if not declared:
                 missing.append(str(rel))
     assert not missing, f"not declared as package data in pyproject.toml: {missing}"
