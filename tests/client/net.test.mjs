@@ -37,7 +37,8 @@ describe("the backoff", () => {
 
 describe("persistently", () => {
   test("retries a request without an answer or with a 5xx, with the backoff's waits", async () => {
-    const answers = [offline, () => response(500), () => response(502, "<html>"), offline, () => response(200, { a: 1 })];
+    const answers = [offline, () => response(500), () => response(502, "<html>"), offline,
+                     () => response(200, { a: 1 })];
     const server = new FakeServer(() => answers.shift()());
     const events = new EventTarget();
     let retries = 0;

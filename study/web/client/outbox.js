@@ -16,10 +16,11 @@ const REFUSED = new Set([400, 409, 413, 422]);
  * only when a response's `stored` list names its node. Sends go out at once, `BATCH` records at a time
  * (halved until the body fits `BODY_MAX`), with `keepalive` when the body is at most `KEEPALIVE_MAX` bytes.
  *
- * A request that gets no answer, a 5xx or another 4xx is retried after a backoff of 1 s doubling to 15 s,
- * or at once on `now()` (the `online` event, see `listen`). A 400/409/413/422 for a batch makes the outbox
- * send one record at a time until it is empty, so the record the server refuses is found and set aside in
- * `rejected` (kept under `facsim:STUDY:rejected:SESSION`) while the others are stored. A 403/404 first calls
+ * A request that gets no answer, or an answer that neither acknowledges nor refuses (a 5xx, a 4xx other than
+ * those below, a 200 without a `stored` list), is retried after a backoff of 1 s doubling to 15 s, or at once
+ * on `now()` (the `online` event, see `listen`). A 400/409/413/422 for a batch makes the outbox send one
+ * record at a time until it is empty, so the record the server refuses is found and set aside in `rejected`
+ * (kept under `facsim:STUDY:rejected:SESSION`) while the others are stored. A 403/404 first calls
  * `onAuthError(status)` (the session's key may have changed), then retries.
  *
  * A copy of every acknowledged record is kept (`facsim:STUDY:acked:SESSION`), so `requeue` can send again a
@@ -130,7 +131,7 @@ export class Outbox {
   }
 
   async send() {
-    if (this.inflight) return; // what was added meanwhile goes with the send after this one
+    if (this.inflight) return; // what was added meanwhile goes with the next send
     clearTimeout(this.timer);
     if (!this.items.length) {
       this.settle();
