@@ -17,7 +17,6 @@ import stimuli.protocol.commands
 import stimuli.rig.commands
 import stimuli.sets.commands
 import study.commands
-import study.designer.commands
 from stimuli.errors import FacsimError
 
 from . import commands
@@ -26,7 +25,7 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 
 #: The modules whose ``register(subparsers)`` add sub-commands, in the order ``facsim --help`` lists them.
 COMMAND_MODULES = (stimuli.commands, stimuli.sets.commands, stimuli.protocol.commands, stimuli.identity.commands,
-                   study.commands, commands, analysis.commands, study.designer.commands, stimuli.rig.commands)
+                   study.commands, commands, analysis.commands, stimuli.rig.commands)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -35,10 +35,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numpy as np
+
 from stimuli.errors import FacsimError
+from stimuli.output.images import read_image
+from stimuli.sets.manifest import ManifestError, read_manifest
 
 if TYPE_CHECKING:
-    import numpy as np
     import pandas as pd
 
 __all__ = ["Catalogue", "CatalogueError", "URL_PREFIX", "KEPT_CHUNKS", "strip_png", "MASK_GRID"]
@@ -109,8 +112,6 @@ def strip_png(data: bytes, name: str = "the image") -> bytes:
 def _encode_png(pixels: "np.ndarray", colour_chunks: list[tuple[bytes, bytes]]) -> bytes:
     """A PNG of ``(H, W, C)`` uint8 or uint16 pixels (C = 1..4: grey, grey+alpha, RGB, RGBA), unfiltered,
     zlib level 9, with ``colour_chunks`` (``(type, payload)``) after IHDR. Deterministic."""
-    import numpy as np
-
     h, w, c = pixels.shape
     colour_type = {1: 0, 2: 4, 3: 2, 4: 6}[c]
     depth = 16 if pixels.dtype == np.uint16 else 8
@@ -126,8 +127,6 @@ def scramble(pixels: "np.ndarray", seed: int = 0, grid: int = MASK_GRID) -> "np.
     """``pixels`` (``(H, W, C)``) cut into ``grid`` x ``grid`` blocks (the largest whole blocks that fit; the
     few rows and columns left over at the bottom and right stay where they are) and shuffled by a numpy
     generator seeded with ``seed``."""
-    import numpy as np
-
     h, w = pixels.shape[:2]
     bh, bw = max(1, h // grid), max(1, w // grid)
     ny, nx = h // bh, w // bw
@@ -190,8 +189,6 @@ class Catalogue:
               mask_seed: int = 0) -> "Catalogue":
         """Check the set in ``stimuli_dir`` against its manifest and write its served copies (and the mask,
         shuffled with ``mask_seed``) to ``cache_dir`` (made if missing). Raises :class:`CatalogueError`."""
-        from stimuli.sets.manifest import ManifestError, read_manifest
-
         folder, cache = Path(stimuli_dir), Path(cache_dir)
         try:
             manifest = read_manifest(folder)
@@ -263,8 +260,6 @@ class Catalogue:
 
 def _mask_bytes(folder: Path, manifest: "pd.DataFrame", seed: int) -> bytes:
     """The mask image: the first neutral face (else the first image), its blocks shuffled (:func:`scramble`)."""
-    from stimuli.output.images import read_image
-
     neutral = manifest.index[manifest["factor.expression"].eq("neutral")] if "factor.expression" in manifest else []
     row = manifest.loc[neutral[0]] if len(neutral) else manifest.iloc[0]
     source = folder / row["file"]

@@ -5,11 +5,14 @@
 also opens Chromium in kiosk mode on the lab page, which asks for the participant id.
 
 ``facsim export`` writes the tidy table, the raw records and the data dictionary in a Psych-DS folder.
+
+``facsim design`` serves the expression designer on this machine and opens it in the browser.
 """
 
 from __future__ import annotations
 
 import gc
+import logging
 import os
 import shutil
 import subprocess
@@ -18,7 +21,11 @@ import tempfile
 import threading
 import time
 import urllib.request
+import webbrowser
 from pathlib import Path
+
+from stimuli.errors import FacsimError
+from stimuli.rig import FaceRig
 
 __all__ = ["register", "kiosk_command", "find_browser", "wait_until_up", "run_server", "DEFAULT_DB"]
 
@@ -58,12 +65,11 @@ def register(subparsers) -> None:
     p.add_argument("-o", "--output", required=True, type=Path, metavar="DIR")
     p.add_argument("--study", metavar="NAME", help="only this study (default: every study in the database)")
     p.set_defaults(func=_cmd_export)
+    _register_design(subparsers)
 
 
 def find_browser(given: str | None = None) -> str:
     """The browser for kiosk mode: ``given``, else the first of chromium, chromium-browser, google-chrome."""
-    from stimuli.errors import FacsimError
-
     if given:
         if shutil.which(given) or Path(given).is_file():
             return shutil.which(given) or given
@@ -100,7 +106,7 @@ def wait_until_up(url: str, timeout: float = 30.0, proc: "subprocess.Popen | Non
 
 def run_server(app, host: str, port: int) -> None:
     """Serve ``app`` under uvicorn until Ctrl-C, as ``facsim serve`` does."""
-    import uvicorn
+    import uvicorn  # the server itself: only for the commands that serve
 
     config = uvicorn.Config(app, host=host, port=port, timeout_keep_alive=KEEP_ALIVE_S,
                             access_log=False, log_level="warning", lifespan="on")
@@ -117,10 +123,9 @@ def run_server(app, host: str, port: int) -> None:
 
 
 def _cmd_serve(args) -> int:
-    import logging
-
-    from study.server.app import create_app, resolve_token
-    from study.store import Store
+    # the server, the store (SQLAlchemy) and the catalogue are imported when a command runs, not for --help
+    from .server.app import create_app, resolve_token
+    from .store import Store
 
     logging.basicConfig(level=logging.INFO, format="facsim serve: %(message)s")
     store = Store(args.db)
@@ -155,10 +160,47 @@ def _cmd_serve(args) -> int:
 
 
 def _cmd_export(args) -> int:
-    from study.export import write_dataset
-    from study.store import Store
+    from .export import write_dataset  # pandas and the store: only when the command runs
+    from .store import Store
 
     with Store(args.db) as store:
         folder = write_dataset(store, args.output, study=args.study)
     print(folder)
+    return 0
+
+
+def _register_design(subparsers) -> None:
+    p = subparsers.add_parser(
+        "design", help="the expression designer: the domain control map and AU sliders, live in the browser",
+        description="Serve the expression designer and open it in the browser. Move the cursor over the seed "
+                    "paper's domain control map (Algorithm 1), set action units, skin, tints, view and light, and "
+                    "watch the face re-render with the renderer that makes stimuli. 'Save this face' gives the "
+                    "protocol item, the 'facsim render' command and the image. (facsim serve offers the same "
+                    "page at /experimenter/design, behind the experimenter token.)")
+    p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1, this machine only)")
+    p.add_argument("--port", type=int, default=8010, help="port (default 8010)")
+    p.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
+    p.add_argument("--no-browser", action="store_true", help="print the address only; open no browser")
+    p.set_defaults(func=_cmd_design)
+
+
+def _cmd_design(args) -> int:
+    import uvicorn  # the server: only for the command that serves
+
+    from .designer.app import create_design_app  # the designer's routes and render process: likewise
+
+    rig = FaceRig.load(args.rig) if args.rig else FaceRig.default()
+    app = create_design_app(rig)
+    url = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '::') else args.host}:{args.port}"
+    if args.host not in ("127.0.0.1", "localhost", "::1"):
+        print("facsim design: warning: listening beyond this machine with no token; facsim serve offers the "
+              "designer behind the experimenter token", file=sys.stderr)
+    print(f"facsim design: {url}/", flush=True)
+    if not args.no_browser:
+        def open_browser():
+            if wait_until_up(url, timeout=30) == "up":
+                webbrowser.open(url + "/")
+
+        threading.Thread(target=open_browser, daemon=True).start()
+    uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
     return 0

@@ -110,7 +110,7 @@ def test_a_request_older_than_the_pages_newest_is_dropped(client):
 
 def test_serve_offers_the_designer_behind_the_experimenter_token(tmp_path):
     from study.server import create_app
-    from study.server.security import token_hash
+    from study.security import token_hash
 
     from .study_set import make_study
 

@@ -14,7 +14,7 @@ import pytest
 from starlette.testclient import TestClient
 
 from study.server import ServerSetupError, create_app
-from study.server.security import CSP, token_hash
+from study.security import CSP, token_hash
 
 from .study_set import STUDY_PROTOCOL, make_study
 

@@ -8,6 +8,9 @@ from starlette.applications import Starlette
 from starlette.responses import Response
 from starlette.routing import Route
 
+from stimuli.rig import FaceRig
+
+from ..security import SecurityMiddleware
 from .routes import DesignerRoutes
 
 __all__ = ["create_design_app"]
@@ -17,9 +20,6 @@ MAX_BODY = 16 * 1024  # the designer takes no request bodies; its state is in th
 
 def create_design_app(rig=None):
     """The designer for ``rig`` (default: the packaged head), with the study server's security headers."""
-    from stimuli.rig import FaceRig
-    from study.server.security import SecurityMiddleware
-
     designer = DesignerRoutes(rig or FaceRig.default())
 
     async def health(request) -> Response:

@@ -34,7 +34,17 @@ from starlette.requests import Request
 from starlette.responses import FileResponse, RedirectResponse, Response
 from starlette.routing import Route
 
+from stimuli.blend.domain_map import DEFAULT_POLES
+from stimuli.colour.skin_presets import SKIN_PRESETS
+from stimuli.colour.tints import tint_names
 from stimuli.errors import FacsimError
+from stimuli.facs.au_table import au_info
+from stimuli.facs.mapping import AUMapping
+from stimuli.facs.notation import DEFAULT_SCALE
+from stimuli.facs.recipes import expression_names, recipe_set_names
+from stimuli.identity import identities
+from stimuli.render.camera import VIEWS
+from stimuli.render.lights import LIGHTS
 
 from .frames import FrameMaker
 from .state import KEYS, SIZE_RANGE, DesignState, StateError
@@ -153,17 +163,6 @@ class DesignerRoutes:
 
 def design_options(rig) -> dict:
     """What the page's controls offer for ``rig``."""
-    from stimuli.blend.domain_map import DEFAULT_POLES
-    from stimuli.colour.skin_presets import SKIN_PRESETS
-    from stimuli.colour.tints import tint_names
-    from stimuli.facs.au_table import au_info
-    from stimuli.facs.mapping import AUMapping
-    from stimuli.identity import identities
-    from stimuli.facs.notation import DEFAULT_SCALE
-    from stimuli.facs.recipes import expression_names, recipe_set_names
-    from stimuli.render.camera import VIEWS
-    from stimuli.render.lights import LIGHTS
-
     mapping = AUMapping.for_rig(rig)
     aus = []
     for code in mapping.supported_codes():

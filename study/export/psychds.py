@@ -25,7 +25,6 @@ error (:class:`ExportError`) and nothing is changed.
 from __future__ import annotations
 
 import datetime as _dt
-import importlib.metadata as _md
 import json
 import os
 import re
@@ -36,6 +35,7 @@ from pathlib import Path
 from stimuli.output.files import check_replaceable, fsync_dir, replace_folder
 
 from stimuli.errors import FacsimError
+from stimuli.versions import facsim_version
 
 from .columns import describe_column, type_word
 from .tidy import Table, _session_dict, records_of
@@ -82,7 +82,7 @@ def write_dataset(store, out_dir, study: str | None = None) -> Path:
     out = Path(out_dir)
     present = sorted({entry["study"] for entry in store.summary()})
     if study is not None and study not in present:
-        raise ExportError(f"the study store {getattr(store, 'url', '')} has no session of study {study!r}; "
+        raise ExportError(f"the study store {store.url} has no session of study {study!r}; "
                           f"its studies: {', '.join(present) or 'none'}")
     studies = present if study is None else [study]
     _check_target(out)
@@ -183,17 +183,10 @@ def _description(columns: dict[str, set[str]], files: list[dict], studies: list[
         "dateCreated": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
         "keywords": ["facial expression", "emotion recognition", "FACS", "avatar", "facsim"],
         "isAccessibleForFree": True,
-        "measurementTechnique": f"online experiment (jsPsych 8), facsim {_facsim_version()}",
+        "measurementTechnique": f"online experiment (jsPsych 8), facsim {facsim_version()}",
         "variableMeasured": variables,
         "distribution": files,
     }
-
-
-def _facsim_version() -> str:
-    try:
-        return _md.version("facsim")
-    except _md.PackageNotFoundError:
-        return "unknown"
 
 
 def _readme(studies: list[str], names: dict[str, str], summary: list[str]) -> str:

@@ -106,7 +106,7 @@ def _jsonable(value: Any) -> Any:
         return None
     if not isinstance(value, (str, int, float, bool)):
         try:
-            import pandas as pd
+            import pandas as pd  # only for a value that may be a pandas missing value (heavy to import)
 
             if pd.isna(value):
                 return None

@@ -27,6 +27,8 @@ from __future__ import annotations
 
 import re
 
+from stimuli.protocol.presentation import DEMOGRAPHICS
+
 __all__ = ["KINDS", "PHASES", "ACCEPT_TEXT", "DECLINE_TEXT", "FULLSCREEN_MESSAGE", "PRACTICE_OVER",
            "consent", "browser_check", "fullscreen", "instructions", "demographics", "preload", "trial",
            "pause", "end", "number"]
@@ -64,8 +66,6 @@ def instructions(pages: list[str]) -> dict:
 
 def demographics(names: list[str]) -> dict:
     """The demographic questions ``names`` (keys of :data:`stimuli.protocol.presentation.DEMOGRAPHICS`)."""
-    from stimuli.protocol.presentation import DEMOGRAPHICS
-
     questions = [{"name": name, "prompt": DEMOGRAPHICS[name][0], "type": DEMOGRAPHICS[name][1],
                   "choices": list(DEMOGRAPHICS[name][2])} for name in names]
     return _node("demographics", record=True, questions=questions)

@@ -16,8 +16,8 @@ Routes:
 
 Modules: :mod:`~study.server.app` (the app and its state), :mod:`~study.server.participant` (the participant
 API), :mod:`~study.server.bodies` (request models), :mod:`~study.server.files` (allow-listed files),
-:mod:`~study.server.experimenter` (dashboard, exports), :mod:`~study.server.security` (headers, limits,
-token).
+:mod:`~study.server.experimenter` (dashboard, exports); the headers, limits and token checks it shares with
+the designer are :mod:`study.security`.
 """
 
 from .app import MAX_BODY, ServerSetupError, StudyState, create_app, resolve_token

@@ -22,11 +22,18 @@ from starlette.responses import RedirectResponse, Response
 from starlette.routing import Route
 
 from stimuli.errors import FacsimError
+from stimuli.protocol import load_protocol
+from stimuli.rig import FaceRig
+
+from ..catalogue import Catalogue
+from ..designer.routes import DesignerRoutes
+from ..plan import build_plan, choose_condition, conditions
+from ..store import RecordIn, Store
 
 from .experimenter import ExperimenterPages
 from .files import WEB_DIR, WebFiles, stimulus_file
 from .participant import PROLIFIC_REDIRECT, ParticipantAPI, fill_redirect, new_session_seed
-from .security import SecurityMiddleware, new_token, token_hash
+from ..security import SecurityMiddleware, new_token, token_hash
 
 __all__ = ["StudyState", "create_app", "ServerSetupError", "MAX_BODY", "TOKEN_ENV", "resolve_token"]
 
@@ -63,8 +70,6 @@ class StudyState:
 
     def choose(self, counts):
         """The store's callback for a new participant: ``(condition, seed, plan nodes)`` or ``None`` (full)."""
-        from study.plan import build_plan, choose_condition
-
         condition = choose_condition(self.protocol, counts)
         if condition is None:
             return None
@@ -77,8 +82,6 @@ class StudyState:
 
     def record_in(self, node, data: dict, client_time):
         """The store's record of ``data`` answering ``node`` (a :class:`~study.server.bodies.NodeSpec`)."""
-        from study.store import RecordIn
-
         return RecordIn(node_index=node.index, kind=node.kind, phase=node.phase, payload=data,
                         client_time=None if client_time is None else float(client_time))
 
@@ -125,13 +128,6 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     ``cache_dir`` holds the metadata-free copies of the images (default ``STIMULI_DIR/.served``); ``store``
     (a :class:`study.store.Store`) is opened from ``db_url`` when not given; the experimenter token comes from
     :func:`resolve_token` unless ``token_hash_value`` is given."""
-    from stimuli.protocol import load_protocol
-    from study.catalogue import Catalogue
-    from study.plan import conditions
-    from stimuli.rig import FaceRig
-    from study.designer.routes import DesignerRoutes
-    from study.store import Store
-
     protocol = load_protocol(protocol_path)
     stimuli_dir = Path(stimuli_dir)
     catalogue = Catalogue.build(stimuli_dir, Path(cache_dir) if cache_dir else stimuli_dir / ".served")

@@ -17,7 +17,7 @@ from urllib.parse import parse_qs
 from starlette.requests import Request
 from starlette.responses import HTMLResponse, RedirectResponse, Response, StreamingResponse
 
-from .security import token_matches
+from ..security import token_matches
 
 __all__ = ["ExperimenterPages", "COOKIE"]
 
@@ -120,7 +120,7 @@ class ExperimenterPages:
     async def export(self, request: Request) -> Response:
         if not self._authorised(request):
             return self._denied(request)
-        from study import export
+        from study import export  # pandas: loaded when a table is exported, not at start-up
 
         name = request.path_params["name"]
         store = self.state.store

@@ -181,6 +181,7 @@ class Store:
                  max_batch: int = 1024) -> None:
         self._raw_url = str(url) if "://" in str(url) else "sqlite:///" + str(url)  # a bare path: a SQLite file
         self._url = _mask(self._raw_url)
+        self._writer: Writer | None = None  # set once the store is open (close() is safe before that)
         if commit not in COMMIT_MODES:
             raise StoreError(f"unknown commit mode {commit!r}; valid values: {', '.join(COMMIT_MODES)}")
         if isinstance(max_batch, bool) or not isinstance(max_batch, int) or max_batch < 1:
@@ -289,7 +290,7 @@ class Store:
 
     def close(self) -> None:
         """Run every write already queued, stop the writer and close the connections. Idempotent."""
-        writer = getattr(self, "_writer", None)
+        writer = self._writer
         if writer is not None and not writer.closed:
             writer.close()
             self.engine.dispose()
