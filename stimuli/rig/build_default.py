@@ -358,7 +358,7 @@ _EXPECTED_REGION = (
     ("mh/eyebrows", "brow_{side}", 0.55), ("mh/eye-", "eye_{side}", 0.45), ("mh/nose", "nose_tip", 0.55),
     ("mh/mouth", "mouth_center", 0.8), ("mh/neck", "neck", 1.2),
     ("fx/brow", "brow_{side}", 0.6), ("fx/lip", "mouth_center", 0.8), ("fx/chin", "chin", 0.6),
-    ("fx/dimple", "mouth_center", 0.8), ("fx/corner", "mouth_center", 0.8),
+    ("fx/dimple", "mouth_center", 0.8), ("fx/corner", "mouth_center", 0.8), ("fx/nose", "nose_tip", 0.55),
 )
 
 

@@ -197,6 +197,37 @@ def brow_lower(m: Mesh, side: str) -> np.ndarray:
     return m.finish(out * side_mask(p[:, 0], side)[:, None])
 
 
+# ------------------------------------------------------------------------------------------------ the nose
+def nose_wrinkle(m: Mesh, side: str) -> np.ndarray:
+    """AU9: the skin along the side of the nose pulled up: the nostril wing about 5 mm up (and a little out),
+    the nasal sidewall and the infraorbital skin beside it about 4 mm up (narrowing the eye from below), the root of the nose bunched (pulled
+    down 2 mm and bulging), the upper lip's centre raised 2 mm with the wing, the medial brow lowered 2 mm
+    (facs2002)."""
+    p, b = m.p, m.brow
+    sign = 1.0 if side == "left" else -1.0
+    tip = np.asarray(m.landmarks["nose_tip"], float)
+    eye = np.asarray(m.landmarks["eye_l"], float)
+    front = smoothstep(tip[2] - 0.45, tip[2] - 0.25, p[:, 2])
+    d = np.zeros_like(p)
+    ala = bump(p, (sign * 0.16, tip[1] - 0.02, tip[2] - 0.2), (0.09, 0.09, 0.2))
+    d[:, 1] += 0.05 * ala
+    d[:, 0] += sign * 0.008 * ala
+    # below the lower lid only: the lids themselves are moved by AU6/AU7, not here
+    below_lid = 1.0 - smoothstep(eye[1] - 0.12, eye[1] - 0.05, p[:, 1])
+    wall = bump(p, (sign * 0.12, tip[1] + 0.15, 0.0), (0.08, 0.16, 10.0)) * front
+    cheek = bump(p, (sign * 0.22, (tip[1] + eye[1]) / 2, 0.0), (0.10, 0.12, 10.0)) * front
+    d[:, 1] += 0.04 * np.maximum(wall, cheek) * below_lid
+    root = bump(p, (sign * 0.02, eye[1] + 0.02, 0.0), (0.06, 0.10, 10.0)) * front
+    d[:, 1] += -0.02 * root
+    lip = bump(p, (sign * 0.06, m.lips.seam_y + m.lips.upper, 0.0), (0.10, 0.07, 10.0)) * front * (m.jaw < 0.5)
+    d[:, 1] += 0.02 * lip
+    u, s_, where = _brow_frame(m)
+    medial = (1.0 - smoothstep(0.0, 0.5, u)) * _band(m, s_, u, above=0.15, below_to=b.eye_y + 0.05) * where
+    d[:, 1] += -0.02 * medial
+    out = m.tangential(d) + m.bulge(0.008 * root)
+    return m.finish(one_sided(m, out, side))
+
+
 # ------------------------------------------------------------------------------------------------ the mouth
 def _mouth_frame(m: Mesh) -> dict:
     """Per-vertex quantities of the lips: height above the seam, which lip (the jaw carries the lower one),
@@ -343,6 +374,7 @@ _FIELDS = {
     "fx/brow-inner-up": brow_inner_up,
     "fx/brow-outer-up": brow_outer_up,
     "fx/brow-lower": brow_lower,
+    "fx/nose-wrinkle": nose_wrinkle,
     "fx/lip-press": lip_press,
     "fx/lip-tighten": lip_tighten,
     "fx/chin-raise": chin_raise,
