@@ -30,7 +30,8 @@ from stimuli.rig import FaceRig
 __all__ = ["register", "kiosk_command", "find_browser", "wait_until_up", "run_server", "DEFAULT_DB"]
 
 DEFAULT_DB = "sqlite:///facsim-study.db"
-#: uvicorn's keep-alive (s): its default of 5 s gave sporadic client read errors under load in a probe.
+#: uvicorn's keep-alive (s): longer than its default of 5 s, which lets connections close under a client that
+#: is about to reuse them (the client retries, but a read error costs it a round trip).
 KEEP_ALIVE_S = 75
 
 

@@ -102,8 +102,8 @@ class ParticipantAPI:
     async def keep_fresh(self) -> None:
         """Run for the app's lifetime (its lifespan starts it): every ``CACHE_S / 2`` seconds, :meth:`refresh`.
         Without it every session's next request after ``CACHE_S`` re-reads its key and status itself; with
-        hundreds of participants those reads come in bursts that delay every request (measured: p99 211 against
-        53 ms in the handler at 1,000 submissions/s, bench/README.md)."""
+        hundreds of participants those reads come in bursts that delay every request (``bench/README.md``
+        has the figures)."""
         while True:
             await asyncio.sleep(CACHE_S / 2)
             try:
