@@ -21,7 +21,7 @@ The pipeline, one sub-package per step:
 (64, 64, 4)
 """
 
-import importlib
+from .lazy import lazy_exports
 
 # light (numpy only) and eager: ``stimuli.blend`` is also a sub-package, and the function must win the name
 from .blend import DomainMap, blend, blend_batch, grid, interpolate, map_weights, vertex_normals
@@ -37,14 +37,4 @@ _EXPORTS = {
 }
 __all__ = ["DomainMap", "blend", "blend_batch", "grid", "interpolate", "map_weights", "vertex_normals", *_EXPORTS]
 
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'stimuli' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

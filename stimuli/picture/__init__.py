@@ -8,7 +8,7 @@
 The names are imported on first use (PEP 562), so that the light parts do not pull in the renderer.
 """
 
-import importlib
+from ..lazy import lazy_exports
 
 _EXPORTS = {
     "RenderOptions": ".options", "parse_background": ".options", "oval_mask": ".options", "apply_mask": ".options",
@@ -19,14 +19,4 @@ _EXPORTS = {
 }
 __all__ = list(_EXPORTS)
 
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'stimuli.picture' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

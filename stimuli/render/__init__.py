@@ -4,7 +4,7 @@ The renderer and the context need moderngl; the light modules (camera, lights, f
 the public names are imported on first use (PEP 562).
 """
 
-import importlib
+from ..lazy import lazy_exports
 
 _EXPORTS = {
     "create_context": ".context", "check_gl": ".context", "EGL_PACKAGES": ".context",
@@ -16,14 +16,4 @@ _EXPORTS = {
 }
 __all__ = list(_EXPORTS)
 
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'stimuli.render' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -10,7 +10,7 @@
 The names below are imported on first use, so ``import stimuli.sets`` pulls in neither pandas nor OpenGL.
 """
 
-import importlib
+from ..lazy import lazy_exports
 
 _EXPORTS = {
     "read_manifest": ".manifest", "write_manifest": ".manifest", "merge": ".manifest", "make_frame": ".manifest",
@@ -21,14 +21,4 @@ _EXPORTS = {
 }
 __all__ = list(_EXPORTS)
 
-
-def __getattr__(name: str):
-    if name not in _EXPORTS:
-        raise AttributeError(f"module 'stimuli.sets' has no attribute {name!r}")
-    value = getattr(importlib.import_module(_EXPORTS[name], __name__), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
