@@ -1,5 +1,5 @@
-"""``facsim render``, ``facsim mesh``, ``facsim au list``, ``facsim expressions list`` and ``facsim skin list``:
-one face to a file, and the lists a researcher picks from.
+"""``facsim render``, ``facsim mesh``, ``facsim au list``, ``facsim au atlas``, ``facsim expressions list`` and
+``facsim skin list``: one face to a file, the lists a researcher picks from, and the atlas that checks a rig.
 
 The face options (``--expression``, ``--au``, ``--map``, ``--morph``, ``--poles``, ``--rig``, ``--identity``,
 ``--calibrate-intensity``) are read here into a typed :class:`~stimuli.face.FaceSpec`, the only place the
@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 from typing import Callable
 
+from .atlas.rows import DEFAULT_SIZE, DEFAULT_VIEWS, parse_codes
 from .blend.domain_map import DEFAULT_POLES
 from .colour import format_skin_presets
 from .errors import FacsimError
@@ -22,7 +23,7 @@ from .identity import identity_rig
 from .identity.calibration import calibration_factors
 from .output.images import SAMPLE_TYPES
 from .picture.options import RenderOptions, parse_background
-from .render.camera import VIEWS
+from .render.camera import VIEWS, view_yaw
 from .render.lights import LIGHTS
 from .rig import FaceRig
 
@@ -115,6 +116,25 @@ def register(sub) -> None:
     q = s.add_parser("list", help="every FACS code with its name, laterality and the rig's shapes")
     q.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
     q.set_defaults(func=_cmd_au_list)
+    q = s.add_parser("atlas", help="every AU the rig shows at C and E next to neutral, with difference maps: "
+                                   "an HTML page, a PNG sheet and a JSON record",
+                     description="Render every AU the rig's mapping supports at FACS intensities C and E beside "
+                                 "the neutral face, with |AU - neutral| heat maps and the region where each "
+                                 "changes most, into DIR: atlas.html, atlas.png, atlas.json and images/.")
+    q.add_argument("-o", "--output", required=True, type=Path, metavar="DIR",
+                   help="the atlas folder (absent, empty, or an earlier atlas, which is replaced)")
+    q.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
+    q.add_argument("--identity", metavar="NAME", default="base",
+                   help="a face identity (see 'facsim identities list'; default base)")
+    q.add_argument("--calibrate-intensity", action="store_true",
+                   help="scale AU weights for the identity as 'facsim render --calibrate-intensity' does")
+    q.add_argument("--views", type=argument_type(_parse_views, "--views"), default=DEFAULT_VIEWS,
+                   metavar="VIEW,...", help=f"views, left to right (default {','.join(DEFAULT_VIEWS)}; "
+                                            f"any of {', '.join(VIEWS)})")
+    q.add_argument("--size", type=int, default=DEFAULT_SIZE, help=f"picture side in pixels (default {DEFAULT_SIZE})")
+    q.add_argument("--aus", type=argument_type(parse_codes, "--aus"), metavar="CODES",
+                   help="only these FACS codes, e.g. 1,4,12 (default: every code the rig shows)")
+    q.set_defaults(func=_cmd_au_atlas)
 
     p = sub.add_parser("expressions", help="the expression recipes")
     s = p.add_subparsers(dest="expr_command", required=True)
@@ -157,6 +177,31 @@ def _cmd_mesh(args) -> int:
 
 def _cmd_au_list(args) -> int:
     print(format_au_table(AUMapping.for_rig(FaceRig.load(args.rig) if args.rig else FaceRig.default())))
+    return 0
+
+
+def _parse_views(text: str) -> tuple[str, ...]:
+    views = tuple(v.strip().lower() for v in text.split(",") if v.strip())
+    for view in views or (text,):
+        view_yaw(view)
+    return views
+
+
+def _cmd_au_atlas(args) -> int:
+    import time
+
+    from .atlas.build import WEAK_CHANGE, make_atlas  # the renderer (moderngl): only for the command that draws
+
+    start = time.perf_counter()
+    rig, calibration = face_rig(args)
+    record = make_atlas(args.output, rig, identity=args.identity, calibration=calibration, views=args.views,
+                        size=args.size, codes=args.aus)
+    weak = [row["key"] for row in record["rows"] if row["barely_moves"]]
+    print(f"{args.output / 'atlas.html'}: {len(record['rows'])} rows, {len(record['unsupported'])} codes not shown, "
+          f"{time.perf_counter() - start:.1f} s")
+    if weak:
+        print(f"barely moves (at E under {WEAK_CHANGE:g} sRGB code values in every region and view): "
+              f"{', '.join(weak)}")
     return 0
 
 
