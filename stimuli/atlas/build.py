@@ -270,7 +270,8 @@ def make_atlas(out_dir, rig: FaceRig | None = None, *, identity: str = "base", c
                            f"(regions under {MIN_REGION_SHARE:g} of the frame left out)",
                 "regions_reported": [n for n in ATLAS_REGIONS if n in rig.region_names],
                 "heat_scale": [0.0, HEAT_SCALE], "heat_colour_map": "inferno", "heat_context": CONTEXT,
-                "barely_moves": f"the largest region mean at E is under {WEAK_CHANGE:g} in every view",
+                "barely_moves": f"the largest region mean at E is under {WEAK_CHANGE:g} sRGB code values in every "
+                                "view",
             },
             "intensities": {letter: w for letter, w in INTENSITIES},
             "sheet": sheet.layout.as_dict(),

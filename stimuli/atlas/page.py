@@ -25,8 +25,9 @@ th { background: #f2f2f2; }
 td.num { text-align: right; font-variant-numeric: tabular-nums; }
 .flag { color: #a01000; font-weight: bold; }
 .note { color: #8a4b00; }
-figure { display: inline-block; margin: 0 4px 6px 0; text-align: center; }
-figure img { display: block; }
+div.tiles { display: grid; grid-template-columns: repeat(5, minmax(0, 1fr)); gap: 4px; align-items: start; }
+figure { margin: 0; text-align: center; }
+figure img { display: block; width: 100%; height: auto; image-rendering: pixelated; }
 figcaption { font-size: 12px; color: #555; }
 section.au { border-top: 2px solid #ddd; margin-top: 1.4em; }
 """
@@ -75,7 +76,13 @@ def _summary(record: dict) -> str:
             "region where it is largest.</p>")
 
 
-def _tiles(images: dict, change: dict, views) -> str:
+def _change_text(c: dict) -> str:
+    if c["top_region"] is None:
+        return f"face {_number(c['face_mean'])}; no change"
+    return f"face {_number(c['face_mean'])}; {c['top_region']} {_number(c['top_region_mean'])}"
+
+
+def _tiles(images: dict, change: dict, views, size: int) -> str:
     lines = []
     for view in views:
         keys = ("neutral", "C", "E", "C_diff", "E_diff")
@@ -83,12 +90,11 @@ def _tiles(images: dict, change: dict, views) -> str:
         for key, name in zip(keys, COLUMNS):
             caption = escape(name)
             if key.endswith("_diff"):
-                c = change[view][key[0]]
-                caption += (f"<br>face {_number(c['face_mean'])}; {escape(c['top_region'] or '-')} "
-                            f"{_number(c['top_region_mean'])}")
+                caption += f"<br>{escape(_change_text(change[view][key[0]]))}"
             figures.append(f"<figure><img src=\"{escape(images[view][key])}\" alt=\"{escape(view)} {escape(name)}\">"
                            f"<figcaption>{caption}</figcaption></figure>")
-        lines.append(f"<tr><th>{escape(view)}</th><td>{''.join(figures)}</td></tr>")
+        lines.append(f"<tr><th>{escape(view)}</th><td><div class=\"tiles\" style=\"max-width: {5 * size + 16}px\">"
+                     f"{''.join(figures)}</div></td></tr>")
     return "".join(lines)
 
 
@@ -103,7 +109,7 @@ def _regions_table(change: dict, views) -> str:
     return f"<table><tr><th>region means</th>{head}</tr>{body}</table>"
 
 
-def _au_section(row: dict, views) -> str:
+def _au_section(row: dict, views, size: int) -> str:
     info = [("FACS name", row["name"]), ("side", row["laterality"]), ("rig shapes", row["shapes_text"]),
             ("weights", ", ".join(f"{k} = {v:g}" for k, v in row["weights"].items()))]
     info += [("approximation", n) for n in row["notes"]]
@@ -112,14 +118,14 @@ def _au_section(row: dict, views) -> str:
                     f"{escape(str(v))}</td></tr>" for k, v in info)
     flag = " <span class=\"flag\">barely moves</span>" if row["barely_moves"] else ""
     return (f"<section class=\"au\" id=\"{escape(row['key'])}\"><h2>{escape(row['title'])}{flag}</h2>"
-            f"<table>{cells}{_tiles(row['images'], row['change'], views)}</table>"
+            f"<table>{cells}{_tiles(row['images'], row['change'], views, size)}</table>"
             f"{_regions_table(row['change'], views)}</section>")
 
 
 def atlas_page(record: dict) -> str:
     """The HTML text of an atlas page from its parameter record (the ``atlas.json`` object of
     :func:`stimuli.atlas.build.make_atlas`; image paths relative to the page)."""
-    views = record["render"]["views"]
+    views, size = record["render"]["views"], record["render"]["size"]
     control = record["control"]
     control_row = {"key": "control", "title": "control: the neutral face drawn again", "name": "neutral",
                    "laterality": "-", "shapes_text": "none", "weights": {}, "notes": [], "warnings": [],
@@ -131,8 +137,8 @@ def atlas_page(record: dict) -> str:
              "the difference from neutral. The sheet with every row is <a href=\"atlas.png\">atlas.png</a>; "
              "the numbers are in <a href=\"atlas.json\">atlas.json</a>.</p>",
              _settings(record), "<h2>Summary</h2>", _summary(record),
-             _au_section(control_row, views)]
-    parts += [_au_section(row, views) for row in record["rows"]]
+             _au_section(control_row, views, size)]
+    parts += [_au_section(row, views, size) for row in record["rows"]]
     if unsupported:
         parts.append("<h2>Not shown: codes this rig cannot show</h2><table><tr><th>code</th><th>FACS name</th>"
                      f"<th>reason (from the AU mapping)</th></tr>{unsupported}</table>")
