@@ -132,8 +132,8 @@ class _Drawing:
                 paths[view][f"{letter}_diff"] = self.write(f"{stem}_{view}_{letter.lower()}_diff.png", heat,
                                                            {**what, "difference": True})
                 changes[view][letter] = change
-                self.sheet.put_tile(index, v, 1 + c, linear)
-                self.sheet.put_tile(index, v, 3 + c, heat, _caption(change))
+                self.sheet.put_tile(index, v, 1 + c, linear)  # COLUMNS: neutral, the letters, their maps
+                self.sheet.put_tile(index, v, 1 + len(INTENSITIES) + c, heat, _caption(change))
         return changes, paths
 
 
