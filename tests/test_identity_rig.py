@@ -15,6 +15,7 @@ from stimuli.identity import BASE, get_identity, identities, identity_names, ide
 from stimuli.identity.calibration import N_MOST_MOVED, au_displacements, calibration_factors, head_size_mm
 from stimuli.identity.identities import _parse_identity, face_modifiers, identity_delta, load_asset
 from stimuli.render.renderer import FaceRenderer
+from stimuli.rig.eyeballs import sphere_fit
 
 
 @pytest.fixture(scope="module")
@@ -53,7 +54,7 @@ def test_identity_rigs_differ_keep_the_framing_and_are_cached(base):
         assert (m["head_top"][1] + m["chin"][1]) / 2 == pytest.approx((lm["head_top"][1] + lm["chin"][1]) / 2, abs=1e-5)
         # landmarks are found again on the new neutral
         eye = rig.material_mask("eye") & (rig.neutral[:, 0] > 0)
-        np.testing.assert_allclose(m["eye_l"], rig.neutral[eye].mean(0), atol=1e-5)
+        np.testing.assert_allclose(m["eye_l"], sphere_fit(rig.neutral[eye])[0], atol=1e-5)
         assert not np.allclose(rig.neutral, base.neutral, atol=1e-3)
         # the neck's cut stays flat, the topology and the expression targets are shared
         ring = load_asset().neck_ring

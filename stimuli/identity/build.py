@@ -15,8 +15,9 @@ reads (``.index`` uint16 hm08 vertex indices, ``.vector`` int16 thousandths of a
   modifiers, each an ``-decr``/``-incr`` pair (or a single shape such as ``head-oval``).
 
 Only the rig's vertices are kept (through the rig's ``source_index``), and only non-zero moves: the moves of
-body vertices below the neck cut and of the dropped eyelash cards are discarded and counted per target
-(``dropped_moves`` in the provenance). The values stay MakeHuman's exact int16 thousandths. The neck's cut
+body vertices below the neck cut are discarded and counted per target (``dropped_moves`` in the provenance).
+The rig's own vertices (its finer eyeballs, :attr:`~stimuli.rig.facerig.FaceRig.derived`) move by their
+combination of the source vertices' moves. The values stay MakeHuman's exact int16 thousandths. The neck's cut
 ring (the rig's snapped boundary, :data:`neck_ring`) is stored so that an identity can keep the neck end flat.
 
 The arrays are deterministic: rebuilding from the same wheel and rig gives identical arrays (a test checks it).
@@ -41,7 +42,7 @@ from .macro import GENDERS, LEVELS, RACES, race_name, universal_name
 
 __all__ = ["BUILD_SCRIPT_VERSION", "DEFAULT_OUT", "SHAPE_TARGETS", "ADULT_AGES", "build", "save", "main"]
 
-BUILD_SCRIPT_VERSION = "1.0.0"
+BUILD_SCRIPT_VERSION = "1.1.0"
 DEFAULT_OUT = Path(__file__).with_name("data") / "hm08_identity.npz"
 MACRO_DIR = "targets/macrodetails/"
 #: ages of the stored macro targets (adults only; see the module docstring)
@@ -81,8 +82,10 @@ def build(wheels: dict[str, Path], rig: FaceRig | None = None) -> dict[str, np.n
     mh = zipfile.ZipFile(wheels["makehuman"])
     npz = np.load(io.BytesIO(mh.read(MH_NPZ)), allow_pickle=True)
     n_base = int(max(int(npz[k].max()) for k in npz.files if k.endswith(".index") and len(npz[k])) + 1)
-    remap = np.full(max(n_base, int(rig.source_index.max()) + 1), -1, np.int64)
-    remap[rig.source_index.astype(np.int64)] = np.arange(rig.n_vertices)
+    src = rig.source_index.astype(np.int64)
+    remap = np.full(max(n_base, int(src.max()) + 1), -1, np.int64)
+    remap[src[src >= 0]] = np.flatnonzero(src >= 0)
+    derived = rig.derived
 
     names, t_idx, t_val, t_off, dropped = [], [], [], [0], {}
     for name in _macro_names() + _shape_names():
@@ -98,6 +101,13 @@ def build(wheels: dict[str, Path], rig: FaceRig | None = None) -> dict[str, np.n
         if lost.any():
             dropped[name] = int(lost.sum())
         local, d = local[~lost], d[~lost]
+        if derived is not None:
+            # the rig's own vertices (its finer eyeballs) move by their combination of the source vertices' moves
+            dense = np.zeros((len(remap), 3))
+            dense[idx] = npz[key + ".vector"].astype(np.float64).reshape(-1, 3)[keep]
+            q = np.rint(np.einsum("jk,jkc->jc", derived[2].astype(np.float64), dense[derived[1]])).astype(np.int16)
+            moved = np.flatnonzero(np.abs(q).sum(axis=1))
+            local, d = np.concatenate([local, derived[0][moved]]), np.concatenate([d, q[moved]])
         order = np.argsort(local, kind="stable")
         names.append(name)
         t_idx.append(local[order])

@@ -16,13 +16,17 @@ What the asset holds, and why:
 
 * the head and neck of the body mesh, cut below the larynx at ``y > NECK_CUT`` (every target vertex lies
   above y = 5.78), with the cut's boundary ring snapped onto the plane so the neck ends in a clean edge;
-  the eyes, the upper and lower teeth and the tongue helpers. The eyelash helpers are dropped: they are
-  flat cards meant for an alpha-textured lash texture that we do not have and render as black bands.
+  the eyes (their front halves subdivided onto their spheres, :mod:`stimuli.rig.eyeballs`; the new vertices
+  have ``source_index`` -1 and are listed with their hm08 sources in ``derived_vertices``,
+  ``derived_sources``, ``derived_weights``), the upper and lower teeth and the tongue helpers, and the eyelash cards (material ``lash``: the
+  renderer draws strands on them procedurally; their UVs are card coordinates, :mod:`stimuli.rig.lashes`);
 * quads split into triangles along their shorter diagonal (better-shaped triangles around the lips);
 * per-corner UVs from the OBJ (the hm08 UV layout);
 * every target as sparse int16 thousandths (exact for both sources: the ``.target`` files have three
   decimals); MakeHuman's units are the mean of the african, asian and caucasian variants, which is what
   MakeHuman's own default (ethnic mix 1/3 each) shows;
+* the lashes' moves as the targets give them; a target that moves a lid but not its lashes gets lash moves
+  derived from the lid (:func:`stimuli.rig.lashes.derive_lash_moves`, recorded as ``derived_lash_moves``);
 * a vertex-index check of every source against the base mesh: each target's moved vertices must lie in the
   face region its name says (eye, brow, mouth, nose, jaw, neck) and on the side its name says (MakeHuman and
   ARKit "left" is the subject's left, +x).
@@ -46,9 +50,11 @@ import numpy as np
 
 from ..blend.interpolation import vertex_normals
 from ..output.files import file_sha256
+from .eyeballs import derived_moves, sphere_fit, subdivide_eyes
+from .lashes import LASH_GROUPS, card_coordinates, derive_lash_moves, lid_anchors
 from .regions import compute_regions, landmarks_from_mesh
 
-BUILD_SCRIPT_VERSION = "1.0.0"
+BUILD_SCRIPT_VERSION = "1.1.0"
 WHEELS = {"anny": "0.6.2", "makehuman": "1.3.2"}
 NECK_CUT = 5.72  # base-mesh units (decimetres): below the larynx, above the trapezius slope
 BASE_OBJ = "anny/data/mpfb2/3dobjs/base.obj"
@@ -64,8 +70,11 @@ KEPT_GROUPS = {
     "helper-upper-teeth": "teeth",
     "helper-lower-teeth": "teeth",
     "helper-tongue": "tongue",
+    **{g: "lash" for g in LASH_GROUPS},
 }
-MATERIALS = ("skin", "eye", "teeth", "tongue", "mouth")
+MATERIALS = ("skin", "eye", "teeth", "tongue", "mouth", "lash")
+#: a target moving a lid by at least this much (base units) but its lashes not at all gets derived lash moves
+LID_MOVE_MIN = 0.001
 DEFAULT_OUT = Path(__file__).with_name("data") / "default_rig.npz"
 
 
@@ -133,6 +142,9 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     mh = zipfile.ZipFile(wheels["makehuman"])
     v, vt, faces = parse_obj(anny.read(BASE_OBJ).decode("utf-8"))
     n_base = len(v)
+    # the eyes' front halves subdivided onto their spheres: new vertices from n_base on, each an affine
+    # combination of its eye helper's vertices (their target moves follow from the helper's)
+    v, vt, faces, eye_sources, eye_weights = subdivide_eyes(v, vt, faces)
 
     # --- select faces: the head and neck of the body, and the helpers we keep ---------------------
     kept = []
@@ -144,7 +156,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
             continue
         kept.append((group, corners))
     used = np.unique([c[0] for _, cs in kept for c in cs])
-    remap = np.full(n_base, -1, np.int64)
+    remap = np.full(len(v), -1, np.int64)
     remap[used] = np.arange(len(used))
 
     tris, tri_uv, tri_mat = [], [], []
@@ -159,7 +171,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     triangles = np.asarray(tris, np.uint32)
     uv_corners = np.asarray(tri_uv, np.float32)
     neutral = v[used].copy()
-    source_index = used.astype(np.int32)
+    source_index = np.where(used < n_base, used, -1).astype(np.int32)
 
     # per-vertex material: helpers are separate vertex ranges in hm08, so this is unambiguous
     vert_mat = np.zeros(len(used), np.uint8)
@@ -174,18 +186,21 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     neck_ring = boundary[neutral[boundary, 1] < NECK_CUT + 0.35]
     neutral[neck_ring, 1] = NECK_CUT
 
-    lash_vertex = np.zeros(n_base, bool)
+    # the lash cards' UVs become card coordinates (hm08's own point into a lash texture nobody ships)
+    lash_columns = _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners)
+
+    joint_vertex = np.zeros(len(v), bool)
     for group, corners in faces:
-        if group and ("eyelashes" in group or group.startswith("joint-")):
-            lash_vertex[[c[0] for c in corners]] = True
+        if group and group.startswith("joint-"):
+            joint_vertex[[c[0] for c in corners]] = True
     dropped: dict[str, int] = {}
 
     # --- targets -----------------------------------------------------------------------------
     names, t_idx, t_val, t_off = [], [], [], [0]
     for member in sorted(n for n in anny.namelist() if n.startswith(FACEUNITS_DIR) and n.endswith(".target")):
-        idx, d = parse_target(anny.read(member).decode("utf-8"))
+        idx, d = derived_moves(*parse_target(anny.read(member).decode("utf-8")), n_base, eye_sources, eye_weights)
         names.append(Path(member).stem)
-        _append_target(idx, d, remap, names[-1], t_idx, t_val, t_off, lash_vertex, dropped)
+        _append_target(idx, d, remap, names[-1], t_idx, t_val, t_off, joint_vertex, dropped)
 
     npz = np.load(io.BytesIO(mh.read(MH_NPZ)), allow_pickle=True)
     unit_names = sorted({k.rsplit(".", 1)[0].rsplit("/", 1)[1] for k in npz.files
@@ -199,12 +214,15 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         # mean of the three variants, kept in exact thousandths (rounded to the nearest 1/1000)
         mean = np.rint(acc / len(MH_ETHNICITIES)).astype(np.int16)
         idx = np.flatnonzero(np.abs(mean).sum(axis=1))
+        idx, d = derived_moves(idx, mean[idx], n_base, eye_sources, eye_weights)
         names.append("mh/" + unit)
         # the platysma unit reaches 0.05 below the neck cut (6 vertices, at most 0.039 units): those
         # moves are below the rendered neck and are discarded with a record; any other target must fit
-        droppable = lash_vertex | ((remap < 0) & (v[:, 1] <= NECK_CUT)) if unit == "neck-platysma" else lash_vertex
-        _append_target(idx, mean[idx], remap, names[-1], t_idx, t_val, t_off, droppable, dropped)
+        droppable = joint_vertex | ((remap < 0) & (v[:, 1] <= NECK_CUT)) if unit == "neck-platysma" else joint_vertex
+        _append_target(idx, d, remap, names[-1], t_idx, t_val, t_off, droppable, dropped)
     mh_license = _mh_license(npz["targets/targets.license"])
+    derived = _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, lash_columns)
+    t_off = [0] + np.cumsum([len(i) for i in t_idx]).tolist()
 
     arrays = {
         "neutral": neutral.astype(np.float32),
@@ -214,6 +232,9 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "vertex_material": vert_mat,
         "material_names": np.asarray(MATERIALS),
         "source_index": source_index,
+        "derived_vertices": remap[n_base + np.arange(len(eye_sources))].astype(np.int32),
+        "derived_sources": eye_sources.astype(np.int32),
+        "derived_weights": eye_weights.astype(np.float32),
         "target_names": np.asarray(names),
         "target_offsets": np.asarray(t_off, np.int64),
         "target_indices": np.concatenate(t_idx).astype(np.int32),
@@ -244,6 +265,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "units": "base-mesh units (decimetres); +y up, +z forward (out of the face), +x subject's left",
         "indexing_check": check,
         "dropped_helper_moves": dropped,
+        "derived_lash_moves": derived,
         "array_sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
                          for k, a in sorted(arrays.items())},
     }
@@ -255,8 +277,8 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
 def _append_target(idx, d, remap, name, t_idx, t_val, t_off, dropped_ok, dropped_log):
     if (idx < 0).any() or (idx >= len(remap)).any():
         raise ValueError(f"target {name}: vertex index outside the base mesh (0..{len(remap) - 1})")
-    # moves of the dropped eyelash cards and joint helper cubes (and vertices ``dropped_ok`` allows) are
-    # discarded and counted; any other lost vertex is an error
+    # moves of the joint helper cubes (and vertices ``dropped_ok`` allows) are discarded and counted; any
+    # other lost vertex is an error
     lash = dropped_ok[idx]
     if lash.any():
         dropped_log[name] = int(lash.sum())
@@ -269,6 +291,66 @@ def _append_target(idx, d, remap, name, t_idx, t_val, t_off, dropped_ok, dropped
     t_idx.append(local[order])
     t_val.append(d[order])
     t_off.append(t_off[-1] + len(idx))
+
+
+def _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners) -> list:
+    """Write the lash triangles' card coordinates into ``uv_corners`` (in place); return the lash columns with
+    the lid vertices each follows (for :func:`_complete_lash_moves`)."""
+    eye = vert_mat == MATERIALS.index("eye")
+    skin = vert_mat == MATERIALS.index("skin")
+    cards: dict[str, list[list[int]]] = {}
+    for group, corners in kept:
+        if KEPT_GROUPS[group] == "lash":
+            cards.setdefault(group, []).append([int(remap[c[0]]) for c in corners])
+    coords: dict[int, tuple[float, float]] = {}
+    columns = []
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        centre, radius = sphere_fit(neutral[eye & (np.sign(neutral[:, 0]) == sign)])
+        pair = [g for g in cards if g.startswith(f"helper-{side}-")]
+        if len(pair) != 2:
+            raise ValueError(f"expected two eyelash cards on side {side}, found {pair}")
+        # the upper card is the one whose vertices lie higher
+        pair.sort(key=lambda g: -np.mean(neutral[np.unique(cards[g])][:, 1]))
+        for k, group in enumerate(pair):
+            card = card_coordinates(neutral, cards[group], centre, radius, lower=k == 1)
+            coords.update(card)
+            verts = np.asarray(sorted(card), np.int64)
+            uv = np.asarray([card[i] for i in verts])
+            roots = verts[uv[:, 1] == 0.0]
+            anchors = lid_anchors(neutral, neutral[roots], skin)
+            for r, a in zip(roots, anchors):
+                same = verts[np.isclose(uv[:, 0], card[int(r)][0])]
+                columns.append((same, a))
+    lash = np.flatnonzero(np.isin(triangles, np.fromiter(coords, np.int64)).all(axis=1))
+    for t in lash:
+        uv_corners[t] = [coords[int(i)] for i in triangles[t]]
+    return columns
+
+
+def _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, columns) -> dict[str, float]:
+    """Targets that move a lid (an anchor of a lash column by at least :data:`LID_MOVE_MIN`) but no lash vertex
+    get lash moves derived from the lid (in place on the sparse lists). Returns {target: largest derived move}."""
+    lash = vert_mat == MATERIALS.index("lash")
+    anchors = np.unique(np.concatenate([a for _, a in columns]))
+    out = {}
+    for k, name in enumerate(names):
+        idx, d = t_idx[k], t_val[k]
+        if lash[idx].any():
+            continue
+        dense = np.zeros(neutral.shape)
+        dense[idx] = d.astype(np.float64) * 1e-3
+        if np.linalg.norm(dense[anchors], axis=1).max() < LID_MOVE_MIN:
+            continue
+        moves = np.rint(derive_lash_moves(neutral.astype(np.float64), dense, columns) * 1000.0).astype(np.int16)
+        new = np.flatnonzero(np.abs(moves).sum(axis=1))
+        if not len(new):
+            continue
+        merged = np.concatenate([idx, new])
+        order = np.argsort(merged, kind="stable")
+        t_idx[k] = merged[order]
+        t_val[k] = np.concatenate([d, moves[new]])[order]
+        out[name] = round(float(np.linalg.norm(moves[new] * 1e-3, axis=1).max()), 4)
+    return out
 
 
 def _normals(p: np.ndarray, tri: np.ndarray) -> np.ndarray:

@@ -71,6 +71,11 @@ class FaceRig:
     provenance : dict
         Where the rig came from (source wheels and their sha256, build script version, licence; for an
         imported rig the source file's sha256 and the importer version).
+    derived : (vertices (d,) int, sources (d, k) int, weights (d, k) float32) or None
+        Vertices the source mesh does not have (``source_index`` -1: the default head's finer eyeballs), each
+        an affine combination of source-mesh vertices (``sources`` index the source mesh, as ``source_index``
+        does); what moves the source mesh moves them by the same combination (identities use it). Stored as
+        the optional arrays ``derived_vertices``, ``derived_sources``, ``derived_weights``.
     au_mapping_toml : str
         The rig's own AU mapping (the text of a mapping file, see :mod:`stimuli.facs.mapping`), or ``""``
         when the rig has none (then :meth:`~stimuli.facs.mapping.AUMapping.for_rig` picks a shipped one).
@@ -99,6 +104,7 @@ class FaceRig:
     cc0_notice: str = field(default="", repr=False)
     source_index: np.ndarray | None = field(default=None, repr=False)
     au_mapping_toml: str = field(default="", repr=False)
+    derived: tuple | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -195,6 +201,15 @@ class FaceRig:
                                f"{arr.ndim} dimensions)")
             mapping_text = str(arr)
             _check_mapping(where, mapping_text, names)
+        derived = None
+        if "derived_vertices" in a:
+            dv, ds, dw = (a.get(k) for k in ("derived_vertices", "derived_sources", "derived_weights"))
+            if ds is None or dw is None or ds.shape != dw.shape or ds.ndim != 2 or len(dv) != len(ds):
+                raise RigError(f"{where}: arrays 'derived_vertices', 'derived_sources' and 'derived_weights' "
+                               "must come together, with (d,), (d, k) and (d, k) shapes")
+            if len(dv) and (dv.min() < 0 or dv.max() >= n):
+                raise RigError(f"{where}: array 'derived_vertices' points outside 0..{n - 1}")
+            derived = (dv.astype(np.int64), ds.astype(np.int64), dw.astype(np.float32))
         return cls(
             neutral=np.ascontiguousarray(neutral, np.float32),
             triangles=np.ascontiguousarray(tri, np.uint32),
@@ -213,6 +228,7 @@ class FaceRig:
             cc0_notice=str(a["cc0_notice"]) if "cc0_notice" in a else "",
             source_index=a.get("source_index"),
             au_mapping_toml=mapping_text,
+            derived=derived,
         )
 
     # ------------------------------------------------------------------ derived data

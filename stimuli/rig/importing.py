@@ -55,6 +55,7 @@ from ..facs.mapping import ARKIT52_TARGETS, AUMapping, target_side
 from ..output.files import file_sha256
 from ..versions import facsim_version
 from .build_default import MATERIALS, _triangulate, save
+from .eyeballs import sphere_fit
 from .facerig import FaceRig
 from .gltf import read_gltf
 from .regions import compute_regions
@@ -545,7 +546,7 @@ def _landmarks(p: np.ndarray, deltas: np.ndarray, groups: dict, vert_mat: np.nda
     m: dict[str, np.ndarray] = {}
     how = []
     if (eye_mat & (p[:, 0] > 0)).any() and (eye_mat & (p[:, 0] < 0)).any():
-        m["eye_l"], m["eye_r"] = p[eye_mat & (p[:, 0] > 0)].mean(0), p[eye_mat & (p[:, 0] < 0)].mean(0)
+        m["eye_l"], m["eye_r"] = sphere_fit(p[eye_mat & (p[:, 0] > 0)])[0], sphere_fit(p[eye_mat & (p[:, 0] < 0)])[0]
         how.append("eyes from the eye parts")
     else:
         w = _motion(deltas, groups["eyes"])

@@ -1,7 +1,7 @@
 """Landmarks and named regions of the default head, derived from its neutral geometry.
 
 The hm08 body mesh has no face groups, so regions are computed once at build time from landmarks found on
-the mesh itself (eye centres from the eye helpers, the mouth line from the teeth helpers, the nose tip and
+the mesh itself (eye centres from the eye helpers' spheres, the mouth line from the teeth helpers, the nose tip and
 the chin as the most forward midline points in their height bands). Each region is a soft per-vertex weight
 in 0..1 (1 inside, a smoothstep falloff at the edge) so that later tints blend without seams.
 
@@ -11,6 +11,8 @@ Coordinates are base-mesh units (decimetres): +y up, +z out of the face, +x the 
 from __future__ import annotations
 
 import numpy as np
+
+from .eyeballs import sphere_fit
 
 REGION_NAMES = (
     "brows", "upper_lids", "lower_lids", "eyes", "lips", "cheeks", "forehead", "nose", "chin", "jaw", "neck",
@@ -36,8 +38,8 @@ def landmarks_from_mesh(arrays: dict) -> dict[str, np.ndarray]:
     eye = mat == names.index("eye")
     teeth = mat == names.index("teeth")
     m = {}
-    m["eye_l"] = p[eye & (p[:, 0] > 0)].mean(0)
-    m["eye_r"] = p[eye & (p[:, 0] < 0)].mean(0)
+    m["eye_l"] = sphere_fit(p[eye & (p[:, 0] > 0)])[0]
+    m["eye_r"] = sphere_fit(p[eye & (p[:, 0] < 0)])[0]
     m["eye_mid"] = (m["eye_l"] + m["eye_r"]) / 2
     upper = teeth & (p[:, 1] > p[teeth, 1].mean())
     lower = teeth & ~upper
