@@ -4,6 +4,10 @@ A renderer owns one GL context (or borrows one), a shader program, static and pe
 multisampled float framebuffer. It is a context manager; :meth:`FaceRenderer.close` releases every GL object
 in reverse order of creation and runs ``ctx.gc()``.
 
+A frame draws the opaque triangles, then the lash cards blended over them, farthest first (their strands are
+procedural: ``shaders/parts.glsl``); the eyes are shaded from where the lids lie over them in that frame
+(:mod:`stimuli.render.parts`).
+
 Images come back as ``(size, size, 4)`` arrays, top row first: linear-light float32 RGBA by default, or
 sRGB-encoded ``uint8``/``uint16`` (encoded once, at output).
 """
@@ -24,6 +28,7 @@ from .frame import MAX_TINTS, check_background, check_size
 from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
+from .parts import EyeOpenings, LashOrder, card_coordinates, material_codes
 from .triangle_order import cache_friendly_order
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
@@ -34,13 +39,14 @@ def _shader(name: str) -> str:
 
 
 def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, ...] = ()):
-    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended (``defines``: names
-    #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as well)."""
+    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl and parts.glsl prepended (``defines``:
+    names #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as
+    well)."""
     names = (("REGION_PASS",) if region_pass else ()) + tuple(defines)
     head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in names)
     vertex = (_shader("surface.glsl") if "MEASURE_TINT" in defines else "") + _shader("face.vert.glsl")
     return ctx.program(vertex_shader=head + vertex,
-                       fragment_shader=head + _shader("surface.glsl") + _shader(fragment))
+                       fragment_shader=head + _shader("surface.glsl") + _shader("parts.glsl") + _shader(fragment))
 
 
 _GL_SRGB8_ALPHA8 = 0x8C43
@@ -109,24 +115,29 @@ class FaceRenderer:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
         self.region_prog = self.region_lean = None  # built on the first measured frame
+        self._parts = None  # the part pass, built on its first use
         inner = rig.region("lips_inner") if "lips_inner" in rig.region_names else np.zeros(n, np.float32)
         lid = rig.region("upper_lids") if "upper_lids" in rig.region_names else np.zeros(n, np.float32)
-        # eyes, teeth and tongue are separate meshes, so their material is flat per vertex; the mouth cavity is
-        # part of the skin surface and blends into it smoothly
-        names = rig.material_names
-        cavity = (rig.vertex_material == names.index("mouth")) if "mouth" in names else np.zeros(n, bool)
-        flat = np.where(cavity, names.index("skin"), rig.vertex_material).astype(np.float32)
-        static = np.column_stack([rig.neutral, flat, inner, cavity.astype(np.float32), lid]).astype(np.float32)
+        # eyes, teeth, tongue and lashes are separate meshes, so their material is flat per vertex; the mouth
+        # cavity is part of the skin surface and blends into it smoothly
+        flat, cavity = material_codes(rig)
+        static = np.column_stack([rig.neutral, flat, inner, cavity, lid]).astype(np.float32)
         self.vbo_dynamic = self._keep(ctx.buffer(reserve=n * 6 * 4, dynamic=True))
         self.vbo_static = self._keep(ctx.buffer(static.tobytes()))
         self.vbo_tint = self._keep(ctx.buffer(reserve=n * 4 * 4))
         self.vbo_tint.clear()
-        # triangles in an order that reuses shaded vertices (the same pixels, less vertex work)
-        ordered = rig.triangles[cache_friendly_order(rig.triangles)]
+        self.vbo_card = self._keep(ctx.buffer(card_coordinates(rig).tobytes()))
+        # opaque triangles in an order that reuses shaded vertices (the same pixels, less vertex work), then the
+        # lashes, re-sorted farthest first in every frame
+        self.lashes = LashOrder(rig)
+        opaque = rig.triangles[~self.lashes.mask]
+        ordered = np.concatenate([opaque[cache_friendly_order(opaque)], self.lashes.triangles])
+        self.n_opaque = len(opaque)
         self.ibo = self._keep(ctx.buffer(ordered.astype(np.uint32).tobytes()))
+        self.openings = EyeOpenings(rig)
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
                         (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
-                        (self.vbo_tint, "4f", "in_tint")]
+                        (self.vbo_tint, "4f", "in_tint"), (self.vbo_card, "2f", "in_card")]
         self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4))
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
@@ -142,7 +153,8 @@ class FaceRenderer:
         check_gl(ctx, "renderer set-up")
 
     def _programs(self):
-        return [p for p in (self.prog, self.region_prog, self.region_lean) if p is not None]
+        parts = (self._parts[0],) if self._parts is not None else ()
+        return [p for p in (self.prog, self.region_prog, self.region_lean) + parts if p is not None]
 
     def _uniform(self, name: str, value=None, data: bytes | None = None) -> None:
         """Set a uniform on every program that uses it (the GLSL compiler drops unused ones)."""
@@ -268,28 +280,35 @@ class FaceRenderer:
             self._preview = self._keep(self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth))
         return self._preview
 
-    def _draw(self, v, view, light, pose, dtype, measure, preview: bool = False) -> np.ndarray:
+    def _draw_geometry(self, v, view, pose) -> None:
+        """Upload this frame's vertices and normals and set its per-frame uniforms."""
         normals = vertex_normals(v, self.rig.triangles)
         self.vbo_dynamic.write(np.concatenate([v, normals], axis=1).tobytes())
-        if measure and self.region_prog is None:
-            self._build_region_pass()
-        if light is not None:
-            self._apply_light(get_light(light))
         model = self.model_matrix(view, pose)
         self._uniform("u_mouth_light", self.mouth_opening(v))
         self._uniform("u_model", data=model.T.astype("f4").tobytes())
         self._uniform("u_model_rotation", data=np.ascontiguousarray(model[:3, :3].T, np.float32).tobytes())
+        self._set_part_uniforms(v, model)
         ctx = self.ctx
-        (self._preview_fbo() if preview else self.fbo).use()
         ctx.enable(moderngl.DEPTH_TEST)
         # back faces are never seen on a valid face (the head is closed, the mouth cavity faces inward);
-        # culling them halves the shading work on llvmpipe
+        # culling them halves the shading work on llvmpipe (the lashes, cards seen from both sides, are drawn
+        # without)
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
+
+    def _draw(self, v, view, light, pose, dtype, measure, preview: bool = False) -> np.ndarray:
+        if measure and self.region_prog is None:
+            self._build_region_pass()
+        if light is not None:
+            self._apply_light(get_light(light))
+        self._draw_geometry(v, view, pose)
+        ctx = self.ctx
+        (self._preview_fbo() if preview else self.fbo).use()
         if preview:
             ctx.enable_direct(_GL_FRAMEBUFFER_SRGB)  # the clear colour and every fragment encoded by GL
             ctx.clear(*self.background, depth=1.0)
-            self.vao.render(moderngl.TRIANGLES)
+            self._draw_face(self._preview)
             ctx.disable_direct(_GL_FRAMEBUFFER_SRGB)
             raw = self._preview.read(components=4, dtype="f1")
             if light is not None:
@@ -297,7 +316,7 @@ class FaceRenderer:
             check_gl(ctx, "drawing the face (preview)")
             return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size, 4)[::-1])
         ctx.clear(*self.background, depth=1.0)
-        self.vao.render(moderngl.TRIANGLES)
+        self._draw_face(self.fbo)
         if self.samples:
             ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
         raw = self.resolve_fbo.read(components=4, dtype="f4")
@@ -313,6 +332,68 @@ class FaceRenderer:
             self._apply_light(self.light)
         check_gl(ctx, "drawing the face")
         return _encode(img, dtype)
+
+    def _set_part_uniforms(self, v: np.ndarray, model: np.ndarray) -> None:
+        """This frame's lashes (farthest first through the frame's view) and eye openings."""
+        if len(self.lashes):
+            order = self.lashes.sorted(v, self.camera.view @ model)
+            self.ibo.write(order.tobytes(), offset=self.n_opaque * 12)
+        openings = self.openings(v)
+        self._uniform("u_opening", data=openings.astype(np.float32).tobytes())
+        self._uniform("u_inner_corner", data=self.openings.inner_corners(v, openings).astype(np.float32).tobytes())
+        centres = np.asarray(self.openings.centres if self.openings.ok else np.zeros((2, 3)), np.float64)
+        world = centres @ model[:3, :3].T + model[:3, 3]
+        self._uniform("u_eye_world", data=world.astype(np.float32).tobytes())
+
+    def _draw_face(self, fbo) -> None:
+        """The opaque triangles, then the lashes blended over them (both sides, no depth writes)."""
+        self.vao.render(moderngl.TRIANGLES, vertices=3 * self.n_opaque)
+        if not len(self.lashes):
+            return
+        ctx = self.ctx
+        ctx.disable(moderngl.CULL_FACE)
+        ctx.enable(moderngl.BLEND)
+        # colour over what is there; the alpha channel gains the lash's cover (for transparent backgrounds)
+        ctx.blend_func = (moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
+        fbo.depth_mask = False
+        self.vao.render(moderngl.TRIANGLES, vertices=3 * len(self.lashes), first=3 * self.n_opaque)
+        fbo.depth_mask = True
+        ctx.disable(moderngl.BLEND)
+        ctx.enable(moderngl.CULL_FACE)
+
+    # ------------------------------------------------------------------ the part pass
+    def render_parts(self, weights, *, view: str | None = None, pose: dict | None = None) -> np.ndarray:
+        """Which part of the face each pixel shows: ``(size, size) uint8`` codes of
+        :data:`~stimuli.render.parts.PART_NAMES` (0 = background), top row first, one sample per pixel. For
+        checks (a gap between lid and eyeball shows the socket; closed lips show no teeth) and masks."""
+        v = np.asarray(blend(self.rig, weights), np.float32)
+        if self.ctx is None:
+            raise RenderError("this renderer has been closed")
+        with self.ctx:
+            if self._parts is None:
+                s = self.size
+                prog = self._keep(_program(self.ctx, "parts.frag.glsl"))
+                vao = self._keep(self.ctx.vertex_array(prog, self._layout, index_buffer=self.ibo,
+                                                       index_element_size=4, skip_errors=True))
+                colour = self._keep(self.ctx.renderbuffer((s, s), components=1, dtype="u1"))
+                depth = self._keep(self.ctx.depth_renderbuffer((s, s)))
+                fbo = self._keep(self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth))
+                self._parts = (prog, vao, fbo)
+                self._set_static_uniforms()
+            prog, vao, fbo = self._parts
+            self._uniform("u_eye_radius", data=np.asarray(self.openings.radii if self.openings.ok else (0.0, 0.0),
+                                                          np.float32).tobytes())
+            self._draw_geometry(v, view, pose)
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            vao.render(moderngl.TRIANGLES, vertices=3 * self.n_opaque)
+            if len(self.lashes):
+                self.ctx.disable(moderngl.CULL_FACE)
+                vao.render(moderngl.TRIANGLES, vertices=3 * len(self.lashes), first=3 * self.n_opaque)
+                self.ctx.enable(moderngl.CULL_FACE)
+            raw = fbo.read(components=1, dtype="u1")
+            check_gl(self.ctx, "drawing the part pass")
+        return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size)[::-1])
 
     # ------------------------------------------------------------------ the region pass
     def _build_region_pass(self) -> None:
@@ -352,7 +433,12 @@ class FaceRenderer:
         fbo = self.region_fbo if tinted else self.region_fbo_lean
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        (self.region_vao if tinted else self.region_lean_vao).render(moderngl.TRIANGLES)
+        vao = self.region_vao if tinted else self.region_lean_vao
+        vao.render(moderngl.TRIANGLES, vertices=3 * self.n_opaque)
+        if len(self.lashes):
+            self.ctx.disable(moderngl.CULL_FACE)
+            vao.render(moderngl.TRIANGLES, vertices=3 * len(self.lashes), first=3 * self.n_opaque)
+            self.ctx.enable(moderngl.CULL_FACE)
 
     def _read_region_pass(self) -> tuple:
         """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 4) float32`` (rgb,

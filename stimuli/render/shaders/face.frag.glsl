@@ -1,4 +1,5 @@
-// Colour pass (multisampled): the face in linear light. surface.glsl is prepended.
+// Colour pass (multisampled): the face in linear light. surface.glsl and parts.glsl are prepended. Alpha is
+// the lashes' cover (they are drawn last, blended); everything else is opaque.
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -8,6 +9,7 @@ in float v_cavity;
 in float v_inner;
 in vec4 v_tint;
 in float v_lid;
+in vec2 v_card;
 
 out vec4 f_color;
 
@@ -16,7 +18,16 @@ void main() {
     vec3 n = normalize(v_normal);
     vec3 v = normalize(u_camera - v_world);
     if (dot(n, v) < 0.0 && mat != SKIN) n = -n;
-    Surface s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
+    Surface s;
+    float alpha = 1.0, sheen = 0.0;
+    if (mat == SKIN) {
+        s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
+    } else {
+        Part p = part_at(mat, v_rest, v_world, v_card);
+        s = p.s;
+        alpha = part_alpha(p.alpha, n, v);
+        sheen = p.sheen;
+    }
     n = surface_normal(s, n, u_model_rotation);
-    f_color = vec4(shade(s, n, v), 1.0);
+    f_color = vec4(shade(s, n, v) + part_sheen(sheen, n, v), alpha);
 }

@@ -16,6 +16,7 @@ in float in_inner;
 in float in_cavity;
 in vec4 in_tint;
 in float in_lid;
+in vec2 in_card;
 #ifdef REGION_PASS
 in vec4 in_regions0;
 in vec4 in_regions1;
@@ -36,6 +37,7 @@ out float v_cavity;
 out float v_inner;
 out vec4 v_tint;
 out float v_lid;
+out vec2 v_card;
 
 void main() {
     vec4 world = u_model * vec4(in_pos, 1.0);
@@ -47,6 +49,7 @@ void main() {
     v_inner = in_inner;
     v_tint = in_tint;
     v_lid = in_lid;
+    v_card = in_card;
 #ifdef REGION_PASS
     v_regions0 = in_regions0;
     v_regions1 = in_regions1;

@@ -1,7 +1,8 @@
 // Region pass (one sample per pixel): which named regions each pixel shows, and (compiled with MEASURE_TINT)
 // what the tints added to its colour, so that every picture can report the mean colour of each region with
-// and without its tint. surface.glsl is prepended. Without MEASURE_TINT the pass reads only the region
-// weights and the material, and the linker drops every other varying: a lean pass for untinted frames. With
+// and without its tint. surface.glsl and parts.glsl are prepended. Without MEASURE_TINT the pass reads only the
+// region weights, the material and the lashes' card coordinates, and the linker drops every other varying: a
+// lean pass for untinted frames. With
 // it, the tints' change in diffuse light comes shaded per vertex (face.vert.glsl) and only the brow hair's
 // share is evaluated per pixel. Against an untinted render the regions' untinted CIELAB agrees within 0.3
 // (upper lids, under a whole-face tint; most regions within 0.1: tests/test_skin_render.py), as close as
@@ -10,6 +11,7 @@
 in vec3 v_rest;
 flat in int v_material;
 in float v_cavity;
+in vec2 v_card;
 in vec4 v_regions0;
 in vec4 v_regions1;
 in vec4 v_regions2;
@@ -23,6 +25,9 @@ layout(location = 1) out vec4 f_tint_added;   // linear colour the tints added h
 #endif
 
 void main() {
+    // where a lash covers most of a pixel it hides it from the measurement (no region); elsewhere what lies
+    // behind it counts
+    if (v_material == LASH && lash_cover(v_card) < 0.5) discard;
     uint bits = 0u;
     for (int r = 0; r < 4; ++r) {
         if (v_regions0[r] > 0.5) bits |= 1u << uint(r);

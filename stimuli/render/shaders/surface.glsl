@@ -1,7 +1,8 @@
 // The face's surface and light, shared by the colour pass (face.frag.glsl) and the region pass
-// (regions.frag.glsl); the renderer prepends the #version line. All colours are linear light.
+// (regions.frag.glsl); the renderer prepends the #version line and appends parts.glsl (the eyes, lashes,
+// teeth and tongue). All colours are linear light.
 // Skin: wrapped diffuse with a red-shifted wrap (a cheap subsurface-scattering approximation) plus a
-// Schlick-Fresnel Blinn-Phong specular; eyebrows, lips, skin grain and the iris are procedural in rest-pose
+// Schlick-Fresnel Blinn-Phong specular; eyebrows, lips and skin grain are procedural in rest-pose
 // space (no UV seams), so they stay attached to the skin as it moves.
 
 uniform vec3 u_camera;
@@ -77,22 +78,6 @@ float lip_coverage(vec3 r) {
     return inside * smoothstep(u_mouth_z - 0.45, u_mouth_z - 0.3, r.z);
 }
 
-vec3 eye_albedo(vec3 r, out float gloss) {
-    vec3 c = r.x > 0.0 ? u_eye_l : u_eye_r;
-    vec3 d = normalize(r - c);
-    float ang = acos(clamp(d.z, -1.0, 1.0));       // angle from the forward (gaze) axis
-    float iris_r = 0.50, pupil_r = 0.17;
-    vec3 sclera = u_sclera * mix(1.0, 0.82, smoothstep(0.9, 1.6, ang));
-    float phi = atan(d.y, d.x);
-    float fibres = 0.75 + 0.25 * value_noise(vec2(phi * 18.0, ang * 30.0));
-    vec3 iris = u_iris * fibres * mix(1.25, 0.7, smoothstep(0.2, iris_r, ang));
-    vec3 col = mix(iris, sclera, smoothstep(iris_r - 0.03, iris_r + 0.02, ang));
-    col = mix(col, vec3(0.05, 0.04, 0.035), smoothstep(iris_r - 0.07, iris_r - 0.02, ang) * (1.0 - smoothstep(iris_r, iris_r + 0.03, ang)) * 0.6);
-    col = mix(vec3(0.008), col, smoothstep(pupil_r - 0.02, pupil_r + 0.01, ang));
-    gloss = 0.95;
-    return col;
-}
-
 // Value noise with its analytic gradient (for the skin grain's normal variation).
 vec3 value_noise_grad(vec2 p) {
     vec2 i = floor(p), f = fract(p);
@@ -156,20 +141,9 @@ Surface surface_at(int mat, vec3 rest, float cavity, float inner, vec4 tint, flo
         s.tint_share = tint_share(brow, cavity);
         s.occlusion = skin_occlusion(inner, cavity);
     } else {
-        // the inside of the mouth gets light only through the lips' opening (no shadow maps: a scalar stands
-        // in; even wide open, the lips, cheeks and palate shade most of it)
-        s.occlusion = mat == EYE ? 1.0 : mix(0.03, 0.45, u_mouth_light);
-        if (mat == EYE) {
-            s.albedo = eye_albedo(rest, s.gloss);
-            s.spec_scale = 3.0;
-        } else if (mat == TEETH) {
-            s.albedo = vec3(0.62, 0.58, 0.48);
-            s.gloss = 0.6;
-        } else {
-            s.albedo = vec3(0.30, 0.075, 0.07);
-            s.wrap = vec3(0.3, 0.1, 0.1);
-            s.gloss = 0.5;
-        }
+        // the other parts are parts.glsl's (part_at)
+        s.albedo = vec3(0.0);
+        s.occlusion = 1.0;
     }
     return s;
 }

@@ -1,0 +1,196 @@
+"""The face's parts other than skin, as the renderer draws them: material codes, lashes, and the eyes' openings.
+
+* :func:`material_codes`: the shader's material code per vertex (``parts.glsl``'s constants), by material
+  name, with the mouth cavity drawn as skin that fades into the mouth's inside (its own static weight).
+* :class:`LashOrder`: the lash cards' triangles, drawn after everything opaque with alpha blending, farthest
+  first (the order is sorted once per frame for the frame's view: a few hundred triangles).
+* :class:`EyeOpenings`: where each eyelid's edge lies over its eyeball in this frame. Sampled at :data:`OPENING_SAMPLES` azimuths around the
+  eye (in the eye's rest frame, which the head's turn does not change), it gives the upper and lower lid's
+  elevation there. The eyes' shading reads them to darken the eyeball under the lids (a soft shadow band below
+  the upper lid, contact shadow at the lower lid and the corners) and to place the caruncle at the inner corner.
+
+Coordinates are rig units; azimuths and elevations are radians in an eye's rest frame: azimuth 0 straight
+ahead (+z), positive toward the outer corner (the subject's left for the left eye), elevation positive up.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..rig.eyeballs import sphere_fit
+
+__all__ = ["MATERIAL_CODES", "PART_NAMES", "OPENING_SAMPLES", "OPENING_RANGE", "material_codes",
+           "card_coordinates", "LashOrder", "EyeOpenings"]
+
+#: the shader's material codes (``surface.glsl`` and ``parts.glsl``); any other material is drawn as skin
+MATERIAL_CODES = {"skin": 0, "eye": 1, "teeth": 2, "tongue": 3, "lash": 5}
+#: what :meth:`~stimuli.render.renderer.FaceRenderer.render_parts` reports per pixel (index = code): the
+#: background, skin, the eyes, teeth, tongue, the mouth's inside (the skin's cavity), a lash covering most of the
+#: pixel, and skin inside an eyeball's sphere (the eye socket's inside, which a gap between lid and eye shows)
+PART_NAMES = ("background", "skin", "eye", "teeth", "tongue", "mouth", "lash", "socket")
+#: azimuths at which each eye's opening is sampled, evenly over :data:`OPENING_RANGE`
+OPENING_SAMPLES = 24
+OPENING_RANGE = (-1.2, 1.2)
+# skin within this distance of an eyeball's surface may bound its opening; in a frame, skin deeper inside the
+# ball than _INSIDE is the lids' inside, skin farther out than _OUTSIDE is off the eyeball (it shades it little);
+# skin above _LID_SPLIT's rest elevation (radians) belongs to the upper lid
+_NEAR_BALL = 0.06
+_INSIDE = 0.012
+_OUTSIDE = 0.025
+_LID_SPLIT = -0.05
+
+
+def material_codes(rig) -> tuple[np.ndarray, np.ndarray]:
+    """``(code (n,) float32, cavity (n,) float32)``: each vertex's shader material code and whether it lies in
+    the mouth cavity (drawn as skin with the cavity's weight, so that it blends into the lips' inside)."""
+    names = rig.material_names
+    table = np.array([MATERIAL_CODES.get(n, 0) for n in names], np.float32)
+    cavity = (rig.vertex_material == names.index("mouth")) if "mouth" in names else np.zeros(rig.n_vertices, bool)
+    return table[rig.vertex_material], cavity.astype(np.float32)
+
+
+def card_coordinates(rig) -> np.ndarray:
+    """``(n, 2) float32``: the lash cards' card coordinates per vertex (their UVs, :mod:`stimuli.rig.lashes`),
+    zero elsewhere."""
+    out = np.zeros((rig.n_vertices, 2), np.float32)
+    if "lash" in rig.material_names:
+        lash = rig.triangle_material == rig.material_names.index("lash")
+        out[rig.triangles[lash].ravel()] = rig.uv_corners[lash].reshape(-1, 2)
+    return out
+
+
+class LashOrder:
+    """The lash triangles of a rig and their farthest-first order for a frame.
+
+    ``triangles`` ``(k, 3) uint32``; :meth:`sorted` gives them ordered by the depth of their centres seen
+    through ``view @ model`` (4x4), farthest first, as the blending needs.
+    """
+
+    def __init__(self, rig):
+        lash = (rig.triangle_material == rig.material_names.index("lash")) if "lash" in rig.material_names else \
+            np.zeros(len(rig.triangles), bool)
+        self.mask = lash
+        self.triangles = np.ascontiguousarray(rig.triangles[lash], np.uint32)
+
+    def __len__(self) -> int:
+        return len(self.triangles)
+
+    def sorted(self, vertices: np.ndarray, view_model: np.ndarray) -> np.ndarray:
+        centres = vertices[self.triangles].mean(axis=1)
+        # camera looks down -z: the most negative view-space z is the farthest
+        depth = centres @ view_model[2, :3] + view_model[2, 3]
+        return self.triangles[np.argsort(depth, kind="stable")]
+
+
+class EyeOpenings:
+    """Each eye's opening in a frame: the lids' elevations at :data:`OPENING_SAMPLES` azimuths.
+
+    Built once per rig from its eyes (material ``eye``: a sphere per side, centre and radius from its
+    vertices' least-squares sphere) and the skin near them: the edges of skin triangles within :data:`_NEAR_BALL` of an eyeball,
+    each told to the upper or the lower lid by where it lies at rest. In a frame, the lid's edge seen from the
+    eye's centre is the lowest point of the upper lid's skin (the highest of the lower lid's) at each azimuth,
+    among the skin on or just outside the eyeball (what lies deeper is the lid's inside, hidden behind its
+    edge; what lies farther out is off the eyeball). Near the corners, where the skin recedes around the
+    eyeball, the line lies inside the visible opening: the eyeball there is in the corner's shade.
+    :meth:`__call__` takes the frame's vertices.
+    """
+
+    def __init__(self, rig):
+        names = rig.material_names
+        self.ok = "eye" in names
+        self.azimuths = np.linspace(*OPENING_RANGE, OPENING_SAMPLES)
+        if not self.ok:
+            return
+        p = rig.neutral.astype(np.float64)
+        eye = rig.vertex_material == names.index("eye")
+        skin_tri = rig.triangles[rig.triangle_material == names.index("skin")].astype(np.int64)
+        edges = np.unique(np.sort(np.concatenate([skin_tri[:, [0, 1]], skin_tri[:, [1, 2]], skin_tri[:, [2, 0]]]),
+                                  axis=1), axis=0)
+        self.centres, self.radii, self.edges, self.upper, self.canthi = [], [], [], [], []
+        card = card_coordinates(rig)
+        lash = rig.vertex_material == names.index("lash") if "lash" in names else np.zeros(len(p), bool)
+        for sign in (1.0, -1.0):
+            # the inner canthus: where the upper and lower lash cards' roots begin (u 0 and 2, v 0)
+            mine = lash & (np.sign(p[:, 0]) == sign) & (card[:, 1] == 0.0)
+            ends = [np.flatnonzero(mine & (card[:, 0] == u)) for u in (0.0, 2.0)]
+            self.canthi.append(np.concatenate(ends) if all(len(e) == 1 for e in ends) else None)
+            ball = eye & (np.sign(p[:, 0]) == sign)
+            self.ok &= bool(ball.any())
+            c, r = sphere_fit(p[ball])
+            d = p - c
+            near = (np.abs(np.linalg.norm(d, axis=1) - r) < _NEAR_BALL) & (d[:, 2] > 0.0)
+            mine = edges[near[edges].all(axis=1)]
+            rest_el = np.arcsin(np.clip(d[mine, 1] / np.linalg.norm(d[mine], axis=2), -1.0, 1.0))
+            upper = (rest_el > _LID_SPLIT).all(axis=1)
+            lower = (rest_el < _LID_SPLIT).all(axis=1)
+            self.centres.append(c)
+            self.radii.append(r)
+            self.edges.append(mine[upper | lower])
+            self.upper.append(upper[upper | lower])
+
+    def __call__(self, vertices: np.ndarray) -> np.ndarray:
+        """``(2, OPENING_SAMPLES, 2) float32``: per eye (left, right) and azimuth, (upper, lower) lid elevation.
+        Where the lids meet (beyond the corners, or a closed eye) both are the elevation they meet at."""
+        out = np.zeros((2, OPENING_SAMPLES, 2), np.float32)
+        if not self.ok:
+            out[..., 0] = 1.5
+            out[..., 1] = -1.5
+            return out
+        for k, side in enumerate((1.0, -1.0)):
+            out[k] = self._one(vertices, self.centres[k], self.radii[k], self.edges[k], self.upper[k], side)
+        return out
+
+    def inner_corners(self, vertices: np.ndarray, openings: np.ndarray) -> np.ndarray:
+        """``(2,)``: per eye, the azimuth of its inner corner in this frame: where its lash cards' roots begin
+        (between the upper and the lower card's first root); without lashes, where, coming from the nose, the
+        opening first reaches a third of its height (the corner's own skin leaves slivers lower than that)."""
+        out = np.full(2, OPENING_RANGE[0])
+        if not self.ok:
+            return out
+        for k, side in enumerate((1.0, -1.0)):
+            if self.canthi[k] is not None:
+                d = vertices[self.canthi[k]].astype(np.float64).mean(0) - self.centres[k]
+                out[k] = np.arctan2(side * d[0], d[2])
+                continue
+            height = openings[k, :, 0] - openings[k, :, 1]
+            if height.max() <= 0:
+                continue
+            i = int(np.argmax(height >= height.max() / 3))
+            if i == 0:
+                out[k] = self.azimuths[0]
+                continue
+            # between the two samples, where the height crosses the third
+            h0, h1 = height[i - 1], height[i]
+            t = (height.max() / 3 - h0) / (h1 - h0) if h1 != h0 else 1.0
+            out[k] = self.azimuths[i - 1] + t * (self.azimuths[i] - self.azimuths[i - 1])
+        return out
+
+    def _one(self, v, c, r, edges, upper, side) -> np.ndarray:
+        out = np.zeros((OPENING_SAMPLES, 2))
+        if not len(edges):  # no skin near this eye: nothing shades it
+            out[:, 0], out[:, 1] = OPENING_RANGE[1], OPENING_RANGE[0]
+            return out
+        d = v[edges].astype(np.float64) - c  # (m, 2, 3)
+        dist = np.linalg.norm(d, axis=2)
+        keep = ((dist > r - _INSIDE) & (dist < r + _OUTSIDE)).all(axis=1)
+        d, dist, upper = d[keep], dist[keep], upper[keep]
+        az = np.arctan2(side * d[..., 0], d[..., 2])
+        el = np.arcsin(np.clip(d[..., 1] / dist, -1.0, 1.0))
+        # each edge's elevation where it spans a sample azimuth: (edges, samples)
+        a = self.azimuths[None, :]
+        lo, hi = np.minimum(az[:, :1], az[:, 1:]), np.maximum(az[:, :1], az[:, 1:])
+        span = (lo <= a) & (a <= hi) & (hi > lo)
+        t = (a - az[:, :1]) / np.where(hi > lo, az[:, 1:] - az[:, :1], 1.0)
+        e = el[:, :1] + t * (el[:, 1:] - el[:, :1])
+        top = np.where(span & upper[:, None], e, np.inf).min(axis=0)
+        bottom = np.where(span & ~upper[:, None], e, -np.inf).max(axis=0)
+        open_ = np.isfinite(top) & np.isfinite(bottom) & (top > bottom)
+        if not open_.any():
+            return out
+        out[open_, 0], out[open_, 1] = top[open_], bottom[open_]
+        # beyond the corners (and where the lids close) they meet: where the nearest open sample's are half-way
+        idx = np.flatnonzero(open_)
+        for k in np.flatnonzero(~open_):
+            j = idx[np.argmin(np.abs(idx - k))]
+            out[k] = (out[j, 0] + out[j, 1]) / 2
+        return out
