@@ -2,8 +2,9 @@
 
 * :func:`material_codes`: the shader's material code per vertex (``parts.glsl``'s constants), by material
   name, with the mouth cavity drawn as skin that fades into the mouth's inside (its own static weight).
-* :class:`LashOrder`: the lash cards' triangles, drawn after everything opaque with alpha blending, farthest
-  first (the order is sorted once per frame for the frame's view: a few hundred triangles).
+* :class:`DrawOrder`: the skin's triangles, then the other opaque parts' (drawn by a second compile of the
+  shader, so that the skin does not pay for their shading), then the lash cards', drawn with alpha blending,
+  farthest first (sorted once per frame for the frame's view: a few hundred triangles).
 * :class:`EyeOpenings`: where each eyelid's edge lies over its eyeball in this frame. Sampled at :data:`OPENING_SAMPLES` azimuths around the
   eye (in the eye's rest frame, which the head's turn does not change), it gives the upper and lower lid's
   elevation there. The eyes' shading reads them to darken the eyeball under the lids (a soft shadow band below
@@ -18,9 +19,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..rig.eyeballs import sphere_fit
+from .triangle_order import cache_friendly_order
 
 __all__ = ["MATERIAL_CODES", "PART_NAMES", "OPENING_SAMPLES", "OPENING_RANGE", "material_codes",
-           "card_coordinates", "LashOrder", "EyeOpenings"]
+           "card_coordinates", "DrawOrder", "EyeOpenings"]
 
 #: the shader's material codes (``surface.glsl`` and ``parts.glsl``); any other material is drawn as skin
 MATERIAL_CODES = {"skin": 0, "eye": 1, "teeth": 2, "tongue": 3, "lash": 5}
@@ -59,27 +61,35 @@ def card_coordinates(rig) -> np.ndarray:
     return out
 
 
-class LashOrder:
-    """The lash triangles of a rig and their farthest-first order for a frame.
+class DrawOrder:
+    """The order of a rig's triangles in the renderer's index buffer: the skin (the mouth cavity with it), then
+    the other opaque parts (eyes, teeth, tongue), each in a vertex-cache-friendly order, then the lashes, which
+    :meth:`lashes_sorted` orders farthest first for a frame (blending needs it).
 
-    ``triangles`` ``(k, 3) uint32``; :meth:`sorted` gives them ordered by the depth of their centres seen
-    through ``view @ model`` (4x4), farthest first, as the blending needs.
+    ``triangles`` ``(m, 3) uint32`` in that order; ``skin``, ``parts``, ``lashes``: ``(first, count)`` ranges
+    of it, in triangles.
     """
 
     def __init__(self, rig):
-        lash = (rig.triangle_material == rig.material_names.index("lash")) if "lash" in rig.material_names else \
-            np.zeros(len(rig.triangles), bool)
-        self.mask = lash
-        self.triangles = np.ascontiguousarray(rig.triangles[lash], np.uint32)
+        codes = material_codes(rig)[0][rig.triangles[:, 0]]
+        groups = [rig.triangles[codes == 0], rig.triangles[(codes != 0) & (codes != MATERIAL_CODES["lash"])],
+                  rig.triangles[codes == MATERIAL_CODES["lash"]]]
+        for k in (0, 1):
+            if len(groups[k]):
+                groups[k] = groups[k][cache_friendly_order(groups[k])]
+        self.triangles = np.ascontiguousarray(np.concatenate(groups), np.uint32)
+        starts = np.cumsum([0] + [len(g) for g in groups])
+        self.skin, self.parts, self.lashes = ((int(starts[k]), len(groups[k])) for k in range(3))
 
-    def __len__(self) -> int:
-        return len(self.triangles)
-
-    def sorted(self, vertices: np.ndarray, view_model: np.ndarray) -> np.ndarray:
-        centres = vertices[self.triangles].mean(axis=1)
-        # camera looks down -z: the most negative view-space z is the farthest
+    def lashes_sorted(self, vertices: np.ndarray, view_model: np.ndarray) -> np.ndarray:
+        """The lash triangles ``(k, 3) uint32`` by the depth of their centres through ``view @ model`` (4x4),
+        farthest first."""
+        first, count = self.lashes
+        tri = self.triangles[first:first + count]
+        centres = vertices[tri].mean(axis=1)
+        # the camera looks down -z: the most negative view-space z is the farthest
         depth = centres @ view_model[2, :3] + view_model[2, 3]
-        return self.triangles[np.argsort(depth, kind="stable")]
+        return tri[np.argsort(depth, kind="stable")]
 
 
 class EyeOpenings:

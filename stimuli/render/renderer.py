@@ -28,8 +28,7 @@ from .frame import MAX_TINTS, check_background, check_size
 from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
-from .parts import EyeOpenings, LashOrder, card_coordinates, material_codes
-from .triangle_order import cache_friendly_order
+from .parts import DrawOrder, EyeOpenings, card_coordinates, material_codes
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
 
@@ -114,6 +113,7 @@ class FaceRenderer:
     def _build(self) -> None:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
+        self.prog_parts = None
         self.region_prog = self.region_lean = None  # built on the first measured frame
         self._parts = None  # the part pass, built on its first use
         inner = rig.region("lips_inner") if "lips_inner" in rig.region_names else np.zeros(n, np.float32)
@@ -127,18 +127,20 @@ class FaceRenderer:
         self.vbo_tint = self._keep(ctx.buffer(reserve=n * 4 * 4))
         self.vbo_tint.clear()
         self.vbo_card = self._keep(ctx.buffer(card_coordinates(rig).tobytes()))
-        # opaque triangles in an order that reuses shaded vertices (the same pixels, less vertex work), then the
-        # lashes, re-sorted farthest first in every frame
-        self.lashes = LashOrder(rig)
-        opaque = rig.triangles[~self.lashes.mask]
-        ordered = np.concatenate([opaque[cache_friendly_order(opaque)], self.lashes.triangles])
-        self.n_opaque = len(opaque)
-        self.ibo = self._keep(ctx.buffer(ordered.astype(np.uint32).tobytes()))
+        # the skin's triangles, then the other parts' (each in an order that reuses shaded vertices: the same
+        # pixels, less vertex work), then the lashes, re-sorted farthest first in every frame
+        self.order = DrawOrder(rig)
+        self.ibo = self._keep(ctx.buffer(self.order.triangles.tobytes()))
         self.openings = EyeOpenings(rig)
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
                         (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
                         (self.vbo_tint, "4f", "in_tint"), (self.vbo_card, "2f", "in_card")]
-        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4))
+        # (each compile reads only some of the attributes; the compiler drops the others)
+        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
+                                               skip_errors=True))
+        self.prog_parts = self._keep(_program(ctx, "face.frag.glsl", defines=("PARTS",)))
+        self.vao_parts = self._keep(ctx.vertex_array(self.prog_parts, self._layout, index_buffer=self.ibo,
+                                                     index_element_size=4, skip_errors=True))
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
         self.depth_rb = self._keep(ctx.depth_renderbuffer((s, s), samples=self.samples))
@@ -154,7 +156,7 @@ class FaceRenderer:
 
     def _programs(self):
         parts = (self._parts[0],) if self._parts is not None else ()
-        return [p for p in (self.prog, self.region_prog, self.region_lean) + parts if p is not None]
+        return [p for p in (self.prog, self.prog_parts, self.region_prog, self.region_lean) + parts if p is not None]
 
     def _uniform(self, name: str, value=None, data: bytes | None = None) -> None:
         """Set a uniform on every program that uses it (the GLSL compiler drops unused ones)."""
@@ -335,9 +337,9 @@ class FaceRenderer:
 
     def _set_part_uniforms(self, v: np.ndarray, model: np.ndarray) -> None:
         """This frame's lashes (farthest first through the frame's view) and eye openings."""
-        if len(self.lashes):
-            order = self.lashes.sorted(v, self.camera.view @ model)
-            self.ibo.write(order.tobytes(), offset=self.n_opaque * 12)
+        first, count = self.order.lashes
+        if count:
+            self.ibo.write(self.order.lashes_sorted(v, self.camera.view @ model).tobytes(), offset=first * 12)
         openings = self.openings(v)
         self._uniform("u_opening", data=openings.astype(np.float32).tobytes())
         self._uniform("u_inner_corner", data=self.openings.inner_corners(v, openings).astype(np.float32).tobytes())
@@ -345,21 +347,30 @@ class FaceRenderer:
         world = centres @ model[:3, :3].T + model[:3, 3]
         self._uniform("u_eye_world", data=world.astype(np.float32).tobytes())
 
+    def _draw_range(self, vao, part: str, cull: bool = True) -> None:
+        """Draw one of :class:`~stimuli.render.parts.DrawOrder`'s ranges (``skin``, ``parts``, ``lashes``)."""
+        first, count = getattr(self.order, part)
+        if count:
+            if not cull:
+                self.ctx.disable(moderngl.CULL_FACE)
+            vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+            if not cull:
+                self.ctx.enable(moderngl.CULL_FACE)
+
     def _draw_face(self, fbo) -> None:
-        """The opaque triangles, then the lashes blended over them (both sides, no depth writes)."""
-        self.vao.render(moderngl.TRIANGLES, vertices=3 * self.n_opaque)
-        if not len(self.lashes):
+        """The skin, the other opaque parts, then the lashes blended over them (both sides, no depth writes)."""
+        self._draw_range(self.vao, "skin")
+        self._draw_range(self.vao_parts, "parts")
+        if not self.order.lashes[1]:
             return
         ctx = self.ctx
-        ctx.disable(moderngl.CULL_FACE)
         ctx.enable(moderngl.BLEND)
         # colour over what is there; the alpha channel gains the lash's cover (for transparent backgrounds)
         ctx.blend_func = (moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
         fbo.depth_mask = False
-        self.vao.render(moderngl.TRIANGLES, vertices=3 * len(self.lashes), first=3 * self.n_opaque)
+        self._draw_range(self.vao_parts, "lashes", cull=False)
         fbo.depth_mask = True
         ctx.disable(moderngl.BLEND)
-        ctx.enable(moderngl.CULL_FACE)
 
     # ------------------------------------------------------------------ the part pass
     def render_parts(self, weights, *, view: str | None = None, pose: dict | None = None) -> np.ndarray:
@@ -386,11 +397,9 @@ class FaceRenderer:
             self._draw_geometry(v, view, pose)
             fbo.use()
             fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-            vao.render(moderngl.TRIANGLES, vertices=3 * self.n_opaque)
-            if len(self.lashes):
-                self.ctx.disable(moderngl.CULL_FACE)
-                vao.render(moderngl.TRIANGLES, vertices=3 * len(self.lashes), first=3 * self.n_opaque)
-                self.ctx.enable(moderngl.CULL_FACE)
+            self._draw_range(vao, "skin")
+            self._draw_range(vao, "parts")
+            self._draw_range(vao, "lashes", cull=False)
             raw = fbo.read(components=1, dtype="u1")
             check_gl(self.ctx, "drawing the part pass")
         return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size)[::-1])
@@ -434,11 +443,9 @@ class FaceRenderer:
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
         vao = self.region_vao if tinted else self.region_lean_vao
-        vao.render(moderngl.TRIANGLES, vertices=3 * self.n_opaque)
-        if len(self.lashes):
-            self.ctx.disable(moderngl.CULL_FACE)
-            vao.render(moderngl.TRIANGLES, vertices=3 * len(self.lashes), first=3 * self.n_opaque)
-            self.ctx.enable(moderngl.CULL_FACE)
+        self._draw_range(vao, "skin")
+        self._draw_range(vao, "parts")
+        self._draw_range(vao, "lashes", cull=False)
 
     def _read_region_pass(self) -> tuple:
         """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 4) float32`` (rgb,

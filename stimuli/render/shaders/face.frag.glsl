@@ -1,5 +1,6 @@
-// Colour pass (multisampled): the face in linear light. surface.glsl and parts.glsl are prepended. Alpha is
-// the lashes' cover (they are drawn last, blended); everything else is opaque.
+// Colour pass (multisampled): the face in linear light. surface.glsl and parts.glsl are prepended. Compiled
+// twice: for the skin, and with PARTS for the eyes, teeth, tongue and lashes. Alpha is the lashes' cover (they
+// are drawn last, blended); everything else is opaque.
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -17,17 +18,16 @@ void main() {
     int mat = v_material;
     vec3 n = normalize(v_normal);
     vec3 v = normalize(u_camera - v_world);
-    if (dot(n, v) < 0.0 && mat != SKIN) n = -n;
-    Surface s;
-    float alpha = 1.0, sheen = 0.0;
-    if (mat == SKIN) {
-        s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
-    } else {
-        Part p = part_at(mat, v_rest, v_world, v_card);
-        s = p.s;
-        alpha = part_alpha(p.alpha, n, v);
-        sheen = p.sheen;
-    }
+#ifdef PARTS
+    // eyes, teeth, tongue and lashes: compiled and drawn apart from the skin (llvmpipe runs both sides of a
+    // branch, so together each would pay for the other's shading)
+    if (dot(n, v) < 0.0) n = -n;
+    Part p = part_at(mat, v_rest, v_world, v_card);
+    n = surface_normal(p.s, n, u_model_rotation);
+    f_color = vec4(shade(p.s, n, v) + part_sheen(p.sheen, n, v), part_alpha(p.alpha, n, v));
+#else
+    Surface s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
     n = surface_normal(s, n, u_model_rotation);
-    f_color = vec4(shade(s, n, v) + part_sheen(sheen, n, v), alpha);
+    f_color = vec4(shade(s, n, v), 1.0);
+#endif
 }

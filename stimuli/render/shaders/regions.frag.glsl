@@ -25,9 +25,10 @@ layout(location = 1) out vec4 f_tint_added;   // linear colour the tints added h
 #endif
 
 void main() {
-    // where a lash covers most of a pixel it hides it from the measurement (no region); elsewhere what lies
-    // behind it counts
-    if (v_material == LASH && lash_cover(v_card) < 0.5) discard;
+    // the lash cards' dense inner part (where strands cover much of what lies behind) is left out of the
+    // measurement (no region); beyond it what lies behind counts (the strands themselves are not evaluated
+    // here: llvmpipe would run them for every pixel)
+    if (v_material == LASH && v_card.y > 0.6) discard;
     uint bits = 0u;
     for (int r = 0; r < 4; ++r) {
         if (v_regions0[r] > 0.5) bits |= 1u << uint(r);
