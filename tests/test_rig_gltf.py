@@ -196,10 +196,15 @@ def test_node_transforms_and_sparse_targets_are_read(rig, tmp_path):
     imported = import_rig(path)
     back = imported.rig
     assert any("look like metres: rescaled by 10" in w for w in imported.warnings)
-    order, order_b = np.lexsort(rig.neutral.T), np.lexsort(back.neutral.T)
+    # vertex for vertex by nearest position (sorting by coordinates would pair wrongly where two vertices' z
+    # differ by one float step, which the rounding below can swap)
+    from scipy.spatial import cKDTree
+
+    dist, match = cKDTree(rig.neutral + [0, 10.0, 0]).query(back.neutral)
+    assert len(np.unique(match)) == rig.n_vertices
     # scaled by 0.1 then 10 and moved by 1 dm in y: float rounding, well under a micrometre
-    assert np.abs(back.neutral[order_b] - (rig.neutral[order] + [0, 10.0, 0])).max() < 1e-5
-    assert np.abs(back.deltas[:, order_b] - rig.deltas[:, order]).max() < 1e-3 + 1e-6
+    assert dist.max() < 1e-5
+    assert np.abs(back.deltas - rig.deltas[:, match]).max() < 1e-3 + 1e-6
     assert np.abs(back.deltas[k]).max() > 0.1
 
 

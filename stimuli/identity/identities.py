@@ -14,8 +14,10 @@ x and z, the crown-to-chin midpoint at the same height); the landmarks are found
 so the camera (:func:`stimuli.render.camera.frame_camera`) frames every identity from crown to chin: face
 height is normalised across identities, as is usual for face stimuli. Expression targets are deltas on the
 same topology and apply unchanged on top. The neck's cut ring is kept flat (its vertices share one height
-change). Lips that the identity presses through each other at rest are parted by the smallest needed touch
-of the jaw-open target (recorded as ``lip_contact_jaw_open``). The new rig's ``version`` (a content hash of the
+change). The base's lip seal (the build's move that closes the default head's lips at rest,
+:mod:`stimuli.rig.mouth`) is taken back first; lips that the identity then presses through each other at rest
+are parted by the smallest needed touch of the jaw-open target (recorded as ``lip_contact_jaw_open``), and an
+identity that needs none gets the seal again where it leaves its lips clear of each other (``lip_seal``). The new rig's ``version`` (a content hash of the
 neutral, triangles and deltas) differs for every identity, so stimulus ids do too; its provenance records the identity and its parameters.
 """
 
@@ -288,8 +290,18 @@ def identity_rig(rig: FaceRig, identity: "str | Identity") -> FaceRig:
     if asset.provenance.get("n_rig_vertices") != rig.n_vertices:
         raise RigError(f"{rig.source}: the identity asset was built for a rig of "
                        f"{asset.provenance.get('n_rig_vertices')} vertices, this one has {rig.n_vertices}")
-    neutral = rig.neutral.astype(np.float64) + identity_delta(ident, rig, asset)
-    neutral, jaw = _part_pressed_lips(rig, neutral)
+    delta = identity_delta(ident, rig, asset)
+    seal = np.zeros(rig.n_vertices) if rig.lip_seal is None else rig.lip_seal.astype(np.float64)
+    unsealed = rig.neutral.astype(np.float64) + delta
+    unsealed[:, 1] -= seal
+    neutral, jaw = _part_pressed_lips(rig, unsealed)
+    sealed = False
+    if jaw == 0.0 and seal.any():
+        # the base's lip seal (stimuli.rig.mouth), where it leaves the identity's lips clear of each other
+        trial = neutral.copy()
+        trial[:, 1] += seal
+        if not len(self_intersections(trial, _lip_triangles(rig))):
+            neutral, sealed = trial, True
     base_marks = rig.landmarks
     marks = _landmarks(rig, neutral)
     shift = np.array([
@@ -301,7 +313,7 @@ def identity_rig(rig: FaceRig, identity: "str | Identity") -> FaceRig:
     landmarks = {k: (v + shift).astype(np.float32) for k, v in marks.items()}
     provenance = {**rig.provenance, "identity": {**ident.record(), "base_rig_version": rig.version,
                                                  "translation": [round(float(c), 6) for c in shift],
-                                                 "lip_contact_jaw_open": jaw,
+                                                 "lip_contact_jaw_open": jaw, "lip_seal": sealed,
                                                  "asset": {k: asset.provenance.get(k) for k in
                                                            ("builder", "build_script_version", "wheel")}}}
     new = dataclasses.replace(rig, neutral=neutral, landmarks=landmarks, provenance=provenance,

@@ -18,8 +18,11 @@ What the asset holds, and why:
   above y = 5.78), with the cut's boundary ring snapped onto the plane so the neck ends in a clean edge;
   the eyes (their front halves subdivided onto their spheres, :mod:`stimuli.rig.eyeballs`; the new vertices
   have ``source_index`` -1 and are listed with their hm08 sources in ``derived_vertices``,
-  ``derived_sources``, ``derived_weights``), the upper and lower teeth and the tongue helpers, and the eyelash cards (material ``lash``: the
+  ``derived_sources``, ``derived_weights``), the upper and lower teeth (their UVs are tooth coordinates,
+  :mod:`stimuli.rig.teeth`) and the tongue helpers, and the eyelash cards (material ``lash``: the
   renderer draws strands on them procedurally; their UVs are card coordinates, :mod:`stimuli.rig.lashes`);
+* the mouth at rest fitted (:mod:`stimuli.rig.mouth`): the lips meet, the tongue lies low, the upper incisors
+  reach below the upper lip's edge when the jaw drops;
 * quads split into triangles along their shorter diagonal (better-shaped triangles around the lips);
 * per-corner UVs from the OBJ (the hm08 UV layout);
 * every target as sparse int16 thousandths (exact for both sources: the ``.target`` files have three
@@ -52,7 +55,9 @@ from ..blend.interpolation import vertex_normals
 from ..output.files import file_sha256
 from .eyeballs import derived_moves, sphere_fit, subdivide_eyes
 from .lashes import LASH_GROUPS, card_coordinates, derive_lash_moves, lid_anchors
-from .regions import compute_regions, landmarks_from_mesh
+from .mouth import fit_mouth
+from .regions import _target_motion, compute_regions, landmarks_from_mesh
+from .teeth import TEETH_GROUPS, tooth_coordinates
 
 BUILD_SCRIPT_VERSION = "1.1.0"
 WHEELS = {"anny": "0.6.2", "makehuman": "1.3.2"}
@@ -186,8 +191,10 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     neck_ring = boundary[neutral[boundary, 1] < NECK_CUT + 0.35]
     neutral[neck_ring, 1] = NECK_CUT
 
-    # the lash cards' UVs become card coordinates (hm08's own point into a lash texture nobody ships)
+    # the lash cards' and the teeth's UVs become card and tooth coordinates (hm08's own point into textures
+    # nobody ships)
     lash_columns = _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners)
+    _teeth_coordinates(kept, remap, neutral, triangles, uv_corners)
 
     joint_vertex = np.zeros(len(v), bool)
     for group, corners in faces:
@@ -240,6 +247,13 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "target_indices": np.concatenate(t_idx).astype(np.int32),
         "target_deltas_milli": np.concatenate(t_val).astype(np.int16),
     }
+    # the mouth at rest: lips that meet, a low tongue, incisors that show when the jaw drops (stimuli.rig.mouth)
+    marks = landmarks_from_mesh(arrays)
+    upper_arch = np.zeros(len(neutral), bool)  # the upper arch's tooth coordinates are positive (stimuli.rig.teeth)
+    on_teeth = arrays["triangle_material"] == MATERIALS.index("teeth")
+    upper_arch[triangles[on_teeth][uv_corners[on_teeth][..., 0] > 0]] = True
+    mouth_fit, arrays["lip_seal"] = fit_mouth(arrays["neutral"], triangles, vert_mat, MATERIALS,
+                                              _target_motion(arrays, "jawOpen"), marks["lip_seam"], upper_arch)
     # interior of the mouth (the oral cavity of the body mesh behind the lips) gets its own material
     marks = landmarks_from_mesh(arrays)
     _mark_mouth_cavity(arrays, marks)
@@ -266,6 +280,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "indexing_check": check,
         "dropped_helper_moves": dropped,
         "derived_lash_moves": derived,
+        "mouth_fit": mouth_fit,
         "array_sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
                          for k, a in sorted(arrays.items())},
     }
@@ -327,6 +342,20 @@ def _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners) -> list:
     return columns
 
 
+def _teeth_coordinates(kept, remap, neutral, triangles, uv_corners) -> None:
+    """Write the teeth triangles' tooth coordinates (:mod:`stimuli.rig.teeth`) into ``uv_corners`` (in place)."""
+    arches = {g: [[int(remap[c[0]]) for c in corners] for group, corners in kept if group == g]
+              for g in TEETH_GROUPS}
+    heights = {g: float(np.mean(neutral[np.unique(q), 1])) for g, q in arches.items()}
+    top = max(heights, key=heights.get)
+    coords: dict[int, tuple[float, float]] = {}
+    for g, quads in arches.items():
+        coords.update(tooth_coordinates(neutral, quads, upper=g == top))
+    teeth = np.flatnonzero(np.isin(triangles, np.fromiter(coords, np.int64)).all(axis=1))
+    for t in teeth:
+        uv_corners[t] = [coords[int(i)] for i in triangles[t]]
+
+
 def _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, columns) -> dict[str, float]:
     """Targets that move a lid (an anchor of a lash column by at least :data:`LID_MOVE_MIN`) but no lash vertex
     get lash moves derived from the lid (in place on the sparse lists). Returns {target: largest derived move}."""
@@ -369,23 +398,33 @@ def _mh_license(entry) -> dict[str, str]:
 
 
 def _mark_mouth_cavity(arrays: dict, marks: dict) -> None:
-    """Body vertices inside the mouth (behind the lip line, between the teeth) become material 'mouth'."""
-    p = arrays["neutral"]
+    """Body vertices inside the mouth become material 'mouth': behind the lip line and between the teeth (a
+    surface that faces the mouth's front-to-back axis, where the outer skin faces away from it), and deeper in,
+    the cheeks' insides, the palate, the floor and the throat (a surface that faces a point in the middle of the
+    oral cavity)."""
+    p = arrays["neutral"].astype(np.float64)
     vm = arrays["vertex_material"]
     mouth = marks["mouth_center"]
-    # inside the mouth, a surface faces the mouth's front-to-back axis; the outer skin faces away from it
     normals = _normals(p, arrays["triangles"])
     radial = p[:, :2] - mouth[:2]
-    facing_in = (normals[:, 0] * radial[:, 0] + normals[:, 1] * radial[:, 1]) < 0
-    inside = (
-        (vm == 0)
-        & facing_in
+    facing_axis = (normals[:, 0] * radial[:, 0] + normals[:, 1] * radial[:, 1]) < 0
+    front = (
+        facing_axis
         & (normals[:, 2] < 0.6)
         & (p[:, 2] < mouth[2] - 0.03)
         & (np.abs(p[:, 0]) < 0.5)
         & (p[:, 1] < mouth[1] + 0.14)
         & (p[:, 1] > mouth[1] - 0.4)
     )
+    centre = np.array([0.0, mouth[1] - 0.1, mouth[2] - 0.55])
+    deep = (
+        ((normals * (centre - p)).sum(axis=1) > 0)
+        & ((((p - centre) / np.array([0.5, 0.4, 0.7])) ** 2).sum(axis=1) < 1.0)
+        & (p[:, 2] < mouth[2] - 0.15)
+        & (p[:, 1] < mouth[1] + 0.4)
+        & ((p[:, 1] < mouth[1] + 0.15) | (p[:, 2] < mouth[2] - 0.3))  # the palate's vault, not the nostrils
+    )
+    inside = (vm == 0) & (front | deep)
     vm[inside] = MATERIALS.index("mouth")
     tri = arrays["triangles"]
     tm = arrays["triangle_material"]

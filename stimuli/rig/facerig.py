@@ -76,6 +76,9 @@ class FaceRig:
         an affine combination of source-mesh vertices (``sources`` index the source mesh, as ``source_index``
         does); what moves the source mesh moves them by the same combination (identities use it). Stored as
         the optional arrays ``derived_vertices``, ``derived_sources``, ``derived_weights``.
+    lip_seal : (n,) float32 or None
+        The vertical move of the lips' edges that closed them at rest in the build (the default head's; optional
+        array ``lip_seal``): an identity whose fuller lips it would press through each other goes without it.
     au_mapping_toml : str
         The rig's own AU mapping (the text of a mapping file, see :mod:`stimuli.facs.mapping`), or ``""``
         when the rig has none (then :meth:`~stimuli.facs.mapping.AUMapping.for_rig` picks a shipped one).
@@ -105,6 +108,7 @@ class FaceRig:
     source_index: np.ndarray | None = field(default=None, repr=False)
     au_mapping_toml: str = field(default="", repr=False)
     derived: tuple | None = field(default=None, repr=False)
+    lip_seal: np.ndarray | None = field(default=None, repr=False)
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -210,6 +214,12 @@ class FaceRig:
             if len(dv) and (dv.min() < 0 or dv.max() >= n):
                 raise RigError(f"{where}: array 'derived_vertices' points outside 0..{n - 1}")
             derived = (dv.astype(np.int64), ds.astype(np.int64), dw.astype(np.float32))
+        lip_seal = None
+        if "lip_seal" in a:
+            lip_seal = a["lip_seal"]
+            if lip_seal.shape != (n,) or lip_seal.dtype.kind != "f" or not np.isfinite(lip_seal).all():
+                raise RigError(f"{where}: array 'lip_seal' must be ({n},) finite floats, got {lip_seal.shape}")
+            lip_seal = lip_seal.astype(np.float32)
         return cls(
             neutral=np.ascontiguousarray(neutral, np.float32),
             triangles=np.ascontiguousarray(tri, np.uint32),
@@ -229,6 +239,7 @@ class FaceRig:
             source_index=a.get("source_index"),
             au_mapping_toml=mapping_text,
             derived=derived,
+            lip_seal=lip_seal,
         )
 
     # ------------------------------------------------------------------ derived data
