@@ -33,6 +33,8 @@ PART_NAMES = ("background", "skin", "eye", "teeth", "tongue", "mouth", "lash", "
 #: azimuths at which each eye's opening is sampled, evenly over :data:`OPENING_RANGE`
 OPENING_SAMPLES = 24
 OPENING_RANGE = (-1.2, 1.2)
+# which draw each material's triangles go to (others: the skin's)
+_DRAWN_AS = {"skin": "skin", "eye": "parts", "teeth": "parts", "tongue": "parts", "mouth": "parts", "lash": "lashes"}
 # skin within this distance of an eyeball's surface may bound its opening; in a frame, skin deeper inside the
 # ball than _INSIDE is the lids' inside, skin farther out than _OUTSIDE is off the eyeball (it shades it little);
 # skin above _LID_SPLIT's rest elevation (radians) belongs to the upper lid
@@ -52,18 +54,20 @@ def material_codes(rig) -> tuple[np.ndarray, np.ndarray]:
 
 
 def card_coordinates(rig) -> np.ndarray:
-    """``(n, 2) float32``: the lash cards' card coordinates per vertex (their UVs, :mod:`stimuli.rig.lashes`),
-    zero elsewhere."""
+    """``(n, 2) float32``: per vertex, the lash cards' card coordinates and the teeth's tooth coordinates (their
+    UVs: :mod:`stimuli.rig.lashes`, :mod:`stimuli.rig.teeth`), zero elsewhere."""
     out = np.zeros((rig.n_vertices, 2), np.float32)
-    if "lash" in rig.material_names:
-        lash = rig.triangle_material == rig.material_names.index("lash")
-        out[rig.triangles[lash].ravel()] = rig.uv_corners[lash].reshape(-1, 2)
+    for name in ("lash", "teeth"):
+        if name in rig.material_names:
+            tri = rig.triangle_material == rig.material_names.index(name)
+            out[rig.triangles[tri].ravel()] = rig.uv_corners[tri].reshape(-1, 2)
     return out
 
 
 class DrawOrder:
-    """The order of a rig's triangles in the renderer's index buffer: the skin (the mouth cavity with it), then
-    the other opaque parts (eyes, teeth, tongue), each in a vertex-cache-friendly order, then the lashes, which
+    """The order of a rig's triangles in the renderer's index buffer: the skin, then the other opaque parts (eyes,
+    teeth, tongue and the mouth cavity's inner triangles: those whose corners all lie in it; the skin's
+    triangles at its edge blend the two), each in a vertex-cache-friendly order, then the lashes, which
     :meth:`lashes_sorted` orders farthest first for a frame (blending needs it).
 
     ``triangles`` ``(m, 3) uint32`` in that order; ``skin``, ``parts``, ``lashes``: ``(first, count)`` ranges
@@ -71,9 +75,9 @@ class DrawOrder:
     """
 
     def __init__(self, rig):
-        codes = material_codes(rig)[0][rig.triangles[:, 0]]
-        groups = [rig.triangles[codes == 0], rig.triangles[(codes != 0) & (codes != MATERIAL_CODES["lash"])],
-                  rig.triangles[codes == MATERIAL_CODES["lash"]]]
+        names = rig.material_names
+        kind = np.array([_DRAWN_AS.get(n, "skin") for n in names])[rig.triangle_material]
+        groups = [rig.triangles[kind == k] for k in ("skin", "parts", "lashes")]
         for k in (0, 1):
             if len(groups[k]):
                 groups[k] = groups[k][cache_friendly_order(groups[k])]

@@ -50,6 +50,15 @@ def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, 
 
 _GL_SRGB8_ALPHA8 = 0x8C43
 _GL_FRAMEBUFFER_SRGB = 0x8DB9
+# the preview's copy pass: one triangle over the frame, each pixel fetched as it is
+_COPY_VERTEX = """#version 330 core
+void main() { gl_Position = vec4(vec2(gl_VertexID == 1, gl_VertexID == 2) * 4.0 - 1.0, 0.0, 1.0); }
+"""
+_COPY_FRAGMENT = """#version 330 core
+uniform sampler2D u_frame;
+out vec4 f_color;
+void main() { f_color = texelFetch(u_frame, ivec2(gl_FragCoord.xy), 0); }
+"""
 
 
 class FaceRenderer:
@@ -253,8 +262,8 @@ class FaceRenderer:
 
     def render_preview(self, weights, *, view: str | None = None, light: "str | Light | None" = None,
                        pose: dict | None = None) -> np.ndarray:
-        """A quick look at ``weights``: ``(size, size, 4)`` sRGB ``uint8``, drawn without multisampling into an
-        sRGB framebuffer (GL encodes, within one code value of :meth:`render`'s encoding). The same shading,
+        """A quick look at ``weights``: ``(size, size, 4)`` sRGB ``uint8``, drawn without multisampling and
+        encoded to sRGB by GL (within one code value of :meth:`render`'s encoding). The same shading,
         geometry and colours as :meth:`render`, in about half the time on llvmpipe; edges are aliased. For
         interactive use (the designer while its cursor moves), never for stimuli."""
         v = np.asarray(blend(self.rig, weights), np.float32)
@@ -275,11 +284,18 @@ class FaceRenderer:
             return self._draw(v, view, light, pose, dtype, measure)
 
     def _preview_fbo(self):
+        """The preview's framebuffers: the face drawn into half floats (lashes blend over what lies behind them at
+        full precision), then encoded to sRGB by GL in a copy pass into an 8-bit sRGB texture."""
         if self._preview is None:
-            s = self.size
-            colour = self._keep(self.ctx.texture((s, s), 4, dtype="f1", internal_format=_GL_SRGB8_ALPHA8))
-            depth = self._keep(self.ctx.depth_renderbuffer((s, s)))
-            self._preview = self._keep(self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth))
+            s, ctx = self.size, self.ctx
+            linear = self._keep(ctx.texture((s, s), 4, dtype="f2"))
+            depth = self._keep(ctx.depth_renderbuffer((s, s)))
+            draw = self._keep(ctx.framebuffer(color_attachments=[linear], depth_attachment=depth))
+            encoded = self._keep(ctx.texture((s, s), 4, dtype="f1", internal_format=_GL_SRGB8_ALPHA8))
+            out = self._keep(ctx.framebuffer(color_attachments=[encoded]))
+            prog = self._keep(ctx.program(vertex_shader=_COPY_VERTEX, fragment_shader=_COPY_FRAGMENT))
+            copy = self._keep(ctx.vertex_array(prog, []))
+            self._preview = (draw, linear, out, copy)
         return self._preview
 
     def _draw_geometry(self, v, view, pose) -> None:
@@ -306,17 +322,24 @@ class FaceRenderer:
             self._apply_light(get_light(light))
         self._draw_geometry(v, view, pose)
         ctx = self.ctx
-        (self._preview_fbo() if preview else self.fbo).use()
         if preview:
-            ctx.enable_direct(_GL_FRAMEBUFFER_SRGB)  # the clear colour and every fragment encoded by GL
+            draw, linear, out, copy = self._preview_fbo()
+            draw.use()
             ctx.clear(*self.background, depth=1.0)
-            self._draw_face(self._preview)
+            self._draw_face(draw)
+            out.use()
+            linear.use(0)
+            ctx.disable(moderngl.DEPTH_TEST)
+            ctx.enable_direct(_GL_FRAMEBUFFER_SRGB)  # the clear colour and every pixel encoded by GL
+            copy.render(moderngl.TRIANGLES, vertices=3)
             ctx.disable_direct(_GL_FRAMEBUFFER_SRGB)
-            raw = self._preview.read(components=4, dtype="f1")
+            ctx.enable(moderngl.DEPTH_TEST)
+            raw = out.read(components=4, dtype="f1")
             if light is not None:
                 self._apply_light(self.light)
             check_gl(ctx, "drawing the face (preview)")
             return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size, 4)[::-1])
+        self.fbo.use()
         ctx.clear(*self.background, depth=1.0)
         self._draw_face(self.fbo)
         if self.samples:

@@ -22,7 +22,9 @@ void main() {
     // eyes, teeth, tongue and lashes: compiled and drawn apart from the skin (llvmpipe runs both sides of a
     // branch, so together each would pay for the other's shading)
     if (dot(n, v) < 0.0) n = -n;
-    Part p = part_at(mat, v_rest, v_world, v_card);
+    bool keep;
+    Part p = part_at(mat, v_rest, v_world, v_card, keep);
+    if (!keep) discard;
     n = surface_normal(p.s, n, u_model_rotation);
     f_color = vec4(shade(p.s, n, v) + part_sheen(p.sheen, n, v), part_alpha(p.alpha, n, v));
 #else

@@ -16,6 +16,11 @@ const uint P_SKIN = 1u, P_EYE = 2u, P_TEETH = 3u, P_TONGUE = 4u, P_MOUTH = 5u, P
 
 void main() {
     if (v_material == LASH && lash_cover(v_card) < 0.5) discard;
+    if (v_material == TEETH) {
+        bool keep;
+        teeth_part(v_card, keep);
+        if (!keep) discard;
+    }
     uint code = P_SKIN;
     if (v_material == EYE) code = P_EYE;
     else if (v_material == TEETH) code = P_TEETH;

@@ -79,10 +79,10 @@ Part eye_part(vec3 rest, vec3 world) {
 
     // the caruncle and the plica at the inner corner: pink, moist tissue in the opening's medial end
     float inner = u_inner_corner[k];
-    float caruncle = 1.0 - smoothstep(inner + 0.1, inner + 0.2, az);
-    float plica = (1.0 - smoothstep(inner + 0.2, inner + 0.32, az)) * (1.0 - caruncle);
+    float caruncle = 1.0 - smoothstep(inner + 0.07, inner + 0.14, az);
+    float plica = (1.0 - smoothstep(inner + 0.14, inner + 0.21, az)) * (1.0 - caruncle);
     col = mix(col, vec3(0.42, 0.13, 0.11), caruncle);
-    col = mix(col, col * vec3(1.0, 0.72, 0.68), plica * 0.7);
+    col = mix(col, col * vec3(1.0, 0.8, 0.76), plica * 0.5);
 
     // light from the lids: a soft shadow band under the upper lid (its margin and lashes), a thin contact shadow
     // at the lower lid, the corners darker where the lids close in, and the eyeball's sides, which turn away
@@ -149,27 +149,95 @@ Part lash_part(vec2 card) {
 
 // --- the mouth's inside -------------------------------------------------------------------------------
 
-Part mouth_part(int mat, vec3 rest) {
-    // the inside of the mouth gets light only through the lips' opening (no shadow maps: a scalar stands in;
-    // even wide open, the lips, cheeks and palate shade most of it)
-    float occ = mix(0.03, 0.45, u_mouth_light);
+// Tooth boundaries along each half arch (fractions of it, midline to back end): mean mesiodistal widths of the
+// permanent teeth (central incisor to third molar; upper 8.5, 6.5, 7.5, 7.0, 6.5, 10.0, 9.0, 8.5 mm; lower
+// 5.0, 5.5, 7.0, 7.0, 7.0, 11.0, 10.5, 10.0 mm) spread over the helper's arch.
+const float UPPER_TEETH[9] = float[9](0.0, 0.134, 0.236, 0.354, 0.465, 0.567, 0.724, 0.866, 1.0);
+const float LOWER_TEETH[9] = float[9](0.0, 0.079, 0.167, 0.278, 0.389, 0.5, 0.675, 0.841, 1.0);
+
+// Light inside the mouth: the lips' opening lets it in (no shadow maps: a scalar stands in), most on what lies
+// at the opening, least at the back.
+float mouth_occlusion(float front) {
+    return mix(0.03, 1.0, u_mouth_light) * mix(0.25, 1.0, front);
+}
+
+// Teeth on a dental arch at tooth coordinates (u along the arch, 2 +- 1 upper and -2 +- 1 lower; v 0 at the
+// biting edge, + toward the labial gums, - the lingual face): separate crowns with rounded incisal corners and
+// dark gaps, enamel that is greyer and more translucent at the edge and warmer at the neck, pink gums with
+// papillae between the teeth. Sets keep = false where a rounded corner leaves nothing (the gap between two
+// crowns at the edge, where what lies behind shows).
+Part teeth_part(vec2 card, out bool keep) {
+    bool upper = card.x > 0.0;
+    float a = abs(card.x - (upper ? 2.0 : -2.0)), v = card.y;
+    int i = 0;
+    for (int k = 1; k < 8; ++k)
+        if (a > (upper ? UPPER_TEETH[k] : LOWER_TEETH[k])) i = k;
+    float b0 = upper ? UPPER_TEETH[i] : LOWER_TEETH[i], b1 = upper ? UPPER_TEETH[i + 1] : LOWER_TEETH[i + 1];
+    float t = (a - b0) / (b1 - b0);                   // across the tooth, 0 toward the midline
+    float width = b1 - b0;
+    // distances in units of the face's height (edge to the labial far edge), the half arch about 3.9 of them
+    float dx = min(t, 1.0 - t) * width * 3.9, dv = abs(v);
+    // the crown's outline at the edge: rounded corners, rounder on canines and the back teeth
+    float r = i == 0 ? 0.05 : (i == 1 ? 0.08 : 0.12);
+    vec2 q = vec2(r) - vec2(dx, dv);
+    keep = !(q.x > 0.0 && q.y > 0.0 && dot(q, q) > r * r);
+    // the gum line: the crown is about 0.6 of the face high at its middle; papillae reach down between teeth
+    float crown = (upper ? 0.62 : 0.55) - 0.12 * (1.0 - smoothstep(0.0, 0.25, dx / (width * 3.9 * 0.5)));
+    float gum = smoothstep(crown - 0.03, crown + 0.03, v);
+    float h = hash12(vec2(float(i), upper ? 1.0 : 2.0));
+    vec3 enamel = vec3(0.66, 0.62, 0.52) * (0.94 + 0.1 * h);
+    enamel = mix(enamel, vec3(0.55, 0.57, 0.6), 0.3 * (1.0 - smoothstep(0.0, 0.06, dv)));   // translucent edge
+    enamel = mix(enamel, enamel * vec3(1.0, 0.93, 0.8), smoothstep(0.3, 0.6, v));         // warmer neck
+    // the gaps: open near the edge and the gums, a fine contact line between
+    float open_gap = max(1.0 - smoothstep(0.05, 0.2, dv), smoothstep(crown - 0.2, crown, dv));
+    enamel *= mix(mix(0.6, 0.3, open_gap), 1.0, smoothstep(0.0, mix(0.012, 0.035, open_gap), dx));
+    vec3 gums = mix(u_lip, vec3(0.55, 0.22, 0.21), 0.5);
+    vec3 col = mix(enamel, gums, gum);
+    if (v < 0.0) col *= 0.6;  // the lingual face, turned into the mouth
     Part p;
-    if (mat == TEETH) {
-        p.s = plain_surface(vec3(0.62, 0.58, 0.48), 0.6, occ);
-    } else {
-        p.s = plain_surface(vec3(0.30, 0.075, 0.07), 0.5, occ);
-        p.s.wrap = vec3(0.3, 0.1, 0.1);
-    }
+    p.s = plain_surface(col, mix(0.75, 0.55, gum), mouth_occlusion(1.0 - smoothstep(0.25, 0.8, a)));
+    p.s.spec_scale = 1.5;
+    p.alpha = 1.0;
+    p.sheen = 0.5 * p.s.occlusion;
+    return p;
+}
+
+// The tongue: a moist dark pink, its papillae a fine mottle, a groove down its middle, darker toward the back.
+Part tongue_part(vec3 rest) {
+    float mottle = value_noise(rest.xz * 260.0) * 0.6 + value_noise(rest.xz * 610.0 + 7.0) * 0.4;
+    vec3 col = vec3(0.34, 0.10, 0.10) * (0.85 + 0.3 * mottle);
+    col *= 1.0 - 0.35 * (1.0 - smoothstep(0.0, 0.03, abs(rest.x)));
+    float front = smoothstep(u_mouth_z - 0.75, u_mouth_z - 0.25, rest.z);
+    Part p;
+    p.s = plain_surface(col, 0.55 + 0.2 * mottle, mouth_occlusion(front) * 0.6);
+    p.s.wrap = vec3(0.3, 0.1, 0.1);
+    p.alpha = 1.0;
+    p.sheen = 0.4 * p.s.occlusion;
+    return p;
+}
+
+// The mouth cavity's inside (drawn here where a triangle lies wholly in it; at its edge the skin's shading
+// blends into it with the same albedo and light): darker the deeper it lies, to the throat's near black.
+Part cavity_part(vec3 rest) {
+    Part p;
+    p.s = plain_surface(vec3(0.10, 0.018, 0.018), 0.35, skin_occlusion(0.0, 1.0)
+                        * mix(0.12, 1.0, smoothstep(u_mouth_z - 0.8, u_mouth_z - 0.15, rest.z)));
+    p.s.wrap = SKIN_WRAP;
+    p.s.spec_scale = 0.2;
     p.alpha = 1.0;
     p.sheen = 0.0;
     return p;
 }
 
-// The surface of a part at a rest-pose point (world: its position in this frame; card: lash card coordinates).
-Part part_at(int mat, vec3 rest, vec3 world, vec2 card) {
+// The surface of a part at a rest-pose point (world: its position in this frame; card: lash card or tooth
+// coordinates). keep = false: nothing of the part is here (the gaps between the crowns' rounded corners).
+Part part_at(int mat, vec3 rest, vec3 world, vec2 card, out bool keep) {
+    keep = true;
     if (mat == EYE) return eye_part(rest, world);
     if (mat == LASH) return lash_part(card);
-    return mouth_part(mat, rest);
+    if (mat == TEETH) return teeth_part(card, keep);
+    if (mat == TONGUE) return tongue_part(rest);
+    return cavity_part(rest);  // drawn with the parts, the cavity's triangles are skin with the cavity's weight
 }
 
 // A lash card seen at a grazing angle shows its strands through a longer path: their cover adds up (a layer's
