@@ -154,6 +154,14 @@ class EyeOpenings:
             out[k] = self._one(vertices, self.centres[k], self.radii[k], self.edges[k], self.upper[k], side)
         return out
 
+    def closed(self, openings: np.ndarray) -> np.ndarray:
+        """``(2,)``: per eye, 0 (open) to 1 (closed): how far its lids have met over the middle of the eye (an
+        opening under 0.06 rad there is closed, over 0.25 rad open)."""
+        mid = np.abs(self.azimuths) < 0.3
+        height = (openings[:, mid, 0] - openings[:, mid, 1]).mean(axis=1)
+        t = np.clip((0.25 - height) / (0.25 - 0.06), 0.0, 1.0)
+        return t * t * (3 - 2 * t)
+
     def inner_corners(self, vertices: np.ndarray, openings: np.ndarray) -> np.ndarray:
         """``(2,)``: per eye, the azimuth of its inner corner in this frame: where its lash cards' roots begin
         (between the upper and the lower card's first root); without lashes, where, coming from the nose, the

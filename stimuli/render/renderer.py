@@ -366,6 +366,7 @@ class FaceRenderer:
         openings = self.openings(v)
         self._uniform("u_opening", data=openings.astype(np.float32).tobytes())
         self._uniform("u_inner_corner", data=self.openings.inner_corners(v, openings).astype(np.float32).tobytes())
+        self._uniform("u_eye_closed", data=self.openings.closed(openings).astype(np.float32).tobytes())
         centres = np.asarray(self.openings.centres if self.openings.ok else np.zeros((2, 3)), np.float64)
         world = centres @ model[:3, :3].T + model[:3, 3]
         self._uniform("u_eye_world", data=world.astype(np.float32).tobytes())

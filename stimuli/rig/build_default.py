@@ -28,8 +28,9 @@ What the asset holds, and why:
 * every target as sparse int16 thousandths (exact for both sources: the ``.target`` files have three
   decimals); MakeHuman's units are the mean of the african, asian and caucasian variants, which is what
   MakeHuman's own default (ethnic mix 1/3 each) shows;
-* the lashes' moves as the targets give them; a target that moves a lid but not its lashes gets lash moves
-  derived from the lid (:func:`stimuli.rig.lashes.derive_lash_moves`, recorded as ``derived_lash_moves``);
+* the lashes' moves as the targets give them; a target that moves a lid but not its lashes, or whose lash moves
+  leave the roots off the lid, gets lash moves derived from the lid (:func:`stimuli.rig.lashes.derive_lash_moves`,
+  recorded with the reason as ``derived_lash_moves``);
 * a vertex-index check of every source against the base mesh: each target's moved vertices must lie in the
   face region its name says (eye, brow, mouth, nose, jaw, neck) and on the side its name says (MakeHuman and
   ARKit "left" is the subject's left, +x).
@@ -78,8 +79,10 @@ KEPT_GROUPS = {
     **{g: "lash" for g in LASH_GROUPS},
 }
 MATERIALS = ("skin", "eye", "teeth", "tongue", "mouth", "lash")
-#: a target moving a lid by at least this much (base units) but its lashes not at all gets derived lash moves
+#: a target moving a lid by at least this much (base units) but its lashes not at all gets derived lash moves,
+#: as does one whose lash roots move off the lid by more than LASH_ROOT_OFF
 LID_MOVE_MIN = 0.001
+LASH_ROOT_OFF = 0.008
 DEFAULT_OUT = Path(__file__).with_name("data") / "default_rig.npz"
 
 
@@ -332,7 +335,9 @@ def _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners) -> list:
             verts = np.asarray(sorted(card), np.int64)
             uv = np.asarray([card[i] for i in verts])
             roots = verts[uv[:, 1] == 0.0]
-            anchors = lid_anchors(neutral, neutral[roots], skin)
+            # the lid's outer skin at its margin (the lid's inside, within the eyeball's sphere, rolls otherwise)
+            outside = skin & (np.linalg.norm(neutral - centre, axis=1) > radius)
+            anchors = lid_anchors(neutral, neutral[roots], outside)
             for r, a in zip(roots, anchors):
                 same = verts[np.isclose(uv[:, 0], card[int(r)][0])]
                 columns.append((same, a))
@@ -356,29 +361,41 @@ def _teeth_coordinates(kept, remap, neutral, triangles, uv_corners) -> None:
         uv_corners[t] = [coords[int(i)] for i in triangles[t]]
 
 
-def _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, columns) -> dict[str, float]:
-    """Targets that move a lid (an anchor of a lash column by at least :data:`LID_MOVE_MIN`) but no lash vertex
-    get lash moves derived from the lid (in place on the sparse lists). Returns {target: largest derived move}."""
+def _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, columns) -> dict[str, dict]:
+    """Give lash moves that follow the lid (:func:`stimuli.rig.lashes.derive_lash_moves`, in place on the sparse
+    lists) to every target that moves a lid (an anchor of a lash column by at least :data:`LID_MOVE_MIN`) but no
+    lash, or whose own lash moves leave a root off the lid (the root's move and the lid's differ by more than
+    :data:`LASH_ROOT_OFF`: the closing units, whose lashes pass into the closed lid). Returns {target: {"why",
+    "largest_move"}}."""
     lash = vert_mat == MATERIALS.index("lash")
     anchors = np.unique(np.concatenate([a for _, a in columns]))
+    roots = np.asarray([v[0] for v, _ in columns])
     out = {}
     for k, name in enumerate(names):
         idx, d = t_idx[k], t_val[k]
-        if lash[idx].any():
-            continue
         dense = np.zeros(neutral.shape)
         dense[idx] = d.astype(np.float64) * 1e-3
         if np.linalg.norm(dense[anchors], axis=1).max() < LID_MOVE_MIN:
             continue
-        moves = np.rint(derive_lash_moves(neutral.astype(np.float64), dense, columns) * 1000.0).astype(np.int16)
+        derived = derive_lash_moves(neutral.astype(np.float64), dense, columns)
+        if lash[idx].any():
+            off = float(np.linalg.norm(dense[roots] - derived[roots], axis=1).max())
+            if off <= LASH_ROOT_OFF:
+                continue
+            why = f"its lash roots leave the lid by up to {off:.4f}"
+        else:
+            why = "it moves the lid, not the lashes"
+        moves = np.rint(derived * 1000.0).astype(np.int16)
         new = np.flatnonzero(np.abs(moves).sum(axis=1))
-        if not len(new):
+        if not len(new) and not lash[idx].any():
             continue
-        merged = np.concatenate([idx, new])
+        keep = ~lash[idx]
+        merged = np.concatenate([idx[keep], new])
         order = np.argsort(merged, kind="stable")
         t_idx[k] = merged[order]
-        t_val[k] = np.concatenate([d, moves[new]])[order]
-        out[name] = round(float(np.linalg.norm(moves[new] * 1e-3, axis=1).max()), 4)
+        t_val[k] = np.concatenate([d[keep], moves[new]])[order]
+        largest = float(np.linalg.norm(moves[new] * 1e-3, axis=1).max(initial=0.0))
+        out[name] = {"why": why, "largest_move": round(largest, 4)}
     return out
 
 

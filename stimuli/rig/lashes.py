@@ -9,9 +9,10 @@ lash triangles' ``uv_corners`` in place of hm08's atlas UVs (they point into a l
 * ``u`` along the lid, 0 at the inner canthus to 1 at the outer one on an upper card, 2 to 3 on a lower card;
 * ``v`` from the root (0) to the tip (1), by arc length along each column of the strip.
 
-The shape targets move the cards with the lids. Where a target moves a lid but not its lashes, the lashes'
-moves are derived from the lid: each column of a card follows the best rigid motion (Kabsch) of the lid
-vertices nearest its root, and the build records which targets got derived moves.
+The shape targets move the cards with the lids. Where a target moves a lid but not its lashes, or moves the
+lashes so that their roots leave the lid (the closing units: the upper lashes pass into the closed lid), the
+lashes' moves are derived from the lid: each column of a card follows the best rigid motion (Kabsch) of the lid
+vertices nearest its root, and the build records which targets got derived moves, and why.
 
 Coordinates are base-mesh units (decimetres): +y up, +z out of the face, +x the subject's left.
 """

@@ -4,6 +4,7 @@
 // skin with the cavity's weight is the mouth's inside; a lash counts where it covers most of the pixel.
 
 in vec3 v_world;
+in vec3 v_rest;
 flat in int v_material;
 in float v_cavity;
 in vec2 v_card;
@@ -15,7 +16,7 @@ layout(location = 0) out uint f_part;
 const uint P_SKIN = 1u, P_EYE = 2u, P_TEETH = 3u, P_TONGUE = 4u, P_MOUTH = 5u, P_LASH = 6u, P_SOCKET = 7u;
 
 void main() {
-    if (v_material == LASH && lash_cover(v_card) < 0.5) discard;
+    if (v_material == LASH && lash_cover(v_card, u_eye_closed[v_rest.x > 0.0 ? 0 : 1]) < 0.5) discard;
     if (v_material == TEETH) {
         bool keep;
         teeth_part(v_card, keep);

@@ -11,6 +11,7 @@ const vec2 OPENING_RANGE = vec2(-1.2, 1.2);   // azimuths of the first and last 
 uniform vec2 u_opening[2 * OPENING_SAMPLES];  // per eye (left, right) and azimuth: upper, lower lid elevation
 uniform vec3 u_eye_world[2];                  // the eye centres in this frame's world space (left, right)
 uniform float u_inner_corner[2];              // azimuth of each eye's inner corner (where its lids meet)
+uniform float u_eye_closed[2];                // 0 (open) .. 1 (closed): how far each eye's lids have met
 
 struct Part {
     Surface s;
@@ -81,7 +82,7 @@ Part eye_part(vec3 rest, vec3 world) {
     float inner = u_inner_corner[k];
     float caruncle = 1.0 - smoothstep(inner + 0.07, inner + 0.14, az);
     float plica = (1.0 - smoothstep(inner + 0.14, inner + 0.21, az)) * (1.0 - caruncle);
-    col = mix(col, vec3(0.42, 0.13, 0.11), caruncle);
+    col = mix(col, vec3(0.5, 0.24, 0.21), caruncle * 0.85);
     col = mix(col, col * vec3(1.0, 0.8, 0.76), plica * 0.5);
 
     // light from the lids: a soft shadow band under the upper lid (its margin and lashes), a thin contact shadow
@@ -121,7 +122,7 @@ float lash_layer(float s, float v, float fw, float profile, float seed, float wi
 
 // Lash cover (0..1) at a card point: two layers of strands (upper lid about 140 lashes, lower about 60),
 // longest over the middle and outer part of the lid, thinning to the tips; a dense line at the roots.
-float lash_cover(vec2 card) {
+float lash_cover(vec2 card, float closed) {
     bool lower = card.x > 1.5;
     float u = lower ? card.x - 2.0 : card.x, v = card.y;
     float n = lower ? 26.0 : 70.0;
@@ -135,14 +136,18 @@ float lash_cover(vec2 card) {
     float a = lash_layer(s, v, fw, profile, lower ? 3.0 : 1.0, width);
     float b = lash_layer(s + 0.5, v, fw, profile * 0.85, lower ? 4.0 : 2.0, width * 0.8);
     float cover = 1.0 - (1.0 - a) * (1.0 - b);
-    return max(cover, 0.8 * (1.0 - smoothstep(0.0, 0.06, v)) * step(0.0, profile - 0.05));
+    cover = max(cover, 0.8 * (1.0 - smoothstep(0.0, 0.06, v)) * step(0.0, profile - 0.05));
+    // a closed upper lid comes down in front of the lower lid's margin, and the lower lashes' inner part would
+    // pierce its skin: there only what hangs below it is drawn
+    if (lower) cover *= mix(1.0, smoothstep(0.35, 0.6, v), closed);
+    return cover;
 }
 
-Part lash_part(vec2 card) {
+Part lash_part(vec3 rest, vec2 card) {
     Part p;
     p.s = plain_surface(u_brow * 0.5, 0.55, 1.0);
     p.s.spec_scale = 0.15;
-    p.alpha = lash_cover(card);
+    p.alpha = lash_cover(card, u_eye_closed[rest.x > 0.0 ? 0 : 1]);
     p.sheen = 0.0;
     return p;
 }
@@ -185,7 +190,7 @@ Part teeth_part(vec2 card, out bool keep) {
     float crown = (upper ? 0.62 : 0.55) - 0.12 * (1.0 - smoothstep(0.0, 0.25, dx / (width * 3.9 * 0.5)));
     float gum = smoothstep(crown - 0.03, crown + 0.03, v);
     float h = hash12(vec2(float(i), upper ? 1.0 : 2.0));
-    vec3 enamel = vec3(0.66, 0.62, 0.52) * (0.94 + 0.1 * h);
+    vec3 enamel = vec3(0.56, 0.53, 0.45) * (0.94 + 0.1 * h);
     enamel = mix(enamel, vec3(0.55, 0.57, 0.6), 0.3 * (1.0 - smoothstep(0.0, 0.06, dv)));   // translucent edge
     enamel = mix(enamel, enamel * vec3(1.0, 0.93, 0.8), smoothstep(0.3, 0.6, v));         // warmer neck
     // the gaps: open near the edge and the gums, a fine contact line between
@@ -195,10 +200,10 @@ Part teeth_part(vec2 card, out bool keep) {
     vec3 col = mix(enamel, gums, gum);
     if (v < 0.0) col *= 0.6;  // the lingual face, turned into the mouth
     Part p;
-    p.s = plain_surface(col, mix(0.75, 0.55, gum), mouth_occlusion(1.0 - smoothstep(0.25, 0.8, a)));
-    p.s.spec_scale = 1.5;
+    p.s = plain_surface(col, mix(0.75, 0.55, gum), 0.85 * mouth_occlusion(1.0 - smoothstep(0.25, 0.8, a)));
+    p.s.spec_scale = 1.0;
     p.alpha = 1.0;
-    p.sheen = 0.5 * p.s.occlusion;
+    p.sheen = 0.4 * p.s.occlusion;
     return p;
 }
 
@@ -234,7 +239,7 @@ Part cavity_part(vec3 rest) {
 Part part_at(int mat, vec3 rest, vec3 world, vec2 card, out bool keep) {
     keep = true;
     if (mat == EYE) return eye_part(rest, world);
-    if (mat == LASH) return lash_part(card);
+    if (mat == LASH) return lash_part(rest, card);
     if (mat == TEETH) return teeth_part(card, keep);
     if (mat == TONGUE) return tongue_part(rest);
     return cavity_part(rest);  // drawn with the parts, the cavity's triangles are skin with the cavity's weight
