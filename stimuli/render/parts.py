@@ -38,7 +38,7 @@ _DRAWN_AS = {"skin": "skin", "eye": "parts", "teeth": "parts", "tongue": "parts"
 # skin within this distance of an eyeball's surface may bound its opening; in a frame, skin deeper inside the
 # ball than _INSIDE is the lids' inside, skin farther out than _OUTSIDE is off the eyeball (it shades it little);
 # skin above _LID_SPLIT's rest elevation (radians) belongs to the upper lid
-_NEAR_BALL = 0.06
+_NEAR_BALL = 0.04
 _INSIDE = 0.012
 _OUTSIDE = 0.025
 _LID_SPLIT = -0.05
@@ -113,6 +113,7 @@ class EyeOpenings:
         names = rig.material_names
         self.ok = "eye" in names
         self.azimuths = np.linspace(*OPENING_RANGE, OPENING_SAMPLES)
+        self._stacked = None
         if not self.ok:
             return
         p = rig.neutral.astype(np.float64)
@@ -150,9 +151,62 @@ class EyeOpenings:
             out[..., 0] = 1.5
             out[..., 1] = -1.5
             return out
-        for k, side in enumerate((1.0, -1.0)):
-            out[k] = self._one(vertices, self.centres[k], self.radii[k], self.edges[k], self.upper[k], side)
+        top, bottom = self._envelopes(vertices)
+        for k in range(2):
+            if not len(self.edges[k]):  # no skin near this eye: nothing shades it
+                out[k, :, 0], out[k, :, 1] = OPENING_RANGE[1], OPENING_RANGE[0]
+                continue
+            open_ = np.isfinite(top[k]) & np.isfinite(bottom[k]) & (top[k] > bottom[k])
+            if not open_.any():
+                continue
+            out[k, open_, 0], out[k, open_, 1] = top[k, open_], bottom[k, open_]
+            # beyond the corners (and where the lids close) they meet: where the nearest open sample's are half-way
+            idx = np.flatnonzero(open_)
+            for j in np.flatnonzero(~open_):
+                near = idx[np.argmin(np.abs(idx - j))]
+                out[k, j] = (out[k, near, 0] + out[k, near, 1]) / 2
         return out
+
+    def _envelopes(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per eye and sample azimuth, the upper lid's lowest and the lower lid's highest elevation (both eyes in
+        one pass: numpy's per-call cost, not the arithmetic, is what a frame pays here)."""
+        if self._stacked is None:
+            edges = np.concatenate(self.edges)
+            eye = np.repeat(np.arange(2), [len(e) for e in self.edges])
+            # (a vertex near both eyes is not: the eyes are far apart)
+            verts, ends = np.unique(edges, return_inverse=True)
+            ends = ends.reshape(-1, 2)
+            vert_eye = np.zeros(len(verts), np.int64)
+            vert_eye[ends[:, 0]] = eye
+            self._stacked = (verts, ends, np.concatenate(self.upper), eye, np.asarray(self.centres)[vert_eye],
+                             np.asarray(self.radii)[vert_eye], np.where(vert_eye == 0, 1.0, -1.0))
+        verts, ends, upper, eye, centre, radius, side = self._stacked
+        d = v[verts].astype(np.float64) - centre  # each vertex once: (u, 3)
+        dist = np.sqrt((d * d).sum(axis=1))
+        ok = (dist > radius - _INSIDE) & (dist < radius + _OUTSIDE)
+        vaz = np.arctan2(side * d[:, 0], d[:, 2])
+        vel = np.arcsin(np.clip(d[:, 1] / dist, -1.0, 1.0))
+        keep = ok[ends].all(axis=1)
+        ends, upper, eye = ends[keep], upper[keep], eye[keep]
+        az, el = vaz[ends], vel[ends]
+        # each edge's elevation at the sample azimuths it spans (most edges span none or one)
+        a0, step = self.azimuths[0], self.azimuths[1] - self.azimuths[0]
+        lo, hi = az.min(axis=1), az.max(axis=1)
+        k0 = np.ceil((lo - a0) / step).astype(np.int64)
+        count = np.where(hi > lo, np.floor((hi - a0) / step).astype(np.int64) - k0 + 1, 0).clip(0)
+        edge = np.repeat(np.arange(len(az)), count)
+        k = np.repeat(k0, count) + np.arange(len(edge)) - np.repeat(np.cumsum(count) - count, count)
+        inside = (k >= 0) & (k < OPENING_SAMPLES)
+        edge, k = edge[inside], k[inside]
+        t = (self.azimuths[k] - az[edge, 0]) / (az[edge, 1] - az[edge, 0])
+        e = el[edge, 0] + t * (el[edge, 1] - el[edge, 0])
+        slot = eye[edge] * OPENING_SAMPLES + k
+        top = np.full(2 * OPENING_SAMPLES, np.inf)
+        bottom = np.full(2 * OPENING_SAMPLES, -np.inf)
+        up = upper[edge]
+        np.minimum.at(top, slot[up], e[up])
+        np.maximum.at(bottom, slot[~up], e[~up])
+        return top.reshape(2, -1), bottom.reshape(2, -1)
 
     def closed(self, openings: np.ndarray) -> np.ndarray:
         """``(2,)``: per eye, 0 (open) to 1 (closed): how far its lids have met over the middle of the eye (an
@@ -185,34 +239,4 @@ class EyeOpenings:
             h0, h1 = height[i - 1], height[i]
             t = (height.max() / 3 - h0) / (h1 - h0) if h1 != h0 else 1.0
             out[k] = self.azimuths[i - 1] + t * (self.azimuths[i] - self.azimuths[i - 1])
-        return out
-
-    def _one(self, v, c, r, edges, upper, side) -> np.ndarray:
-        out = np.zeros((OPENING_SAMPLES, 2))
-        if not len(edges):  # no skin near this eye: nothing shades it
-            out[:, 0], out[:, 1] = OPENING_RANGE[1], OPENING_RANGE[0]
-            return out
-        d = v[edges].astype(np.float64) - c  # (m, 2, 3)
-        dist = np.linalg.norm(d, axis=2)
-        keep = ((dist > r - _INSIDE) & (dist < r + _OUTSIDE)).all(axis=1)
-        d, dist, upper = d[keep], dist[keep], upper[keep]
-        az = np.arctan2(side * d[..., 0], d[..., 2])
-        el = np.arcsin(np.clip(d[..., 1] / dist, -1.0, 1.0))
-        # each edge's elevation where it spans a sample azimuth: (edges, samples)
-        a = self.azimuths[None, :]
-        lo, hi = np.minimum(az[:, :1], az[:, 1:]), np.maximum(az[:, :1], az[:, 1:])
-        span = (lo <= a) & (a <= hi) & (hi > lo)
-        t = (a - az[:, :1]) / np.where(hi > lo, az[:, 1:] - az[:, :1], 1.0)
-        e = el[:, :1] + t * (el[:, 1:] - el[:, :1])
-        top = np.where(span & upper[:, None], e, np.inf).min(axis=0)
-        bottom = np.where(span & ~upper[:, None], e, -np.inf).max(axis=0)
-        open_ = np.isfinite(top) & np.isfinite(bottom) & (top > bottom)
-        if not open_.any():
-            return out
-        out[open_, 0], out[open_, 1] = top[open_], bottom[open_]
-        # beyond the corners (and where the lids close) they meet: where the nearest open sample's are half-way
-        idx = np.flatnonzero(open_)
-        for k in np.flatnonzero(~open_):
-            j = idx[np.argmin(np.abs(idx - k))]
-            out[k] = (out[j, 0] + out[j, 1]) / 2
         return out
