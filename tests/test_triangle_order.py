@@ -64,12 +64,22 @@ def test_orders_are_remembered_but_never_shared_mutably():
 
 
 def test_renderer_draws_the_reordered_triangles_and_the_pixels_do_not_depend_on_order(make_renderer, rig):
-    """The renderer's index buffer is the rig's triangles in the cache-friendly order; a rig whose triangles
-    come in another order (here, reversed) renders the same picture to the bit."""
+    """The renderer's index buffer holds the skin's and the other opaque parts' triangles, each in the
+    cache-friendly order, then the lashes' (re-sorted farthest first every frame); a rig whose triangles come in
+    another order (here, reversed) renders the same picture to the bit."""
     r = make_renderer(size=128)
     with r.ctx:
         ibo = np.frombuffer(r.ibo.read(), np.uint32).reshape(-1, 3)
-    np.testing.assert_array_equal(ibo, rig.triangles[cache_friendly_order(rig.triangles)])
+    names = rig.material_names
+    skin = rig.triangle_material == names.index("skin")
+    lash = rig.triangle_material == names.index("lash")
+    for part, mask in (("skin", skin), ("parts", ~skin & ~lash)):
+        first, count = getattr(r.order, part)
+        tris = rig.triangles[mask]
+        np.testing.assert_array_equal(ibo[first:first + count], tris[cache_friendly_order(tris)])
+    first, count = r.order.lashes
+    assert count == lash.sum() and first + count == len(ibo)
+    assert sorted(map(tuple, ibo[first:].tolist())) == sorted(map(tuple, rig.triangles[lash].tolist()))
     flip = np.arange(len(rig.triangles))[::-1]
     reversed_rig = dataclasses.replace(rig, triangles=rig.triangles[flip], uv_corners=rig.uv_corners[flip],
                                        triangle_material=rig.triangle_material[flip])
