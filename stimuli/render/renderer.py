@@ -4,6 +4,10 @@ A renderer owns one GL context (or borrows one), a shader program, static and pe
 multisampled float framebuffer. It is a context manager; :meth:`FaceRenderer.close` releases every GL object
 in reverse order of creation and runs ``ctx.gc()``.
 
+A frame draws the opaque triangles, then the lash cards blended over them, farthest first (their strands are
+procedural: ``shaders/parts.glsl``); the eyes are shaded from where the lids lie over them in that frame
+(:mod:`stimuli.render.parts`).
+
 Images come back as ``(size, size, 4)`` arrays, top row first: linear-light float32 RGBA by default, or
 sRGB-encoded ``uint8``/``uint16`` (encoded once, at output).
 """
@@ -25,7 +29,7 @@ from .frame import MAX_TINTS, check_background, check_size
 from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
-from .triangle_order import cache_friendly_order
+from .parts import DrawOrder, EyeOpenings, card_coordinates, material_codes
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
 
@@ -35,17 +39,27 @@ def _shader(name: str) -> str:
 
 
 def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, ...] = ()):
-    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended (``defines``: names
-    #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as well)."""
+    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl and parts.glsl prepended (``defines``:
+    names #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as
+    well)."""
     names = (("REGION_PASS",) if region_pass else ()) + tuple(defines)
     head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in names)
     vertex = (_shader("surface.glsl") if "MEASURE_TINT" in defines else "") + _shader("face.vert.glsl")
     return ctx.program(vertex_shader=head + vertex,
-                       fragment_shader=head + _shader("surface.glsl") + _shader(fragment))
+                       fragment_shader=head + _shader("surface.glsl") + _shader("parts.glsl") + _shader(fragment))
 
 
 _GL_SRGB8_ALPHA8 = 0x8C43
 _GL_FRAMEBUFFER_SRGB = 0x8DB9
+# the preview's copy pass: one triangle over the frame, each pixel fetched as it is
+_COPY_VERTEX = """#version 330 core
+void main() { gl_Position = vec4(vec2(gl_VertexID == 1, gl_VertexID == 2) * 4.0 - 1.0, 0.0, 1.0); }
+"""
+_COPY_FRAGMENT = """#version 330 core
+uniform sampler2D u_frame;
+out vec4 f_color;
+void main() { f_color = texelFetch(u_frame, ivec2(gl_FragCoord.xy), 0); }
+"""
 
 
 class FaceRenderer:
@@ -109,26 +123,34 @@ class FaceRenderer:
     def _build(self) -> None:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
+        self.prog_parts = None
         self.region_prog = self.region_lean = None  # built on the first measured frame
+        self._parts = None  # the part pass, built on its first use
         inner = rig.region("lips_inner") if "lips_inner" in rig.region_names else np.zeros(n, np.float32)
         lid = rig.region("upper_lids") if "upper_lids" in rig.region_names else np.zeros(n, np.float32)
-        # eyes, teeth and tongue are separate meshes, so their material is flat per vertex; the mouth cavity is
-        # part of the skin surface and blends into it smoothly
-        names = rig.material_names
-        cavity = (rig.vertex_material == names.index("mouth")) if "mouth" in names else np.zeros(n, bool)
-        flat = np.where(cavity, names.index("skin"), rig.vertex_material).astype(np.float32)
-        static = np.column_stack([rig.neutral, flat, inner, cavity.astype(np.float32), lid]).astype(np.float32)
+        # eyes, teeth, tongue and lashes are separate meshes, so their material is flat per vertex; the mouth
+        # cavity is part of the skin surface and blends into it smoothly
+        flat, cavity = material_codes(rig)
+        static = np.column_stack([rig.neutral, flat, inner, cavity, lid]).astype(np.float32)
         self.vbo_dynamic = self._keep(ctx.buffer(reserve=n * 6 * 4, dynamic=True))
         self.vbo_static = self._keep(ctx.buffer(static.tobytes()))
         self.vbo_tint = self._keep(ctx.buffer(reserve=n * 4 * 4))
         self.vbo_tint.clear()
-        # triangles in an order that reuses shaded vertices (the same pixels, less vertex work)
-        ordered = rig.triangles[cache_friendly_order(rig.triangles)]
-        self.ibo = self._keep(ctx.buffer(ordered.astype(np.uint32).tobytes()))
+        self.vbo_card = self._keep(ctx.buffer(card_coordinates(rig).tobytes()))
+        # the skin's triangles, then the other parts' (each in an order that reuses shaded vertices: the same
+        # pixels, less vertex work), then the lashes, re-sorted farthest first in every frame
+        self.order = DrawOrder(rig)
+        self.ibo = self._keep(ctx.buffer(self.order.triangles.tobytes()))
+        self.openings = EyeOpenings(rig)
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
                         (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
-                        (self.vbo_tint, "4f", "in_tint")]
-        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4))
+                        (self.vbo_tint, "4f", "in_tint"), (self.vbo_card, "2f", "in_card")]
+        # (each compile reads only some of the attributes; the compiler drops the others)
+        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
+                                               skip_errors=True))
+        self.prog_parts = self._keep(_program(ctx, "face.frag.glsl", defines=("PARTS",)))
+        self.vao_parts = self._keep(ctx.vertex_array(self.prog_parts, self._layout, index_buffer=self.ibo,
+                                                     index_element_size=4, skip_errors=True))
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
         self.depth_rb = self._keep(ctx.depth_renderbuffer((s, s), samples=self.samples))
@@ -143,7 +165,8 @@ class FaceRenderer:
         check_gl(ctx, "renderer set-up")
 
     def _programs(self):
-        return [p for p in (self.prog, self.region_prog, self.region_lean) if p is not None]
+        parts = (self._parts[0],) if self._parts is not None else ()
+        return [p for p in (self.prog, self.prog_parts, self.region_prog, self.region_lean) + parts if p is not None]
 
     def _uniform(self, name: str, value=None, data: bytes | None = None) -> None:
         """Set a uniform on every program that uses it (the GLSL compiler drops unused ones)."""
@@ -236,8 +259,8 @@ class FaceRenderer:
 
     def render_preview(self, weights, *, view: str | None = None, light: "str | Light | None" = None,
                        pose: dict | None = None) -> np.ndarray:
-        """A quick look at ``weights``: ``(size, size, 4)`` sRGB ``uint8``, drawn without multisampling into an
-        sRGB framebuffer (GL encodes, within one code value of :meth:`render`'s encoding). The same shading,
+        """A quick look at ``weights``: ``(size, size, 4)`` sRGB ``uint8``, drawn without multisampling and
+        encoded to sRGB by GL (within one code value of :meth:`render`'s encoding). The same shading,
         geometry and colours as :meth:`render`, in about half the time on llvmpipe; edges are aliased. For
         interactive use (the designer while its cursor moves), never for stimuli."""
         v = np.asarray(blend(self.rig, weights), np.float32)
@@ -258,43 +281,64 @@ class FaceRenderer:
             return self._draw(v, view, light, pose, dtype, measure)
 
     def _preview_fbo(self):
+        """The preview's framebuffers: the face drawn into half floats (lashes blend over what lies behind them at
+        full precision), then encoded to sRGB by GL in a copy pass into an 8-bit sRGB texture."""
         if self._preview is None:
-            s = self.size
-            colour = self._keep(self.ctx.texture((s, s), 4, dtype="f1", internal_format=_GL_SRGB8_ALPHA8))
-            depth = self._keep(self.ctx.depth_renderbuffer((s, s)))
-            self._preview = self._keep(self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth))
+            s, ctx = self.size, self.ctx
+            linear = self._keep(ctx.texture((s, s), 4, dtype="f2"))
+            depth = self._keep(ctx.depth_renderbuffer((s, s)))
+            draw = self._keep(ctx.framebuffer(color_attachments=[linear], depth_attachment=depth))
+            encoded = self._keep(ctx.texture((s, s), 4, dtype="f1", internal_format=_GL_SRGB8_ALPHA8))
+            out = self._keep(ctx.framebuffer(color_attachments=[encoded]))
+            prog = self._keep(ctx.program(vertex_shader=_COPY_VERTEX, fragment_shader=_COPY_FRAGMENT))
+            copy = self._keep(ctx.vertex_array(prog, []))
+            self._preview = (draw, linear, out, copy)
         return self._preview
 
-    def _draw(self, v, view, light, pose, dtype, measure, preview: bool = False) -> np.ndarray:
+    def _draw_geometry(self, v, view, pose) -> None:
+        """Upload this frame's vertices and normals and set its per-frame uniforms."""
         normals = vertex_normals(v, self.rig.triangles)
         self.vbo_dynamic.write(np.concatenate([v, normals], axis=1).tobytes())
-        if measure and self.region_prog is None:
-            self._build_region_pass()
-        if light is not None:
-            self._apply_light(get_light(light))
         model = self.model_matrix(view, pose)
         self._uniform("u_mouth_light", self.mouth_opening(v))
         self._uniform("u_model", data=model.T.astype("f4").tobytes())
         self._uniform("u_model_rotation", data=np.ascontiguousarray(model[:3, :3].T, np.float32).tobytes())
+        self._set_part_uniforms(v, model)
         ctx = self.ctx
-        (self._preview_fbo() if preview else self.fbo).use()
         ctx.enable(moderngl.DEPTH_TEST)
         # back faces are never seen on a valid face (the head is closed, the mouth cavity faces inward);
-        # culling them halves the shading work on llvmpipe
+        # culling them halves the shading work on llvmpipe (the lashes, cards seen from both sides, are drawn
+        # without)
         ctx.enable(moderngl.CULL_FACE)
         ctx.front_face = "ccw"
+
+    def _draw(self, v, view, light, pose, dtype, measure, preview: bool = False) -> np.ndarray:
+        if measure and self.region_prog is None:
+            self._build_region_pass()
+        if light is not None:
+            self._apply_light(get_light(light))
+        self._draw_geometry(v, view, pose)
+        ctx = self.ctx
         if preview:
-            ctx.enable_direct(_GL_FRAMEBUFFER_SRGB)  # the clear colour and every fragment encoded by GL
+            draw, linear, out, copy = self._preview_fbo()
+            draw.use()
             ctx.clear(*self.background, depth=1.0)
-            self.vao.render(moderngl.TRIANGLES)
+            self._draw_face(draw)
+            out.use()
+            linear.use(0)
+            ctx.disable(moderngl.DEPTH_TEST)
+            ctx.enable_direct(_GL_FRAMEBUFFER_SRGB)  # the clear colour and every pixel encoded by GL
+            copy.render(moderngl.TRIANGLES, vertices=3)
             ctx.disable_direct(_GL_FRAMEBUFFER_SRGB)
-            raw = self._preview.read(components=4, dtype="f1")
+            ctx.enable(moderngl.DEPTH_TEST)
+            raw = out.read(components=4, dtype="f1")
             if light is not None:
                 self._apply_light(self.light)
             check_gl(ctx, "drawing the face (preview)")
             return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size, 4)[::-1])
+        self.fbo.use()
         ctx.clear(*self.background, depth=1.0)
-        self.vao.render(moderngl.TRIANGLES)
+        self._draw_face(self.fbo)
         if self.samples:
             ctx.copy_framebuffer(self.resolve_fbo, self.fbo)
         raw = self.resolve_fbo.read(components=4, dtype="f4")
@@ -310,6 +354,76 @@ class FaceRenderer:
             self._apply_light(self.light)
         check_gl(ctx, "drawing the face")
         return _encode(img, dtype)
+
+    def _set_part_uniforms(self, v: np.ndarray, model: np.ndarray) -> None:
+        """This frame's lashes (farthest first through the frame's view) and eye openings."""
+        first, count = self.order.lashes
+        if count:
+            self.ibo.write(self.order.lashes_sorted(v, self.camera.view @ model).tobytes(), offset=first * 12)
+        openings = self.openings(v)
+        self._uniform("u_opening", data=openings.astype(np.float32).tobytes())
+        self._uniform("u_inner_corner", data=self.openings.inner_corners(v, openings).astype(np.float32).tobytes())
+        self._uniform("u_eye_closed", data=self.openings.closed(openings).astype(np.float32).tobytes())
+        centres = np.asarray(self.openings.centres if self.openings.ok else np.zeros((2, 3)), np.float64)
+        world = centres @ model[:3, :3].T + model[:3, 3]
+        self._uniform("u_eye_world", data=world.astype(np.float32).tobytes())
+
+    def _draw_range(self, vao, part: str, cull: bool = True) -> None:
+        """Draw one of :class:`~stimuli.render.parts.DrawOrder`'s ranges (``skin``, ``parts``, ``lashes``)."""
+        first, count = getattr(self.order, part)
+        if count:
+            if not cull:
+                self.ctx.disable(moderngl.CULL_FACE)
+            vao.render(moderngl.TRIANGLES, vertices=3 * count, first=3 * first)
+            if not cull:
+                self.ctx.enable(moderngl.CULL_FACE)
+
+    def _draw_face(self, fbo) -> None:
+        """The skin, the other opaque parts, then the lashes blended over them (both sides, no depth writes)."""
+        self._draw_range(self.vao, "skin")
+        self._draw_range(self.vao_parts, "parts")
+        if not self.order.lashes[1]:
+            return
+        ctx = self.ctx
+        ctx.enable(moderngl.BLEND)
+        # colour over what is there; the alpha channel gains the lash's cover (for transparent backgrounds)
+        ctx.blend_func = (moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
+        fbo.depth_mask = False
+        self._draw_range(self.vao_parts, "lashes", cull=False)
+        fbo.depth_mask = True
+        ctx.disable(moderngl.BLEND)
+
+    # ------------------------------------------------------------------ the part pass
+    def render_parts(self, weights, *, view: str | None = None, pose: dict | None = None) -> np.ndarray:
+        """Which part of the face each pixel shows: ``(size, size) uint8`` codes of
+        :data:`~stimuli.render.parts.PART_NAMES` (0 = background), top row first, one sample per pixel. For
+        checks (a gap between lid and eyeball shows the socket; closed lips show no teeth) and masks."""
+        v = np.asarray(blend(self.rig, weights), np.float32)
+        if self.ctx is None:
+            raise RenderError("this renderer has been closed")
+        with self.ctx:
+            if self._parts is None:
+                s = self.size
+                prog = self._keep(_program(self.ctx, "parts.frag.glsl"))
+                vao = self._keep(self.ctx.vertex_array(prog, self._layout, index_buffer=self.ibo,
+                                                       index_element_size=4, skip_errors=True))
+                colour = self._keep(self.ctx.renderbuffer((s, s), components=1, dtype="u1"))
+                depth = self._keep(self.ctx.depth_renderbuffer((s, s)))
+                fbo = self._keep(self.ctx.framebuffer(color_attachments=[colour], depth_attachment=depth))
+                self._parts = (prog, vao, fbo)
+                self._set_static_uniforms()
+            prog, vao, fbo = self._parts
+            self._uniform("u_eye_radius", data=np.asarray(self.openings.radii if self.openings.ok else (0.0, 0.0),
+                                                          np.float32).tobytes())
+            self._draw_geometry(v, view, pose)
+            fbo.use()
+            fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+            self._draw_range(vao, "skin")
+            self._draw_range(vao, "parts")
+            self._draw_range(vao, "lashes", cull=False)
+            raw = fbo.read(components=1, dtype="u1")
+            check_gl(self.ctx, "drawing the part pass")
+        return np.ascontiguousarray(np.frombuffer(raw, np.uint8).reshape(self.size, self.size)[::-1])
 
     # ------------------------------------------------------------------ the region pass
     def _build_region_pass(self) -> None:
@@ -349,7 +463,10 @@ class FaceRenderer:
         fbo = self.region_fbo if tinted else self.region_fbo_lean
         fbo.use()
         fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
-        (self.region_vao if tinted else self.region_lean_vao).render(moderngl.TRIANGLES)
+        vao = self.region_vao if tinted else self.region_lean_vao
+        self._draw_range(vao, "skin")
+        self._draw_range(vao, "parts")
+        self._draw_range(vao, "lashes", cull=False)
 
     def _read_region_pass(self) -> tuple:
         """The region pass's region bits ``(h, w) uint16``, the tints' added colour ``(h, w, 4) float32`` (rgb,

@@ -16,17 +16,25 @@ What the asset holds, and why:
 
 * the head and neck of the body mesh, cut below the larynx at ``y > NECK_CUT`` (every target vertex lies
   above y = 5.78), with the cut's boundary ring snapped onto the plane so the neck ends in a clean edge;
-  the eyes, the upper and lower teeth and the tongue helpers. The eyelash helpers are dropped: they are
-  flat cards meant for an alpha-textured lash texture that we do not have and render as black bands.
+  the eyes (their front halves subdivided onto their spheres, :mod:`stimuli.rig.eyeballs`; the new vertices
+  have ``source_index`` -1 and are listed with their hm08 sources in ``derived_vertices``,
+  ``derived_sources``, ``derived_weights``), the upper and lower teeth (their UVs are tooth coordinates,
+  :mod:`stimuli.rig.teeth`) and the tongue helpers, and the eyelash cards (material ``lash``: the
+  renderer draws strands on them procedurally; their UVs are card coordinates, :mod:`stimuli.rig.lashes`);
+* the mouth at rest fitted (:mod:`stimuli.rig.mouth`): the lips meet, the tongue lies low, the upper incisors
+  reach below the upper lip's edge when the jaw drops;
 * quads split into triangles along their shorter diagonal (better-shaped triangles around the lips);
 * per-corner UVs from the OBJ (the hm08 UV layout);
 * every target as sparse int16 thousandths (exact for both sources: the ``.target`` files have three
   decimals); MakeHuman's units are the mean of the african, asian and caucasian variants, which is what
   MakeHuman's own default (ethnic mix 1/3 each) shows;
+* the lashes' moves as the targets give them; a target that moves a lid but not its lashes, or whose lash moves
+  leave the roots off the lid, gets lash moves derived from the lid (:func:`stimuli.rig.lashes.derive_lash_moves`,
+  recorded with the reason as ``derived_lash_moves``);
 * procedural targets authored on the mesh where the shipped ones fall short of the FACS manual
-  (:mod:`stimuli.rig.corrective`, ``fx/...``: brows that move as a whole and knit, pressed and tightened lips,
-  the chin boss, the dimple, the corner depressor, and strictly one-sided copies of shipped targets), rounded
-  to thousandths like the rest;
+  (:mod:`stimuli.rig.corrective`, ``fx/...``: brows that move as a whole and knit, the nose wrinkler, pressed
+  and tightened lips, the chin boss, the dimple, the corner depressor, and strictly one-sided copies of shipped
+  targets), rounded to thousandths like the rest;
 * a vertex-index check of every source against the base mesh: each target's moved vertices must lie in the
   face region its name says (eye, brow, mouth, nose, jaw, neck) and on the side its name says (MakeHuman and
   ARKit "left" is the subject's left, +x).
@@ -51,7 +59,11 @@ import numpy as np
 from ..blend.interpolation import vertex_normals
 from ..output.files import file_sha256
 from .corrective import CORRECTIVE_VERSION, STRICT_PREFIX, STRICTLY_ONE_SIDED, Mesh, corrective_targets, strict_targets
-from .regions import compute_regions, landmarks_from_mesh
+from .eyeballs import derived_moves, sphere_fit, subdivide_eyes
+from .lashes import LASH_GROUPS, card_coordinates, derive_lash_moves, lid_anchors
+from .mouth import fit_mouth
+from .regions import _target_motion, compute_regions, landmarks_from_mesh
+from .teeth import TEETH_GROUPS, tooth_coordinates
 
 BUILD_SCRIPT_VERSION = "1.1.0"
 WHEELS = {"anny": "0.6.2", "makehuman": "1.3.2"}
@@ -69,8 +81,13 @@ KEPT_GROUPS = {
     "helper-upper-teeth": "teeth",
     "helper-lower-teeth": "teeth",
     "helper-tongue": "tongue",
+    **{g: "lash" for g in LASH_GROUPS},
 }
-MATERIALS = ("skin", "eye", "teeth", "tongue", "mouth")
+MATERIALS = ("skin", "eye", "teeth", "tongue", "mouth", "lash")
+#: a target moving a lid by at least this much (base units) but its lashes not at all gets derived lash moves,
+#: as does one whose lash roots move off the lid by more than LASH_ROOT_OFF
+LID_MOVE_MIN = 0.001
+LASH_ROOT_OFF = 0.008
 DEFAULT_OUT = Path(__file__).with_name("data") / "default_rig.npz"
 
 
@@ -138,6 +155,9 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     mh = zipfile.ZipFile(wheels["makehuman"])
     v, vt, faces = parse_obj(anny.read(BASE_OBJ).decode("utf-8"))
     n_base = len(v)
+    # the eyes' front halves subdivided onto their spheres: new vertices from n_base on, each an affine
+    # combination of its eye helper's vertices (their target moves follow from the helper's)
+    v, vt, faces, eye_sources, eye_weights = subdivide_eyes(v, vt, faces)
 
     # --- select faces: the head and neck of the body, and the helpers we keep ---------------------
     kept = []
@@ -149,7 +169,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
             continue
         kept.append((group, corners))
     used = np.unique([c[0] for _, cs in kept for c in cs])
-    remap = np.full(n_base, -1, np.int64)
+    remap = np.full(len(v), -1, np.int64)
     remap[used] = np.arange(len(used))
 
     tris, tri_uv, tri_mat = [], [], []
@@ -164,7 +184,7 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     triangles = np.asarray(tris, np.uint32)
     uv_corners = np.asarray(tri_uv, np.float32)
     neutral = v[used].copy()
-    source_index = used.astype(np.int32)
+    source_index = np.where(used < n_base, used, -1).astype(np.int32)
 
     # per-vertex material: helpers are separate vertex ranges in hm08, so this is unambiguous
     vert_mat = np.zeros(len(used), np.uint8)
@@ -179,18 +199,23 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
     neck_ring = boundary[neutral[boundary, 1] < NECK_CUT + 0.35]
     neutral[neck_ring, 1] = NECK_CUT
 
-    lash_vertex = np.zeros(n_base, bool)
+    # the lash cards' and the teeth's UVs become card and tooth coordinates (hm08's own point into textures
+    # nobody ships)
+    lash_columns = _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners)
+    _teeth_coordinates(kept, remap, neutral, triangles, uv_corners)
+
+    joint_vertex = np.zeros(len(v), bool)
     for group, corners in faces:
-        if group and ("eyelashes" in group or group.startswith("joint-")):
-            lash_vertex[[c[0] for c in corners]] = True
+        if group and group.startswith("joint-"):
+            joint_vertex[[c[0] for c in corners]] = True
     dropped: dict[str, int] = {}
 
     # --- targets -----------------------------------------------------------------------------
     names, t_idx, t_val, t_off = [], [], [], [0]
     for member in sorted(n for n in anny.namelist() if n.startswith(FACEUNITS_DIR) and n.endswith(".target")):
-        idx, d = parse_target(anny.read(member).decode("utf-8"))
+        idx, d = derived_moves(*parse_target(anny.read(member).decode("utf-8")), n_base, eye_sources, eye_weights)
         names.append(Path(member).stem)
-        _append_target(idx, d, remap, names[-1], t_idx, t_val, t_off, lash_vertex, dropped)
+        _append_target(idx, d, remap, names[-1], t_idx, t_val, t_off, joint_vertex, dropped)
 
     npz = np.load(io.BytesIO(mh.read(MH_NPZ)), allow_pickle=True)
     unit_names = sorted({k.rsplit(".", 1)[0].rsplit("/", 1)[1] for k in npz.files
@@ -204,12 +229,15 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         # mean of the three variants, kept in exact thousandths (rounded to the nearest 1/1000)
         mean = np.rint(acc / len(MH_ETHNICITIES)).astype(np.int16)
         idx = np.flatnonzero(np.abs(mean).sum(axis=1))
+        idx, d = derived_moves(idx, mean[idx], n_base, eye_sources, eye_weights)
         names.append("mh/" + unit)
         # the platysma unit reaches 0.05 below the neck cut (6 vertices, at most 0.039 units): those
         # moves are below the rendered neck and are discarded with a record; any other target must fit
-        droppable = lash_vertex | ((remap < 0) & (v[:, 1] <= NECK_CUT)) if unit == "neck-platysma" else lash_vertex
-        _append_target(idx, mean[idx], remap, names[-1], t_idx, t_val, t_off, droppable, dropped)
+        droppable = joint_vertex | ((remap < 0) & (v[:, 1] <= NECK_CUT)) if unit == "neck-platysma" else joint_vertex
+        _append_target(idx, d, remap, names[-1], t_idx, t_val, t_off, droppable, dropped)
     mh_license = _mh_license(npz["targets/targets.license"])
+    derived = _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, lash_columns)
+    t_off = [0] + np.cumsum([len(i) for i in t_idx]).tolist()
 
     arrays = {
         "neutral": neutral.astype(np.float32),
@@ -219,11 +247,21 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "vertex_material": vert_mat,
         "material_names": np.asarray(MATERIALS),
         "source_index": source_index,
+        "derived_vertices": remap[n_base + np.arange(len(eye_sources))].astype(np.int32),
+        "derived_sources": eye_sources.astype(np.int32),
+        "derived_weights": eye_weights.astype(np.float32),
         "target_names": np.asarray(names),
         "target_offsets": np.asarray(t_off, np.int64),
         "target_indices": np.concatenate(t_idx).astype(np.int32),
         "target_deltas_milli": np.concatenate(t_val).astype(np.int16),
     }
+    # the mouth at rest: lips that meet, a low tongue, incisors that show when the jaw drops (stimuli.rig.mouth)
+    marks = landmarks_from_mesh(arrays)
+    upper_arch = np.zeros(len(neutral), bool)  # the upper arch's tooth coordinates are positive (stimuli.rig.teeth)
+    on_teeth = arrays["triangle_material"] == MATERIALS.index("teeth")
+    upper_arch[triangles[on_teeth][uv_corners[on_teeth][..., 0] > 0]] = True
+    mouth_fit, arrays["lip_seal"] = fit_mouth(arrays["neutral"], triangles, vert_mat, MATERIALS,
+                                              _target_motion(arrays, "jawOpen"), marks["lip_seam"], upper_arch)
     # interior of the mouth (the oral cavity of the body mesh behind the lips) gets its own material
     marks = landmarks_from_mesh(arrays)
     _mark_mouth_cavity(arrays, marks)
@@ -251,6 +289,8 @@ def build(wheels: dict[str, Path]) -> dict[str, np.ndarray]:
         "indexing_check": check,
         "corrective_targets": corrective,
         "dropped_helper_moves": dropped,
+        "derived_lash_moves": derived,
+        "mouth_fit": mouth_fit,
         "array_sha256": {k: hashlib.sha256(np.ascontiguousarray(a).tobytes()).hexdigest()
                          for k, a in sorted(arrays.items())},
     }
@@ -294,8 +334,8 @@ def _append_corrective(arrays: dict, marks: dict) -> dict:
 def _append_target(idx, d, remap, name, t_idx, t_val, t_off, dropped_ok, dropped_log):
     if (idx < 0).any() or (idx >= len(remap)).any():
         raise ValueError(f"target {name}: vertex index outside the base mesh (0..{len(remap) - 1})")
-    # moves of the dropped eyelash cards and joint helper cubes (and vertices ``dropped_ok`` allows) are
-    # discarded and counted; any other lost vertex is an error
+    # moves of the joint helper cubes (and vertices ``dropped_ok`` allows) are discarded and counted; any
+    # other lost vertex is an error
     lash = dropped_ok[idx]
     if lash.any():
         dropped_log[name] = int(lash.sum())
@@ -308,6 +348,94 @@ def _append_target(idx, d, remap, name, t_idx, t_val, t_off, dropped_ok, dropped
     t_idx.append(local[order])
     t_val.append(d[order])
     t_off.append(t_off[-1] + len(idx))
+
+
+def _lash_cards(kept, remap, neutral, vert_mat, triangles, uv_corners) -> list:
+    """Write the lash triangles' card coordinates into ``uv_corners`` (in place); return the lash columns with
+    the lid vertices each follows (for :func:`_complete_lash_moves`)."""
+    eye = vert_mat == MATERIALS.index("eye")
+    skin = vert_mat == MATERIALS.index("skin")
+    cards: dict[str, list[list[int]]] = {}
+    for group, corners in kept:
+        if KEPT_GROUPS[group] == "lash":
+            cards.setdefault(group, []).append([int(remap[c[0]]) for c in corners])
+    coords: dict[int, tuple[float, float]] = {}
+    columns = []
+    for side, sign in (("l", 1.0), ("r", -1.0)):
+        centre, radius = sphere_fit(neutral[eye & (np.sign(neutral[:, 0]) == sign)])
+        pair = [g for g in cards if g.startswith(f"helper-{side}-")]
+        if len(pair) != 2:
+            raise ValueError(f"expected two eyelash cards on side {side}, found {pair}")
+        # the upper card is the one whose vertices lie higher
+        pair.sort(key=lambda g: -np.mean(neutral[np.unique(cards[g])][:, 1]))
+        for k, group in enumerate(pair):
+            card = card_coordinates(neutral, cards[group], centre, radius, lower=k == 1)
+            coords.update(card)
+            verts = np.asarray(sorted(card), np.int64)
+            uv = np.asarray([card[i] for i in verts])
+            roots = verts[uv[:, 1] == 0.0]
+            # the lid's outer skin at its margin (the lid's inside, within the eyeball's sphere, rolls otherwise)
+            outside = skin & (np.linalg.norm(neutral - centre, axis=1) > radius)
+            anchors = lid_anchors(neutral, neutral[roots], outside)
+            for r, a in zip(roots, anchors):
+                same = verts[np.isclose(uv[:, 0], card[int(r)][0])]
+                columns.append((same, a))
+    lash = np.flatnonzero(np.isin(triangles, np.fromiter(coords, np.int64)).all(axis=1))
+    for t in lash:
+        uv_corners[t] = [coords[int(i)] for i in triangles[t]]
+    return columns
+
+
+def _teeth_coordinates(kept, remap, neutral, triangles, uv_corners) -> None:
+    """Write the teeth triangles' tooth coordinates (:mod:`stimuli.rig.teeth`) into ``uv_corners`` (in place)."""
+    arches = {g: [[int(remap[c[0]]) for c in corners] for group, corners in kept if group == g]
+              for g in TEETH_GROUPS}
+    heights = {g: float(np.mean(neutral[np.unique(q), 1])) for g, q in arches.items()}
+    top = max(heights, key=heights.get)
+    coords: dict[int, tuple[float, float]] = {}
+    for g, quads in arches.items():
+        coords.update(tooth_coordinates(neutral, quads, upper=g == top))
+    teeth = np.flatnonzero(np.isin(triangles, np.fromiter(coords, np.int64)).all(axis=1))
+    for t in teeth:
+        uv_corners[t] = [coords[int(i)] for i in triangles[t]]
+
+
+def _complete_lash_moves(neutral, vert_mat, names, t_idx, t_val, columns) -> dict[str, dict]:
+    """Give lash moves that follow the lid (:func:`stimuli.rig.lashes.derive_lash_moves`, in place on the sparse
+    lists) to every target that moves a lid (an anchor of a lash column by at least :data:`LID_MOVE_MIN`) but no
+    lash, or whose own lash moves leave a root off the lid (the root's move and the lid's differ by more than
+    :data:`LASH_ROOT_OFF`: the closing units, whose lashes pass into the closed lid). Returns {target: {"why",
+    "largest_move"}}."""
+    lash = vert_mat == MATERIALS.index("lash")
+    anchors = np.unique(np.concatenate([a for _, a in columns]))
+    roots = np.asarray([v[0] for v, _ in columns])
+    out = {}
+    for k, name in enumerate(names):
+        idx, d = t_idx[k], t_val[k]
+        dense = np.zeros(neutral.shape)
+        dense[idx] = d.astype(np.float64) * 1e-3
+        if np.linalg.norm(dense[anchors], axis=1).max() < LID_MOVE_MIN:
+            continue
+        derived = derive_lash_moves(neutral.astype(np.float64), dense, columns)
+        if lash[idx].any():
+            off = float(np.linalg.norm(dense[roots] - derived[roots], axis=1).max())
+            if off <= LASH_ROOT_OFF:
+                continue
+            why = f"its lash roots leave the lid by up to {off:.4f}"
+        else:
+            why = "it moves the lid, not the lashes"
+        moves = np.rint(derived * 1000.0).astype(np.int16)
+        new = np.flatnonzero(np.abs(moves).sum(axis=1))
+        if not len(new) and not lash[idx].any():
+            continue
+        keep = ~lash[idx]
+        merged = np.concatenate([idx[keep], new])
+        order = np.argsort(merged, kind="stable")
+        t_idx[k] = merged[order]
+        t_val[k] = np.concatenate([d[keep], moves[new]])[order]
+        largest = float(np.linalg.norm(moves[new] * 1e-3, axis=1).max(initial=0.0))
+        out[name] = {"why": why, "largest_move": round(largest, 4)}
+    return out
 
 
 def _normals(p: np.ndarray, tri: np.ndarray) -> np.ndarray:
@@ -326,23 +454,33 @@ def _mh_license(entry) -> dict[str, str]:
 
 
 def _mark_mouth_cavity(arrays: dict, marks: dict) -> None:
-    """Body vertices inside the mouth (behind the lip line, between the teeth) become material 'mouth'."""
-    p = arrays["neutral"]
+    """Body vertices inside the mouth become material 'mouth': behind the lip line and between the teeth (a
+    surface that faces the mouth's front-to-back axis, where the outer skin faces away from it), and deeper in,
+    the cheeks' insides, the palate, the floor and the throat (a surface that faces a point in the middle of the
+    oral cavity)."""
+    p = arrays["neutral"].astype(np.float64)
     vm = arrays["vertex_material"]
     mouth = marks["mouth_center"]
-    # inside the mouth, a surface faces the mouth's front-to-back axis; the outer skin faces away from it
     normals = _normals(p, arrays["triangles"])
     radial = p[:, :2] - mouth[:2]
-    facing_in = (normals[:, 0] * radial[:, 0] + normals[:, 1] * radial[:, 1]) < 0
-    inside = (
-        (vm == 0)
-        & facing_in
+    facing_axis = (normals[:, 0] * radial[:, 0] + normals[:, 1] * radial[:, 1]) < 0
+    front = (
+        facing_axis
         & (normals[:, 2] < 0.6)
         & (p[:, 2] < mouth[2] - 0.03)
         & (np.abs(p[:, 0]) < 0.5)
         & (p[:, 1] < mouth[1] + 0.14)
         & (p[:, 1] > mouth[1] - 0.4)
     )
+    centre = np.array([0.0, mouth[1] - 0.1, mouth[2] - 0.55])
+    deep = (
+        ((normals * (centre - p)).sum(axis=1) > 0)
+        & ((((p - centre) / np.array([0.5, 0.4, 0.7])) ** 2).sum(axis=1) < 1.0)
+        & (p[:, 2] < mouth[2] - 0.15)
+        & (p[:, 1] < mouth[1] + 0.4)
+        & ((p[:, 1] < mouth[1] + 0.15) | (p[:, 2] < mouth[2] - 0.3))  # the palate's vault, not the nostrils
+    )
+    inside = (vm == 0) & (front | deep)
     vm[inside] = MATERIALS.index("mouth")
     tri = arrays["triangles"]
     tm = arrays["triangle_material"]

@@ -354,7 +354,10 @@ def corner_depress(m: Mesh, side: str) -> np.ndarray:
     c = _corner(m, side)
     sign = 1.0 if side == "left" else -1.0
     front = smoothstep(m.lips.front_z - 0.45, m.lips.front_z - 0.2, p[:, 2])
-    pull = bump(p, c, (0.12, 0.10, 10.0)) * front
+    # the same pull on both lips at one distance from the corner (a difference would open the lips), fading
+    # away from the seam only beyond the lips
+    flat = 1.0 - smoothstep(0.10, 0.20, np.abs(p[:, 1] - c[1]))
+    pull = bump(p * np.array([1.0, 0.0, 0.0]), c * np.array([1.0, 0.0, 0.0]), (0.12, 1.0, 1.0)) * flat * front
     d = np.zeros_like(p)
     d[:, 1] = -0.045 * pull
     d[:, 0] = sign * 0.008 * pull

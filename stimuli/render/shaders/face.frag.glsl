@@ -1,4 +1,6 @@
-// Colour pass (multisampled): the face in linear light. surface.glsl is prepended.
+// Colour pass (multisampled): the face in linear light. surface.glsl and parts.glsl are prepended. Compiled
+// twice: for the skin, and with PARTS for the eyes, teeth, tongue and lashes. Alpha is the lashes' cover (they
+// are drawn last, blended); everything else is opaque.
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -8,6 +10,7 @@ in float v_cavity;
 in float v_inner;
 in vec4 v_tint;
 in float v_lid;
+in vec2 v_card;
 
 out vec4 f_color;
 
@@ -15,8 +18,18 @@ void main() {
     int mat = v_material;
     vec3 n = normalize(v_normal);
     vec3 v = normalize(u_camera - v_world);
-    if (dot(n, v) < 0.0 && mat != SKIN) n = -n;
+#ifdef PARTS
+    // eyes, teeth, tongue and lashes: compiled and drawn apart from the skin (llvmpipe runs both sides of a
+    // branch, so together each would pay for the other's shading)
+    if (dot(n, v) < 0.0) n = -n;
+    bool keep;
+    Part p = part_at(mat, v_rest, v_world, v_card, keep);
+    if (!keep) discard;
+    n = surface_normal(p.s, n, u_model_rotation);
+    f_color = vec4(shade(p.s, n, v) + part_sheen(p.sheen, n, v), part_alpha(p.alpha, n, v));
+#else
     Surface s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
     n = surface_normal(s, n, u_model_rotation);
     f_color = vec4(shade(s, n, v), 1.0);
+#endif
 }
