@@ -49,7 +49,7 @@ MH = [
 # the procedural targets of stimuli.rig.corrective, as the default-rig build appends them
 FX = ["fx/" + n for n in (
     "brow-inner-up-left brow-inner-up-right brow-outer-up-left brow-outer-up-right brow-lower-left brow-lower-right "
-    "nose-wrinkle-left nose-wrinkle-right "
+    "nose-wrinkle-left nose-wrinkle-right cheek-raise-left cheek-raise-right "
     "lip-press-left lip-press-right lip-tighten-left lip-tighten-right chin-raise-left chin-raise-right dimple-left "
     "dimple-right corner-depress-left corner-depress-right strict/browDownLeft strict/browDownRight "
     "strict/eyeBlinkLeft strict/eyeBlinkRight strict/eyeSquintLeft strict/eyeSquintRight strict/eyeWideLeft "
@@ -73,8 +73,8 @@ def nonzero(weights: np.ndarray) -> set[str]:
     return {TARGETS[i] for i in np.flatnonzero(weights)}
 
 
-def test_target_list_is_the_130_rig_names():
-    assert len(TARGETS) == 130 == len(set(TARGETS)) and len(ARKIT) == 52 and len(MH) == 34 and len(FX) == 44
+def test_target_list_is_the_132_rig_names():
+    assert len(TARGETS) == 132 == len(set(TARGETS)) and len(ARKIT) == 52 and len(MH) == 34 and len(FX) == 46
 
 
 def test_default_mapping_validates_on_the_real_names(m):
@@ -107,7 +107,7 @@ def test_every_recipe_au_is_covered(m, set_name):
     for expr in expression_names(set_name):
         acts = recipe_activations(set_name, expr)
         weights, warnings = m.shape_weights(acts, TARGETS)
-        assert weights.dtype == np.float32 and weights.shape == (130,)
+        assert weights.dtype == np.float32 and weights.shape == (132,)
         assert ((weights >= 0) & (weights <= 1)).all()
         assert isinstance(warnings, list)
         if expr == "neutral":
@@ -314,7 +314,7 @@ def test_target_side():
                                      "mh/nose-right-elevation", "browInnerUp", "mh/mouth-compression", "jawLeft")] == [
         "L", "R", "L", "R", None, None, "L"]
     sides = [target_side(n) for n in TARGETS]
-    assert sides.count("L") == sides.count("R") == 51  # 20 ARKit pairs, 9 MakeHuman pairs, 22 fx pairs
+    assert sides.count("L") == sides.count("R") == 52  # 20 ARKit pairs, 9 MakeHuman pairs, 23 fx pairs
 
 
 # -- loading and validating mapping files ------------------------------------------------------------------------

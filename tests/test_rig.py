@@ -40,14 +40,14 @@ def test_asset_matches_its_provenance_record(rig):
 
 
 def test_rig_content(rig):
-    assert rig.n_targets == 130
+    assert rig.n_targets == 132
     assert sum(not n.startswith(("mh/", "fx/")) for n in rig.target_names) == 52
-    assert sum(n.startswith("fx/") for n in rig.target_names) == 44
+    assert sum(n.startswith("fx/") for n in rig.target_names) == 46
     assert {"skin", "eye", "teeth", "tongue", "mouth", "lash"} == set(rig.material_names)
     for region in ("brows", "upper_lids", "lower_lids", "lips", "cheeks", "forehead", "nose", "chin", "jaw", "eyes",
                    "neck"):
         assert rig.region(region).max() > 0.99, region
-    assert rig.deltas.dtype == np.float32 and rig.deltas.shape == (130, rig.n_vertices, 3)
+    assert rig.deltas.dtype == np.float32 and rig.deltas.shape == (132, rig.n_vertices, 3)
     assert rig.uv_corners.shape == (len(rig.triangles), 3, 2)
     # the neck ends in a clean horizontal edge: every open boundary below the chin lies on the cut plane
     tri = rig.triangles[~np.isin(rig.triangle_material, [rig.material_names.index(m) for m in ("eye", "lash")])]

@@ -129,7 +129,7 @@ def _nan_in_target(doc, binary):
     (lambda d, b: d["bufferViews"][0].update(byteLength=10**9), "past the end of buffer 0"),
     (lambda d, b: d["accessors"][0].update(max=[0.0, 0.0, 0.0]), "outside its declared max"),
     (lambda d, b: d.update(extensionsRequired=["KHR_draco_mesh_compression"]), "KHR_draco_mesh_compression"),
-    (lambda d, b: d["meshes"][0]["extras"].update(targetNames=["a"]), "extras.targetNames must list 130 names"),
+    (lambda d, b: d["meshes"][0]["extras"].update(targetNames=["a"]), "extras.targetNames must list 132 names"),
     (lambda d, b: d["meshes"][0]["primitives"][0].update(mode=0), "only triangle lists"),
 ])
 def test_bad_accessors_are_named(glb, tmp_path, change, message):

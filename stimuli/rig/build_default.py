@@ -497,6 +497,7 @@ _EXPECTED_REGION = (
     ("mh/mouth", "mouth_center", 0.8), ("mh/neck", "neck", 1.2),
     ("fx/brow", "brow_{side}", 0.6), ("fx/lip", "mouth_center", 0.8), ("fx/chin", "chin", 0.6),
     ("fx/dimple", "mouth_center", 0.8), ("fx/corner", "mouth_center", 0.8), ("fx/nose", "nose_tip", 0.55),
+    ("fx/cheek", "cheek_{side}", 0.7),
 )
 
 

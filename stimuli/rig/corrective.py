@@ -197,6 +197,26 @@ def brow_lower(m: Mesh, side: str) -> np.ndarray:
     return m.finish(out * side_mask(p[:, 0], side)[:, None])
 
 
+# ------------------------------------------------------------------------------------------------ the cheeks
+def cheek_raise(m: Mesh, side: str) -> np.ndarray:
+    """AU6, added to the shipped cheek squint: the lower lid and the skin below it pushed up together (about
+    2 mm at the lid, fading over 3 cm down the cheek, so nothing folds between them), narrowing the eye from
+    below, and the skin under the lid gathered into a bag (about 1.2 mm forward) (facs2002)."""
+    p = m.p
+    sign = 1.0 if side == "left" else -1.0
+    eye = np.asarray(m.landmarks["eye_l"], float)
+    front = smoothstep(eye[2] - 0.15, eye[2] + 0.05, p[:, 2])
+    # the lower lid (up to its margin, never the upper lid) and the cheek below it
+    below_eye = 1.0 - smoothstep(eye[1] - 0.02, eye[1] + 0.005, p[:, 1])
+    around = bump(p, (sign * (eye[0] + 0.02), eye[1] - 0.08, 0.0), (0.22, 0.32, 10.0)) * front * below_eye
+    d = np.zeros_like(p)
+    d[:, 1] = 0.02 * around
+    below_margin = 1.0 - smoothstep(eye[1] - 0.09, eye[1] - 0.05, p[:, 1])
+    bag = bump(p, (sign * (eye[0] + 0.01), eye[1] - 0.12, 0.0), (0.14, 0.055, 10.0)) * front * below_margin
+    out = d + m.bulge(0.012 * bag)  # the lid slides up with the skin beneath it, not over the eyeball's surface
+    return m.finish(one_sided(m, out, side))
+
+
 # ------------------------------------------------------------------------------------------------ the nose
 def nose_wrinkle(m: Mesh, side: str) -> np.ndarray:
     """AU9: the skin along the side of the nose pulled up: the nostril wing about 5 mm up (and a little out),
@@ -378,6 +398,7 @@ _FIELDS = {
     "fx/brow-outer-up": brow_outer_up,
     "fx/brow-lower": brow_lower,
     "fx/nose-wrinkle": nose_wrinkle,
+    "fx/cheek-raise": cheek_raise,
     "fx/lip-press": lip_press,
     "fx/lip-tighten": lip_tighten,
     "fx/chin-raise": chin_raise,
