@@ -64,12 +64,17 @@ def test_orders_are_remembered_but_never_shared_mutably():
 
 
 def test_renderer_draws_the_reordered_triangles_and_the_pixels_do_not_depend_on_order(make_renderer, rig):
-    """The renderer's index buffer is the rig's triangles in the cache-friendly order; a rig whose triangles
-    come in another order (here, reversed) renders the same picture to the bit."""
+    """The renderer's index buffer is the rig's triangles (over its render vertices, split at the UV seams) in
+    the cache-friendly order; a rig whose triangles come in another order (here, reversed) renders the same
+    picture to the bit."""
+    from stimuli.render.uv_vertices import split_at_uv_seams
+
     r = make_renderer(size=128)
     with r.ctx:
         ibo = np.frombuffer(r.ibo.read(), np.uint32).reshape(-1, 3)
-    np.testing.assert_array_equal(ibo, rig.triangles[cache_friendly_order(rig.triangles)])
+    gather, render_triangles, _ = split_at_uv_seams(rig.triangles, rig.uv_corners)
+    np.testing.assert_array_equal(ibo, render_triangles[cache_friendly_order(render_triangles)])
+    np.testing.assert_array_equal(gather[ibo], rig.triangles[cache_friendly_order(render_triangles)])
     flip = np.arange(len(rig.triangles))[::-1]
     reversed_rig = dataclasses.replace(rig, triangles=rig.triangles[flip], uv_corners=rig.uv_corners[flip],
                                        triangle_material=rig.triangle_material[flip])

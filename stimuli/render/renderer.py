@@ -25,6 +25,7 @@ from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
 from .triangle_order import cache_friendly_order
+from .uv_vertices import split_at_uv_seams
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
 
@@ -109,6 +110,9 @@ class FaceRenderer:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
         self.region_prog = self.region_lean = None  # built on the first measured frame
+        # one render vertex per distinct (rig vertex, UV): per-rig-vertex arrays are gathered onto them
+        self._gather, triangles, uv = split_at_uv_seams(rig.triangles, rig.uv_corners)
+        g, nr = self._gather, len(self._gather)
         inner = rig.region("lips_inner") if "lips_inner" in rig.region_names else np.zeros(n, np.float32)
         lid = rig.region("upper_lids") if "upper_lids" in rig.region_names else np.zeros(n, np.float32)
         # eyes, teeth and tongue are separate meshes, so their material is flat per vertex; the mouth cavity is
@@ -116,18 +120,21 @@ class FaceRenderer:
         names = rig.material_names
         cavity = (rig.vertex_material == names.index("mouth")) if "mouth" in names else np.zeros(n, bool)
         flat = np.where(cavity, names.index("skin"), rig.vertex_material).astype(np.float32)
-        static = np.column_stack([rig.neutral, flat, inner, cavity.astype(np.float32), lid]).astype(np.float32)
-        self.vbo_dynamic = self._keep(ctx.buffer(reserve=n * 6 * 4, dynamic=True))
+        static = np.column_stack([rig.neutral, flat, inner, cavity.astype(np.float32), lid])[g]
+        static = np.column_stack([static, uv]).astype(np.float32)
+        self.vbo_dynamic = self._keep(ctx.buffer(reserve=nr * 6 * 4, dynamic=True))
         self.vbo_static = self._keep(ctx.buffer(static.tobytes()))
-        self.vbo_tint = self._keep(ctx.buffer(reserve=n * 4 * 4))
+        self.vbo_tint = self._keep(ctx.buffer(reserve=nr * 4 * 4))
         self.vbo_tint.clear()
         # triangles in an order that reuses shaded vertices (the same pixels, less vertex work)
-        ordered = rig.triangles[cache_friendly_order(rig.triangles)]
+        ordered = triangles[cache_friendly_order(triangles)]
         self.ibo = self._keep(ctx.buffer(ordered.astype(np.uint32).tobytes()))
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
-                        (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
+                        (self.vbo_static, "3f 1f 1f 1f 1f 2f", "in_rest", "in_material", "in_inner", "in_cavity",
+                         "in_lid", "in_uv"),
                         (self.vbo_tint, "4f", "in_tint")]
-        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4))
+        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
+                                               skip_errors=True))
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
         self.depth_rb = self._keep(ctx.depth_renderbuffer((s, s), samples=self.samples))
@@ -200,13 +207,13 @@ class FaceRenderer:
         tints = tuple((np.asarray(w, np.float32), np.asarray(d, np.float32)) for w, d in tints)
         if len(tints) > MAX_TINTS:
             raise ValueError(f"at most {MAX_TINTS} tints at once, got {len(tints)}")
-        weights = np.zeros((self.rig.n_vertices, MAX_TINTS), np.float32)
+        weights = np.zeros((len(self._gather), MAX_TINTS), np.float32)
         for i, (w, d) in enumerate(tints):
             if w.shape != (self.rig.n_vertices,) or d.shape != (3,):
                 raise ValueError(f"tint {i}: weights must have shape ({self.rig.n_vertices},) and delta (3,)")
             if not (np.isfinite(w).all() and np.isfinite(d).all()):
                 raise ValueError(f"tint {i}: weights and delta must be finite")
-            weights[:, i] = w
+            weights[:, i] = w[self._gather]
         self.tints = tints
         with self.ctx:
             self.vbo_tint.write(weights.tobytes())
@@ -270,7 +277,7 @@ class FaceRenderer:
 
     def _draw(self, v, view, light, pose, dtype, measure, preview: bool = False) -> np.ndarray:
         normals = vertex_normals(v, self.rig.triangles)
-        self.vbo_dynamic.write(np.concatenate([v, normals], axis=1).tobytes())
+        self.vbo_dynamic.write(np.concatenate([v, normals], axis=1)[self._gather].tobytes())
         if measure and self.region_prog is None:
             self._build_region_pass()
         if light is not None:
@@ -325,7 +332,7 @@ class FaceRenderer:
         for i, name in enumerate(MEASURED_REGIONS):
             if name in rig.region_names:
                 regions[:, i] = rig.region(name)
-        self.vbo_regions = self._keep(ctx.buffer(regions.tobytes()))
+        self.vbo_regions = self._keep(ctx.buffer(regions[self._gather].tobytes()))
         layout = self._layout + [(self.vbo_regions, "4f 4f 4f", "in_regions0", "in_regions1", "in_regions2")]
         # (the region pass does not read every attribute; the compiler drops those it ignores)
         self.region_vao = self._keep(ctx.vertex_array(self.region_prog, layout, index_buffer=self.ibo,
