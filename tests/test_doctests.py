@@ -9,7 +9,7 @@ import pytest
 
 MODULES = ["stimuli", "stimuli.rig.facerig", "stimuli.blend.interpolation", "stimuli.render.renderer",
            "stimuli.facs.notation", "stimuli.facs.recipes", "stimuli.facs.mapping", "stimuli.output.images",
-           "stimuli.identity.macro", "stimuli.identity.commands", "stimuli.render.uv_vertices"]
+           "stimuli.identity.macro", "stimuli.identity.commands", "stimuli.rig.uv_vertices", "stimuli.facs.wrinkles"]
 
 
 @pytest.mark.parametrize("name", MODULES)

@@ -67,7 +67,7 @@ def test_renderer_draws_the_reordered_triangles_and_the_pixels_do_not_depend_on_
     """The renderer's index buffer is the rig's triangles (over its render vertices, split at the UV seams) in
     the cache-friendly order; a rig whose triangles come in another order (here, reversed) renders the same
     picture to the bit."""
-    from stimuli.render.uv_vertices import split_at_uv_seams
+    from stimuli.rig.uv_vertices import split_at_uv_seams
 
     r = make_renderer(size=128)
     with r.ctx:

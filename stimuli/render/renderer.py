@@ -25,7 +25,7 @@ from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
 from .triangle_order import cache_friendly_order
-from .uv_vertices import split_at_uv_seams
+from ..rig.uv_vertices import split_at_uv_seams
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
 
