@@ -22,6 +22,7 @@ from ..rig.facerig import FaceRig
 from ..versions import software_versions
 from .look import Look, resolve_look
 from .options import RenderOptions, apply_mask
+from .wrinkles import face_wrinkles, rig_age_years
 
 __all__ = ["render_image", "render_pixels", "render_preview_pixels", "picture_record", "export_face_mesh"]
 
@@ -81,6 +82,7 @@ def _apply_look(face: ResolvedFace, options: RenderOptions, renderer: FaceRender
     look = resolve_look(options.skin, tuple(options.tints), renderer.rig, face, ctx=renderer.ctx)
     renderer.set_appearance(look.appearance)
     renderer.set_tints(look.tints)
+    renderer.set_wrinkles(face_wrinkles(face, renderer.rig))
     return look
 
 
@@ -105,13 +107,16 @@ def render_preview_pixels(face: ResolvedFace, options: RenderOptions, renderer: 
 
 
 def picture_record(face: ResolvedFace, r: FaceRenderer, options: RenderOptions) -> dict:
-    """The parameter record of a picture: software, the resolved face, the render settings and the rig."""
+    """The parameter record of a picture: software, the resolved face, the render settings (with the wrinkle
+    weights drawn and the age they assume) and the rig."""
     rig = r.rig
+    render = r.parameters()
+    render["wrinkles"] = {**render["wrinkles"], "age_years": round(rig_age_years(rig), 3)}
     return {
         "software": f"facsim {software_versions()['facsim']}",
         "versions": software_versions(),
         "face": face.record(rig.target_names),
-        "render": {**r.parameters(), "view": options.view, "light": options.light, "mask": options.mask,
+        "render": {**render, "view": options.view, "light": options.light, "mask": options.mask,
                    "dtype": options.dtype, "skin": options.skin, "tints": list(options.tints),
                    "model_matrix": r.model_matrix(options.view, face.head_pose).tolist()},
         "rig": {"version": rig.version, "source": Path(rig.source).name,

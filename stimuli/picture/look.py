@@ -3,7 +3,8 @@
 A requested skin colour is a colour to be *seen* (CIELAB under the display's D65 white), but the renderer takes
 an *albedo*: shading (the lights, the wrapped diffuse, specular highlights) makes the two differ. So the albedo
 is solved for: in the frontal view under the ``neutral`` light, with the neutral face, the mean colour of the
-matte patch (the forehead and cheek regions' interior pixels) must land on the requested CIELAB. Shading is
+matte patch (the forehead and cheek regions' interior pixels) must land on the requested CIELAB (the face at
+rest as pictures draw it: with its static folds, :mod:`stimuli.picture.wrinkles`). Shading is
 linear in the albedo (``seen = gain * albedo + specular``, per channel), so two renders give the gain and the
 offset, a third checks the result (CIEDE2000 recorded). Lips, eyelids, brows and sclera take colours derived
 from the skin (:func:`stimuli.colour.surface_colours`), corrected by the same per-channel gain.
@@ -31,6 +32,7 @@ from ..face import ResolvedFace
 from ..render.appearance import Appearance
 from ..render.renderer import FaceRenderer
 from ..rig import FaceRig
+from .wrinkles import face_wrinkles
 
 __all__ = ["Calibration", "calibrate_skin", "CALIBRATION_PATCH", "CALIBRATION_SIZE", "CalibrationError", "Look",
            "resolve_look", "DEFAULT_SKIN"]
@@ -116,7 +118,9 @@ def calibrate_skin(target_lab, ctx=None, tolerance: float = CALIBRATION_TOLERANC
     """
     key = (tuple(round(float(c), 4) for c in np.asarray(target_lab, float).reshape(3)), float(tolerance))
     if key not in _CALIBRATIONS:
-        with FaceRenderer(FaceRig.default(), size=CALIBRATION_SIZE, samples=0, ctx=ctx) as r:
+        rig = FaceRig.default()
+        with FaceRenderer(rig, size=CALIBRATION_SIZE, samples=0, ctx=ctx) as r:
+            r.set_wrinkles(face_wrinkles(None, rig))  # the neutral face as pictures draw it (its static folds)
             _CALIBRATIONS[key] = _calibrate(key[0], r, key[1])
     return _CALIBRATIONS[key]
 

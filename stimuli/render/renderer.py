@@ -11,12 +11,14 @@ sRGB-encoded ``uint8``/``uint16`` (encoded once, at output).
 from __future__ import annotations
 
 from importlib import resources
+from pathlib import Path
 
 import moderngl
 import numpy as np
 
 from ..blend.interpolation import blend, vertex_normals
-from ..errors import RenderError
+from ..errors import RenderError, UnknownNameError
+from ..facs.wrinkles import load_wrinkles
 from ..output.colour_encoding import encode
 from .appearance import SURFACES, Appearance
 from .camera import Camera, frame_camera, view_yaw
@@ -26,6 +28,7 @@ from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
 from .triangle_order import cache_friendly_order
 from ..rig.uv_vertices import split_at_uv_seams
+from ..rig.wrinkle_maps import wrinkle_maps_for
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
 
@@ -35,14 +38,18 @@ def _shader(name: str) -> str:
 
 
 def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, ...] = ()):
-    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended (``defines``: names
-    #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as well)."""
+    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended, and for the colour pass
+    skin.glsl after it (``defines``: names #defined in both stages; with MEASURE_TINT the vertex stage shades
+    too, so it gets surface.glsl as well)."""
     names = (("REGION_PASS",) if region_pass else ()) + tuple(defines)
     head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in names)
     vertex = (_shader("surface.glsl") if "MEASURE_TINT" in defines else "") + _shader("face.vert.glsl")
-    return ctx.program(vertex_shader=head + vertex,
-                       fragment_shader=head + _shader("surface.glsl") + _shader(fragment))
+    library = _shader("surface.glsl") + ("" if region_pass else _shader("skin.glsl"))
+    return ctx.program(vertex_shader=head + vertex, fragment_shader=head + library + _shader(fragment))
 
+
+MAX_FOLDS = 16  # face.vert.glsl's fold weight arrays (entry 0: no fold)
+WRINKLE_TEXTURE_UNIT = 0
 
 _GL_SRGB8_ALPHA8 = 0x8C43
 _GL_FRAMEBUFFER_SRGB = 0x8DB9
@@ -120,8 +127,11 @@ class FaceRenderer:
         names = rig.material_names
         cavity = (rig.vertex_material == names.index("mouth")) if "mouth" in names else np.zeros(n, bool)
         flat = np.where(cavity, names.index("skin"), rig.vertex_material).astype(np.float32)
-        static = np.column_stack([rig.neutral, flat, inner, cavity.astype(np.float32), lid])[g]
-        static = np.column_stack([static, uv]).astype(np.float32)
+        self.wrinkle_maps = wrinkle_maps_for(rig)
+        owners = (self.wrinkle_maps.owners if self.wrinkle_maps is not None else np.zeros((n, 4), np.uint8))
+        static = np.column_stack([rig.neutral, flat, inner, cavity.astype(np.float32), lid, owners,
+                                  _skin_regions(rig)])[g]
+        static = np.column_stack([static[:, :7], uv, static[:, 7:]]).astype(np.float32)
         self.vbo_dynamic = self._keep(ctx.buffer(reserve=nr * 6 * 4, dynamic=True))
         self.vbo_static = self._keep(ctx.buffer(static.tobytes()))
         self.vbo_tint = self._keep(ctx.buffer(reserve=nr * 4 * 4))
@@ -130,11 +140,11 @@ class FaceRenderer:
         ordered = triangles[cache_friendly_order(triangles)]
         self.ibo = self._keep(ctx.buffer(ordered.astype(np.uint32).tobytes()))
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
-                        (self.vbo_static, "3f 1f 1f 1f 1f 2f", "in_rest", "in_material", "in_inner", "in_cavity",
-                         "in_lid", "in_uv"),
+                        (self.vbo_static, "3f 1f 1f 1f 1f 2f 4f 2f", "in_rest", "in_material", "in_inner",
+                         "in_cavity", "in_lid", "in_uv", "in_owner", "in_skin"),
                         (self.vbo_tint, "4f", "in_tint")]
-        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
-                                               skip_errors=True))
+        self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4))
+        self._build_wrinkle_map()
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
         self.depth_rb = self._keep(ctx.depth_renderbuffer((s, s), samples=self.samples))
@@ -147,6 +157,68 @@ class FaceRenderer:
         self._lip_pair = _inner_lip_pair(rig)
         self._set_static_uniforms()
         check_gl(ctx, "renderer set-up")
+
+    def _build_wrinkle_map(self) -> None:
+        maps, ctx = self.wrinkle_maps, self.ctx
+        if maps is None:  # a flat 1x1 map: every fold weight stays 0
+            self.wrinkle_tex = self._keep(ctx.texture((1, 1), 4, bytes([128] * 4)))
+            crop = (0.0, 0.0, 1.0, 1.0)
+        else:
+            if len(maps.geometry_names) + 1 > MAX_FOLDS:
+                raise RenderError(f"{maps.source}: {len(maps.geometry_names)} folds, the shader takes "
+                                  f"{MAX_FOLDS - 1}")
+            h, w, _ = maps.heights.shape
+            self.wrinkle_tex = self._keep(ctx.texture((w, h), 4, np.ascontiguousarray(maps.heights).tobytes()))
+            self.wrinkle_tex.build_mipmaps()
+            crop = maps.crop()
+        self.wrinkle_tex.repeat_x = self.wrinkle_tex.repeat_y = False
+        self.wrinkle_tex.filter = (moderngl.LINEAR_MIPMAP_NEAREST if maps is not None else moderngl.NEAREST,
+                                   moderngl.LINEAR if maps is not None else moderngl.NEAREST)
+        self.prog["u_wrinkle_map"].value = WRINKLE_TEXTURE_UNIT
+        self.prog["u_wrinkle_crop"].value = crop
+        self.wrinkles: dict = {}
+        self._write_fold_weights()
+
+    def set_wrinkles(self, weights: dict | None = None) -> None:
+        """Expression-wrinkle weights, ``{fold: (left, right)}`` with each 0..1 (the folds of
+        :func:`stimuli.facs.wrinkles.load_wrinkles`; :meth:`~stimuli.facs.wrinkles.WrinkleSet.weights` makes
+        them from AU weights). Folds not named have weight 0; ``None`` or ``{}`` removes every wrinkle. A rig
+        without wrinkle maps (:func:`~stimuli.rig.wrinkle_maps.wrinkle_maps_for`) accepts the weights, records
+        them and draws none (:meth:`parameters` says so)."""
+        folds = load_wrinkles()
+        clean = {}
+        for name, pair in (weights or {}).items():
+            if name not in folds.folds:
+                raise UnknownNameError("wrinkle fold", name, folds.names)
+            try:
+                left, right = (float(x) for x in pair)
+            except (TypeError, ValueError):
+                raise ValueError(f"wrinkle fold {name!r}: weights must be a (left, right) pair, got {pair!r}") from None
+            if not (0.0 <= left <= 1.0 and 0.0 <= right <= 1.0):
+                raise ValueError(f"wrinkle fold {name!r}: weights must lie in 0..1, got {pair!r}")
+            clean[name] = (left, right)
+        self.wrinkles = clean
+        with self.ctx:
+            self._write_fold_weights()
+
+    def _write_fold_weights(self) -> None:
+        left = np.zeros(MAX_FOLDS, np.float32)
+        right = np.zeros(MAX_FOLDS, np.float32)
+        if self.wrinkle_maps is not None and self.wrinkles:
+            lw, rw = self.wrinkle_maps.vertex_weights(self.wrinkles, load_wrinkles())
+            left[:len(lw)], right[:len(rw)] = lw, rw
+        self._uniform("u_fold_l", data=left.tobytes())
+        self._uniform("u_fold_r", data=right.tobytes())
+
+    def wrinkle_record(self) -> dict:
+        """What the wrinkles of the next frame are: the maps' version (or why there are none) and the non-zero
+        fold weights ``{fold: [left, right]}``."""
+        maps = self.wrinkle_maps
+        out = {"maps": None if maps is None else {"version": maps.version, "source": Path(maps.source).name},
+               "weights": {k: [round(v[0], 6), round(v[1], 6)] for k, v in self.wrinkles.items() if any(v)}}
+        if maps is None:
+            out["note"] = "this rig has no wrinkle maps (not the hm08 head): drawn without expression wrinkles"
+        return out
 
     def _programs(self):
         return [p for p in (self.prog, self.region_prog, self.region_lean) if p is not None]
@@ -287,6 +359,7 @@ class FaceRenderer:
         self._uniform("u_model", data=model.T.astype("f4").tobytes())
         self._uniform("u_model_rotation", data=np.ascontiguousarray(model[:3, :3].T, np.float32).tobytes())
         ctx = self.ctx
+        self.wrinkle_tex.use(location=WRINKLE_TEXTURE_UNIT)
         (self._preview_fbo() if preview else self.fbo).use()
         ctx.enable(moderngl.DEPTH_TEST)
         # back faces are never seen on a valid face (the head is closed, the mouth cavity faces inward);
@@ -413,10 +486,23 @@ class FaceRenderer:
             "light": self.light.name,
             "background": list(self.background),
             "appearance": self.appearance.as_dict(),
+            "wrinkles": self.wrinkle_record(),
             "camera": {"view": self.camera.view.tolist(), "proj": self.camera.proj.tolist(),
                        "fov_y_deg": self.camera.fov_y_deg, "pivot": self.camera.pivot.tolist()},
             "gl_renderer": self.ctx.info.get("GL_RENDERER", "?") if self.ctx else "?",
         }
+
+
+def _skin_regions(rig) -> np.ndarray:
+    """(n, 2) float32 per vertex: the T-zone's weight (forehead, nose and the chin's middle: oilier, shinier
+    skin) and the pores' strength (larger on the nose and cheeks, fine on the lips), from the rig's regions
+    (a rig without them gets plain skin: 0 and 1)."""
+    def region(name):
+        return rig.region(name) if name in rig.region_names else np.zeros(rig.n_vertices, np.float32)
+    tzone = np.clip(np.maximum(np.maximum(region("forehead"), region("nose")), 0.6 * region("chin")), 0.0, 1.0)
+    pores = 1.0 + 0.5 * region("nose") + 0.25 * region("cheeks") - 0.8 * np.maximum(region("lips"),
+                                                                                     region("lips_inner"))
+    return np.column_stack([tzone, np.clip(pores, 0.1, 2.0)]).astype(np.float32)
 
 
 def _inner_lip_pair(rig) -> tuple[int, int, float]:

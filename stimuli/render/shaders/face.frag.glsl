@@ -1,4 +1,4 @@
-// Colour pass (multisampled): the face in linear light. surface.glsl is prepended.
+// Colour pass (multisampled): the face in linear light. surface.glsl and skin.glsl are prepended.
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -17,6 +17,13 @@ void main() {
     vec3 v = normalize(u_camera - v_world);
     if (dot(n, v) < 0.0 && mat != SKIN) n = -n;
     Surface s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
+    // (the wrinkle fetch and the footprint use derivatives: taken outside the material branch)
+    float wrinkle = wrinkle_height();
+    vec2 fw = fwidth(v_rest.xy);
+    float footprint = max(fw.x, fw.y);
+    if (mat == SKIN) skin_detail(s, v_rest, v_cavity, wrinkle, footprint);
+    s.smooth_normal = n;
+    n = wrinkle_normal(n, v_world, s.height);
     n = surface_normal(s, n, u_model_rotation);
     f_color = vec4(shade(s, n, v), 1.0);
 }

@@ -111,6 +111,10 @@ struct Surface {
     float occlusion;   // light reaching the surface (the mouth's inside is shaded by the lips)
     float tint_share;  // how much of the skin's albedo (and so of a tint) shows here: brows and cavity hide it
     vec2 bump;         // skin-grain slope in rest-pose x, y
+    float height;      // expression wrinkles' height (rig units; the colour pass bumps the normal with it)
+    vec3 detail;       // per channel, the share of the diffuse light that follows the detailed normal (the
+                       // rest follows the smooth one: subsurface scattering blurs small relief, red most)
+    vec3 smooth_normal;
 };
 
 // How much of the skin's albedo (and so of a tint) shows through brow hair (coverage 0..1) and the mouth cavity.
@@ -134,17 +138,13 @@ Surface surface_at(int mat, vec3 rest, float cavity, float inner, vec4 tint, flo
     s.spec_scale = 1.0;
     s.tint_share = 0.0;
     s.bump = vec2(0.0);
+    s.height = 0.0;
+    s.detail = vec3(1.0);
+    s.smooth_normal = vec3(0.0);
     if (mat == SKIN) {
         float brow = brow_coverage(rest);
         float lips = lip_coverage(rest);
         vec3 albedo = mix(mix(u_skin, u_lid, lid), u_lip, lips);
-        if (u_grain > 0.0) {
-            // pores and fine grain: two octaves, about 1.5 mm and 0.6 mm across on this head
-            vec3 g1 = value_noise_grad(rest.xy * 65.0);
-            vec3 g2 = value_noise_grad(rest.xy * 160.0 + 17.0);
-            albedo *= 1.0 + u_grain * (0.03 * (g1.x - 0.5) + 0.02 * (g2.x - 0.5));
-            s.bump = u_grain * (0.05 * g1.yz + 0.05 * g2.yz);
-        }
         // tints change the skin's albedo linearly: the region pass relies on it to measure them
         albedo += tint.x * u_tint_delta[0] + tint.y * u_tint_delta[1] + tint.z * u_tint_delta[2] + tint.w * u_tint_delta[3];
         s.albedo = mix(albedo, u_brow, brow * 0.92);
@@ -198,7 +198,9 @@ vec3 shade(Surface s, vec3 n, vec3 v) {
     for (int i = 0; i < 3; ++i) {
         vec3 l = u_light_dir[i];
         float ndl = dot(n, l);
-        vec3 lit = s.albedo * clamp((vec3(ndl) + s.wrap) * wrap_div, 0.0, 1.0);
+        vec3 lit = clamp((vec3(ndl) + s.wrap) * wrap_div, 0.0, 1.0);
+        vec3 lit_smooth = clamp((vec3(dot(s.smooth_normal, l)) + s.wrap) * wrap_div, 0.0, 1.0);
+        lit = s.albedo * mix(lit_smooth, lit, s.detail);
         if (ndl > 0.0) {
             vec3 h = normalize(l + v);
             float c = 1.0 - clamp(dot(h, v), 0.0, 1.0);
