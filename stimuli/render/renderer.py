@@ -174,8 +174,8 @@ class FaceRenderer:
         self.wrinkle_tex.repeat_x = self.wrinkle_tex.repeat_y = False
         self.wrinkle_tex.filter = (moderngl.LINEAR_MIPMAP_NEAREST if maps is not None else moderngl.NEAREST,
                                    moderngl.LINEAR if maps is not None else moderngl.NEAREST)
-        self.prog["u_wrinkle_map"].value = WRINKLE_TEXTURE_UNIT
-        self.prog["u_wrinkle_crop"].value = crop
+        self._uniform("u_wrinkle_map", WRINKLE_TEXTURE_UNIT)
+        self._uniform("u_wrinkle_crop", crop)
         self.wrinkles: dict = {}
         self._write_fold_weights()
 

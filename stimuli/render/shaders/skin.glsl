@@ -10,10 +10,13 @@
 // deformed surface, so folds follow the skin; furrows also darken (cavity), less in red, where light
 // scattered in the skin comes back out.
 //
-// Pores and fine relief: value noise in rest space at three scales, the finest after the source head's
-// enhanced-skin recipe (MPFB2 enhanced_skin: pore scale 2,500 per UV unit, about 0.4 mm on this head), each
-// octave faded out as it nears the pixel footprint (fwidth of the rest position), so detail finer than a
-// pixel fades to its mean instead of aliasing. The nose, cheeks and forehead carry larger pores.
+// Pores and fine relief: value noise in rest space, relief at 2.2 mm and pores with fine relief at 0.9 mm
+// (pits where the noise is low), each octave faded out as it nears the pixel footprint (fwidth of the rest
+// position), so detail finer than a pixel fades to its mean instead of aliasing. The source head's
+// enhanced-skin recipe (MPFB2 enhanced_skin) puts its pores at a scale of 2,500 per UV unit, about 0.4 mm on
+// this head: finer than a pixel below 2,048 px (0.53 mm per pixel at 512, 0.26 at 1,024), so what can read is
+// their texture at the finest scale a picture resolves; its pore strength (0.2 of its bump, 0.15 on the
+// lips) sets their relative depth: deeper on the nose and cheeks, faint on the lips.
 //
 // Subsurface: besides the wrapped diffuse, the diffuse light of the detail (wrinkles, pores) is blended with
 // that of the smooth normal per channel, red most, after the hybrid normals of Ma et al. (2007, "Rapid
@@ -56,19 +59,17 @@ void skin_detail(inout Surface s, vec3 rest, float cavity, float height, float f
         float fp = max(footprint, 1e-6);
         float pores = u_grain * v_skin.y * open;
         float mottle = value_noise(rest.xy * 12.0 + 5.0) - 0.5;  // blotches of about 8 mm
-        vec3 r1 = value_noise_grad(rest.xy * 45.0);         // relief, about 2.2 mm
-        vec3 r2 = value_noise_grad(rest.xy * 110.0 + 17.0); // fine relief, about 0.9 mm
-        vec3 r3 = value_noise_grad(rest.xy * 260.0 + 41.0); // pores, about 0.4 mm (the source recipe's scale)
+        vec3 r1 = value_noise_grad(rest.xy * 45.0);                // relief, about 2.2 mm
+        vec3 r2 = value_noise_grad(rest.xy * 110.0 + 17.0);        // pores and fine relief, about 0.9 mm
         // cells of two pixels or more keep their full strength; at 1.2 pixels they are gone
         float f1 = 1.0 - smoothstep(0.45, 0.8, fp * 45.0);
         float f2 = 1.0 - smoothstep(0.45, 0.8, fp * 110.0);
-        float f3 = 1.0 - smoothstep(0.45, 0.8, fp * 260.0);
-        // pores are pits where the noise is low: depth = 1 - smoothstep(0, 0.35, noise)
-        float t = clamp(r3.x / 0.35, 0.0, 1.0);
+        // pores are pits where the fine noise is low: depth 1 - smoothstep(0, 0.35, noise)
+        float t = clamp(r2.x / 0.35, 0.0, 1.0);
         float pit = 1.0 - t * t * (3.0 - 2.0 * t);
-        vec2 pit_slope = r3.yz * (6.0 * t * (1.0 - t) / 0.35);   // slope of the height -pit
-        s.bump += u_grain * open * (0.055 * f1 * r1.yz + 0.1 * f2 * r2.yz) + pores * 0.02 * f3 * pit_slope;
-        s.albedo *= 1.0 + u_grain * open * (0.05 * mottle + 0.03 * f1 * (r1.x - 0.5) + 0.03 * f2 * (r2.x - 0.5)) - pores * 0.05 * f3 * (pit - 0.14);
+        vec2 pit_slope = r2.yz * (6.0 * t * (1.0 - t) / 0.35);   // slope of the height -pit
+        s.bump += u_grain * open * (0.055 * f1 * r1.yz + 0.06 * f2 * r2.yz) + pores * 0.04 * f2 * pit_slope;
+        s.albedo *= 1.0 + u_grain * open * (0.05 * mottle + 0.03 * f1 * (r1.x - 0.5)) - pores * 0.04 * f2 * (pit - 0.14);
     }
 }
 
