@@ -1,8 +1,10 @@
 """Where shapes become pixels: :class:`FaceRenderer`, an offscreen moderngl renderer of a :class:`FaceRig`.
 
-A renderer owns one GL context (or borrows one), a shader program, static and per-frame vertex buffers and a
-multisampled float framebuffer. It is a context manager; :meth:`FaceRenderer.close` releases every GL object
-in reverse order of creation and runs ``ctx.gc()``.
+A renderer owns one GL context (or borrows one), a shader program, static and per-frame vertex buffers (one
+vertex per distinct rig vertex and UV), the rig's expression-wrinkle map (:mod:`stimuli.rig.wrinkle_maps`;
+weights from :meth:`FaceRenderer.set_wrinkles`) and a multisampled float framebuffer. It is a context
+manager; :meth:`FaceRenderer.close` releases every GL object in reverse order of creation and runs
+``ctx.gc()``.
 
 Images come back as ``(size, size, 4)`` arrays, top row first: linear-light float32 RGBA by default, or
 sRGB-encoded ``uint8``/``uint16`` (encoded once, at output).
@@ -20,6 +22,8 @@ from ..blend.interpolation import blend, vertex_normals
 from ..errors import RenderError, UnknownNameError
 from ..facs.wrinkles import load_wrinkles
 from ..output.colour_encoding import encode
+from ..rig.uv_vertices import split_at_uv_seams
+from ..rig.wrinkle_maps import wrinkle_maps_for
 from .appearance import SURFACES, Appearance
 from .camera import Camera, frame_camera, view_yaw
 from .frame import MAX_TINTS, check_background, check_size
@@ -27,8 +31,6 @@ from .context import check_gl, create_context
 from .lights import Light, get_light
 from .measure import MEASURED_REGIONS, measure_regions
 from .triangle_order import cache_friendly_order
-from ..rig.uv_vertices import split_at_uv_seams
-from ..rig.wrinkle_maps import wrinkle_maps_for
 
 __all__ = ["FaceRenderer", "MAX_TINTS"]
 
@@ -70,7 +72,8 @@ class FaceRenderer:
     background : (4,) floats in 0..1, linear RGBA; alpha 0 gives a transparent background.
     appearance : Appearance
         The surface colours (default: :class:`Appearance`'s plain, uncalibrated defaults; pictures set
-        calibrated ones through :meth:`set_appearance`).
+        calibrated ones through :meth:`set_appearance`). Expression wrinkles start at weight 0 (pictures set
+        the face's through :meth:`set_wrinkles`).
     ctx : moderngl.Context, optional
         Borrow a context (it is not released on close); by default the renderer creates its own on EGL.
 
