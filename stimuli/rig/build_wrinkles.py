@@ -181,7 +181,8 @@ def _smoothstep(a: float, b: float, x):
 
 
 class Baker:
-    """Evaluates marks over a :class:`UVMap` (heights in rig units, outward positive)."""
+    """Evaluates marks over a :class:`UVMap` (heights in rig units, outward positive) at its valid texels:
+    ``idx`` (k,) their flat indices, ``pos`` (k, 3) their rest positions; marks add into a (k,) array."""
 
     def __init__(self, uvmap: UVMap, frame: Frame):
         from scipy.spatial import cKDTree
@@ -191,8 +192,8 @@ class Baker:
         self._front_pos = uvmap.pos[front]
         self._front_tree = cKDTree(self._front_pos[:, :2])
         ok = uvmap.valid
-        self._idx = np.flatnonzero(ok.reshape(-1))
-        self._pos = uvmap.pos.reshape(-1, 3)[self._idx]
+        self.idx = np.flatnonzero(ok.reshape(-1))
+        self.pos = uvmap.pos.reshape(-1, 3)[self.idx]
 
     def surface(self, xy: np.ndarray) -> np.ndarray:
         """Points on the skin in front of frontal-plane points ``xy`` (k, 2)."""
@@ -203,7 +204,7 @@ class Baker:
     def _near(self, lo: np.ndarray, hi: np.ndarray):
         """The valid texels in a frontal-plane box that lie on the front skin (not the back of the head or a
         fold of skin behind the front one)."""
-        p = self._pos
+        p = self.pos
         sel = np.flatnonzero((p[:, 0] >= lo[0]) & (p[:, 0] <= hi[0]) & (p[:, 1] >= lo[1]) & (p[:, 1] <= hi[1]))
         front = self.surface(p[sel, :2])[:, 2]
         sel = sel[p[sel, 2] > front - 3.0 * MM]
@@ -416,18 +417,18 @@ def build(rig: FaceRig | None = None, folds: WrinkleSet | None = None, tpu: int 
     names = folds.geometries
     per_fold = []
     for name in names:
-        field = np.zeros(len(baker._idx))
+        field = np.zeros(len(baker.idx))
         for i, (kind, mark) in enumerate(folds.folds[name].marks):
             baker.mark(field, kind, mark, _seed(name, i))
         per_fold.append(field)
     channel = np.array([folds.folds[n].channel for n in names], np.int8)
     heights = np.zeros((h * w, N_CHANNELS))
     for k, field in enumerate(per_fold):
-        heights[baker._idx, channel[k]] += field
+        heights[baker.idx, channel[k]] += field
     scale = np.abs(heights).max(axis=0)
     scale = np.where(scale > 0, scale, 1.0)
     code = np.clip(np.rint(heights / scale * 127.0), -127, 127).astype(np.int16)
-    owners = _owners(rig, uvmap, baker._idx, per_fold, channel, names, code, (h, w))
+    owners = _owners(rig, uvmap, baker.idx, per_fold, channel, names, code, (h, w))
     encoded = (code + 128).astype(np.uint8).reshape(h, w, N_CHANNELS)
     # trim the crop to the marks' trace plus a margin (texel (0, 0) keeps its place on the texel grid)
     rows = np.flatnonzero((encoded != 128).any(axis=(1, 2)))
