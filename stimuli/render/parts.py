@@ -71,13 +71,16 @@ class DrawOrder:
     :meth:`lashes_sorted` orders farthest first for a frame (blending needs it).
 
     ``triangles`` ``(m, 3) uint32`` in that order; ``skin``, ``parts``, ``lashes``: ``(first, count)`` ranges
-    of it, in triangles.
+    of it, in triangles. Built from the rig's own triangles, or from ``triangles`` (the same triangles in the same
+    order over other vertex indices: the renderer's, split at UV seams).
     """
 
-    def __init__(self, rig):
+    def __init__(self, rig, triangles: np.ndarray | None = None):
         names = rig.material_names
         kind = np.array([_DRAWN_AS.get(n, "skin") for n in names])[rig.triangle_material]
-        groups = [rig.triangles[kind == k] for k in ("skin", "parts", "lashes")]
+        # ``triangles``: the rig's triangles over other vertices (the renderer's, split at UV seams), same order
+        tris = rig.triangles if triangles is None else np.asarray(triangles)
+        groups = [tris[kind == k] for k in ("skin", "parts", "lashes")]
         for k in (0, 1):
             if len(groups[k]):
                 groups[k] = groups[k][cache_friendly_order(groups[k])]

@@ -1,8 +1,10 @@
 """Where shapes become pixels: :class:`FaceRenderer`, an offscreen moderngl renderer of a :class:`FaceRig`.
 
-A renderer owns one GL context (or borrows one), a shader program, static and per-frame vertex buffers and a
-multisampled float framebuffer. It is a context manager; :meth:`FaceRenderer.close` releases every GL object
-in reverse order of creation and runs ``ctx.gc()``.
+A renderer owns one GL context (or borrows one), a shader program, static and per-frame vertex buffers (one
+vertex per distinct rig vertex and UV), the rig's expression-wrinkle map (:mod:`stimuli.rig.wrinkle_maps`;
+weights from :meth:`FaceRenderer.set_wrinkles`) and a multisampled float framebuffer. It is a context
+manager; :meth:`FaceRenderer.close` releases every GL object in reverse order of creation and runs
+``ctx.gc()``.
 
 A frame draws the opaque triangles, then the lash cards blended over them, farthest first (their strands are
 procedural: ``shaders/parts.glsl``); the eyes are shaded from where the lids lie over them in that frame
@@ -15,14 +17,18 @@ sRGB-encoded ``uint8``/``uint16`` (encoded once, at output).
 from __future__ import annotations
 
 from importlib import resources
+from pathlib import Path
 
 import moderngl
 import numpy as np
 
 from ..blend.interpolation import blend, vertex_normals
-from ..errors import RenderError
+from ..errors import RenderError, UnknownNameError
+from ..facs.wrinkles import load_wrinkles
 from ..output.colour_encoding import encode
 from ..rig.features import brow_shape, lip_shape
+from ..rig.uv_vertices import split_at_uv_seams
+from ..rig.wrinkle_maps import wrinkle_maps_for
 from .appearance import SURFACES, Appearance
 from .camera import Camera, frame_camera, view_yaw
 from .frame import MAX_TINTS, check_background, check_size
@@ -39,15 +45,18 @@ def _shader(name: str) -> str:
 
 
 def _program(ctx, fragment: str, region_pass: bool = False, defines: tuple[str, ...] = ()):
-    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl and parts.glsl prepended (``defines``:
-    names #defined in both stages; with MEASURE_TINT the vertex stage shades too, so it gets surface.glsl as
-    well)."""
+    """Vertex stage face.vert.glsl and a fragment stage with surface.glsl prepended, then (for the colour pass)
+    skin.glsl, then parts.glsl (``defines``: names #defined in both stages; with MEASURE_TINT the vertex stage
+    shades too, so it gets surface.glsl as well)."""
     names = (("REGION_PASS",) if region_pass else ()) + tuple(defines)
     head = "#version 330 core\n" + "".join(f"#define {d}\n" for d in names)
     vertex = (_shader("surface.glsl") if "MEASURE_TINT" in defines else "") + _shader("face.vert.glsl")
-    return ctx.program(vertex_shader=head + vertex,
-                       fragment_shader=head + _shader("surface.glsl") + _shader("parts.glsl") + _shader(fragment))
+    library = _shader("surface.glsl") + ("" if region_pass else _shader("skin.glsl")) + _shader("parts.glsl")
+    return ctx.program(vertex_shader=head + vertex, fragment_shader=head + library + _shader(fragment))
 
+
+MAX_FOLDS = 16  # face.vert.glsl's fold weight arrays (entry 0: no fold)
+WRINKLE_TEXTURE_UNIT = 0
 
 _GL_SRGB8_ALPHA8 = 0x8C43
 _GL_FRAMEBUFFER_SRGB = 0x8DB9
@@ -77,7 +86,8 @@ class FaceRenderer:
     background : (4,) floats in 0..1, linear RGBA; alpha 0 gives a transparent background.
     appearance : Appearance
         The surface colours (default: :class:`Appearance`'s plain, uncalibrated defaults; pictures set
-        calibrated ones through :meth:`set_appearance`).
+        calibrated ones through :meth:`set_appearance`). Expression wrinkles start at weight 0 (pictures set
+        the face's through :meth:`set_wrinkles`).
     ctx : moderngl.Context, optional
         Borrow a context (it is not released on close); by default the renderer creates its own on EGL.
 
@@ -126,24 +136,31 @@ class FaceRenderer:
         self.prog_parts = None
         self.region_prog = self.region_lean = None  # built on the first measured frame
         self._parts = None  # the part pass, built on its first use
+        # one render vertex per distinct (rig vertex, UV): per-rig-vertex arrays are gathered onto them
+        self._gather, triangles, uv = split_at_uv_seams(rig.triangles, rig.uv_corners)
+        g, nr = self._gather, len(self._gather)
         inner = rig.region("lips_inner") if "lips_inner" in rig.region_names else np.zeros(n, np.float32)
         lid = rig.region("upper_lids") if "upper_lids" in rig.region_names else np.zeros(n, np.float32)
         # eyes, teeth, tongue and lashes are separate meshes, so their material is flat per vertex; the mouth
         # cavity is part of the skin surface and blends into it smoothly
         flat, cavity = material_codes(rig)
-        static = np.column_stack([rig.neutral, flat, inner, cavity, lid]).astype(np.float32)
-        self.vbo_dynamic = self._keep(ctx.buffer(reserve=n * 6 * 4, dynamic=True))
+        self.wrinkle_maps = wrinkle_maps_for(rig)
+        owners = (self.wrinkle_maps.owners if self.wrinkle_maps is not None else np.zeros((n, 4), np.uint8))
+        static = np.column_stack([rig.neutral, flat, inner, cavity, lid, owners, _skin_regions(rig)])[g]
+        static = np.column_stack([static[:, :7], uv, static[:, 7:]]).astype(np.float32)
+        self.vbo_dynamic = self._keep(ctx.buffer(reserve=nr * 6 * 4, dynamic=True))
         self.vbo_static = self._keep(ctx.buffer(static.tobytes()))
-        self.vbo_tint = self._keep(ctx.buffer(reserve=n * 4 * 4))
+        self.vbo_tint = self._keep(ctx.buffer(reserve=nr * 4 * 4))
         self.vbo_tint.clear()
-        self.vbo_card = self._keep(ctx.buffer(card_coordinates(rig).tobytes()))
+        self.vbo_card = self._keep(ctx.buffer(np.ascontiguousarray(card_coordinates(rig)[g], np.float32).tobytes()))
         # the skin's triangles, then the other parts' (each in an order that reuses shaded vertices: the same
         # pixels, less vertex work), then the lashes, re-sorted farthest first in every frame
-        self.order = DrawOrder(rig)
+        self.order = DrawOrder(rig, triangles)
         self.ibo = self._keep(ctx.buffer(self.order.triangles.tobytes()))
         self.openings = EyeOpenings(rig)
         self._layout = [(self.vbo_dynamic, "3f 3f", "in_pos", "in_normal"),
-                        (self.vbo_static, "3f 1f 1f 1f 1f", "in_rest", "in_material", "in_inner", "in_cavity", "in_lid"),
+                        (self.vbo_static, "3f 1f 1f 1f 1f 2f 4f 2f", "in_rest", "in_material", "in_inner",
+                         "in_cavity", "in_lid", "in_uv", "in_owner", "in_skin"),
                         (self.vbo_tint, "4f", "in_tint"), (self.vbo_card, "2f", "in_card")]
         # (each compile reads only some of the attributes; the compiler drops the others)
         self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
@@ -151,6 +168,7 @@ class FaceRenderer:
         self.prog_parts = self._keep(_program(ctx, "face.frag.glsl", defines=("PARTS",)))
         self.vao_parts = self._keep(ctx.vertex_array(self.prog_parts, self._layout, index_buffer=self.ibo,
                                                      index_element_size=4, skip_errors=True))
+        self._build_wrinkle_map()
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
         self.depth_rb = self._keep(ctx.depth_renderbuffer((s, s), samples=self.samples))
@@ -163,6 +181,68 @@ class FaceRenderer:
         self._lip_pair = _inner_lip_pair(rig)
         self._set_static_uniforms()
         check_gl(ctx, "renderer set-up")
+
+    def _build_wrinkle_map(self) -> None:
+        maps, ctx = self.wrinkle_maps, self.ctx
+        if maps is None:  # a flat 1x1 map: every fold weight stays 0
+            self.wrinkle_tex = self._keep(ctx.texture((1, 1), 4, bytes([128] * 4)))
+            crop = (0.0, 0.0, 1.0, 1.0)
+        else:
+            if len(maps.geometry_names) + 1 > MAX_FOLDS:
+                raise RenderError(f"{maps.source}: {len(maps.geometry_names)} folds, the shader takes "
+                                  f"{MAX_FOLDS - 1}")
+            h, w, _ = maps.heights.shape
+            self.wrinkle_tex = self._keep(ctx.texture((w, h), 4, np.ascontiguousarray(maps.heights).tobytes()))
+            self.wrinkle_tex.build_mipmaps()
+            crop = maps.crop()
+        self.wrinkle_tex.repeat_x = self.wrinkle_tex.repeat_y = False
+        self.wrinkle_tex.filter = (moderngl.LINEAR_MIPMAP_NEAREST if maps is not None else moderngl.NEAREST,
+                                   moderngl.LINEAR if maps is not None else moderngl.NEAREST)
+        self._uniform("u_wrinkle_map", WRINKLE_TEXTURE_UNIT)
+        self._uniform("u_wrinkle_crop", crop)
+        self.wrinkles: dict = {}
+        self._write_fold_weights()
+
+    def set_wrinkles(self, weights: dict | None = None) -> None:
+        """Expression-wrinkle weights, ``{fold: (left, right)}`` with each 0..1 (the folds of
+        :func:`stimuli.facs.wrinkles.load_wrinkles`; :meth:`~stimuli.facs.wrinkles.WrinkleSet.weights` makes
+        them from AU weights). Folds not named have weight 0; ``None`` or ``{}`` removes every wrinkle. A rig
+        without wrinkle maps (:func:`~stimuli.rig.wrinkle_maps.wrinkle_maps_for`) accepts the weights, records
+        them and draws none (:meth:`parameters` says so)."""
+        folds = load_wrinkles()
+        clean = {}
+        for name, pair in (weights or {}).items():
+            if name not in folds.folds:
+                raise UnknownNameError("wrinkle fold", name, folds.names)
+            try:
+                left, right = (float(x) for x in pair)
+            except (TypeError, ValueError):
+                raise ValueError(f"wrinkle fold {name!r}: weights must be a (left, right) pair, got {pair!r}") from None
+            if not (0.0 <= left <= 1.0 and 0.0 <= right <= 1.0):
+                raise ValueError(f"wrinkle fold {name!r}: weights must lie in 0..1, got {pair!r}")
+            clean[name] = (left, right)
+        self.wrinkles = clean
+        with self.ctx:
+            self._write_fold_weights()
+
+    def _write_fold_weights(self) -> None:
+        left = np.zeros(MAX_FOLDS, np.float32)
+        right = np.zeros(MAX_FOLDS, np.float32)
+        if self.wrinkle_maps is not None and self.wrinkles:
+            lw, rw = self.wrinkle_maps.vertex_weights(self.wrinkles, load_wrinkles())
+            left[:len(lw)], right[:len(rw)] = lw, rw
+        self._uniform("u_fold_l", data=left.tobytes())
+        self._uniform("u_fold_r", data=right.tobytes())
+
+    def wrinkle_record(self) -> dict:
+        """What the wrinkles of the next frame are: the maps' version (or why there are none) and the non-zero
+        fold weights ``{fold: [left, right]}``."""
+        maps = self.wrinkle_maps
+        out = {"maps": None if maps is None else {"version": maps.version, "source": Path(maps.source).name},
+               "weights": {k: [round(v[0], 6), round(v[1], 6)] for k, v in self.wrinkles.items() if any(v)}}
+        if maps is None:
+            out["note"] = "this rig has no wrinkle maps (not the hm08 head): drawn without expression wrinkles"
+        return out
 
     def _programs(self):
         parts = (self._parts[0],) if self._parts is not None else ()
@@ -220,13 +300,13 @@ class FaceRenderer:
         tints = tuple((np.asarray(w, np.float32), np.asarray(d, np.float32)) for w, d in tints)
         if len(tints) > MAX_TINTS:
             raise ValueError(f"at most {MAX_TINTS} tints at once, got {len(tints)}")
-        weights = np.zeros((self.rig.n_vertices, MAX_TINTS), np.float32)
+        weights = np.zeros((len(self._gather), MAX_TINTS), np.float32)
         for i, (w, d) in enumerate(tints):
             if w.shape != (self.rig.n_vertices,) or d.shape != (3,):
                 raise ValueError(f"tint {i}: weights must have shape ({self.rig.n_vertices},) and delta (3,)")
             if not (np.isfinite(w).all() and np.isfinite(d).all()):
                 raise ValueError(f"tint {i}: weights and delta must be finite")
-            weights[:, i] = w
+            weights[:, i] = w[self._gather]
         self.tints = tints
         with self.ctx:
             self.vbo_tint.write(weights.tobytes())
@@ -298,13 +378,14 @@ class FaceRenderer:
     def _draw_geometry(self, v, view, pose) -> None:
         """Upload this frame's vertices and normals and set its per-frame uniforms."""
         normals = vertex_normals(v, self.rig.triangles)
-        self.vbo_dynamic.write(np.concatenate([v, normals], axis=1).tobytes())
+        self.vbo_dynamic.write(np.concatenate([v, normals], axis=1)[self._gather].tobytes())
         model = self.model_matrix(view, pose)
         self._uniform("u_mouth_light", self.mouth_opening(v))
         self._uniform("u_model", data=model.T.astype("f4").tobytes())
         self._uniform("u_model_rotation", data=np.ascontiguousarray(model[:3, :3].T, np.float32).tobytes())
         self._set_part_uniforms(v, model)
         ctx = self.ctx
+        self.wrinkle_tex.use(location=WRINKLE_TEXTURE_UNIT)
         ctx.enable(moderngl.DEPTH_TEST)
         # back faces are never seen on a valid face (the head is closed, the mouth cavity faces inward);
         # culling them halves the shading work on llvmpipe (the lashes, cards seen from both sides, are drawn
@@ -359,7 +440,8 @@ class FaceRenderer:
         """This frame's lashes (farthest first through the frame's view) and eye openings."""
         first, count = self.order.lashes
         if count:
-            self.ibo.write(self.order.lashes_sorted(v, self.camera.view @ model).tobytes(), offset=first * 12)
+            self.ibo.write(self.order.lashes_sorted(v[self._gather], self.camera.view @ model).tobytes(),
+                           offset=first * 12)
         openings = self.openings(v)
         self._uniform("u_opening", data=openings.astype(np.float32).tobytes())
         self._uniform("u_inner_corner", data=self.openings.inner_corners(v, openings).astype(np.float32).tobytes())
@@ -436,7 +518,7 @@ class FaceRenderer:
         for i, name in enumerate(MEASURED_REGIONS):
             if name in rig.region_names:
                 regions[:, i] = rig.region(name)
-        self.vbo_regions = self._keep(ctx.buffer(regions.tobytes()))
+        self.vbo_regions = self._keep(ctx.buffer(regions[self._gather].tobytes()))
         layout = self._layout + [(self.vbo_regions, "4f 4f 4f", "in_regions0", "in_regions1", "in_regions2")]
         # (the region pass does not read every attribute; the compiler drops those it ignores)
         self.region_vao = self._keep(ctx.vertex_array(self.region_prog, layout, index_buffer=self.ibo,
@@ -520,10 +602,23 @@ class FaceRenderer:
             "light": self.light.name,
             "background": list(self.background),
             "appearance": self.appearance.as_dict(),
+            "wrinkles": self.wrinkle_record(),
             "camera": {"view": self.camera.view.tolist(), "proj": self.camera.proj.tolist(),
                        "fov_y_deg": self.camera.fov_y_deg, "pivot": self.camera.pivot.tolist()},
             "gl_renderer": self.ctx.info.get("GL_RENDERER", "?") if self.ctx else "?",
         }
+
+
+def _skin_regions(rig) -> np.ndarray:
+    """(n, 2) float32 per vertex: the T-zone's weight (forehead, nose and the chin's middle: oilier, shinier
+    skin) and the pores' strength (larger on the nose and cheeks, fine on the lips), from the rig's regions
+    (a rig without them gets plain skin: 0 and 1)."""
+    def region(name):
+        return rig.region(name) if name in rig.region_names else np.zeros(rig.n_vertices, np.float32)
+    tzone = np.clip(np.maximum(np.maximum(region("forehead"), region("nose")), 0.6 * region("chin")), 0.0, 1.0)
+    pores = 1.0 + 0.5 * region("nose") + 0.25 * region("cheeks") - 0.8 * np.maximum(region("lips"),
+                                                                                     region("lips_inner"))
+    return np.column_stack([tzone, np.clip(pores, 0.1, 2.0)]).astype(np.float32)
 
 
 def _inner_lip_pair(rig) -> tuple[int, int, float]:

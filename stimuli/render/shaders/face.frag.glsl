@@ -1,6 +1,6 @@
-// Colour pass (multisampled): the face in linear light. surface.glsl and parts.glsl are prepended. Compiled
-// twice: for the skin, and with PARTS for the eyes, teeth, tongue and lashes. Alpha is the lashes' cover (they
-// are drawn last, blended); everything else is opaque.
+// Colour pass (multisampled): the face in linear light. surface.glsl, skin.glsl and parts.glsl are prepended.
+// Compiled twice: for the skin, and with PARTS for the eyes, teeth, tongue and lashes. Alpha is the lashes'
+// cover (they are drawn last, blended); everything else is opaque.
 
 in vec3 v_world;
 in vec3 v_normal;
@@ -29,6 +29,13 @@ void main() {
     f_color = vec4(shade(p.s, n, v) + part_sheen(p.sheen, n, v), part_alpha(p.alpha, n, v));
 #else
     Surface s = surface_at(mat, v_rest, v_cavity, v_inner, v_tint, v_lid);
+    // (the wrinkle fetch and the footprint use derivatives: taken outside the material branch)
+    float wrinkle = wrinkle_height();
+    vec2 fw = fwidth(v_rest.xy);
+    float footprint = max(fw.x, fw.y);
+    if (mat == SKIN) skin_detail(s, v_rest, v_cavity, wrinkle, footprint);
+    s.smooth_normal = n;
+    n = wrinkle_normal(n, v_world, s.height);
     n = surface_normal(s, n, u_model_rotation);
     f_color = vec4(shade(s, n, v), 1.0);
 #endif

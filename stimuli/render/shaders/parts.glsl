@@ -28,6 +28,9 @@ Surface plain_surface(vec3 albedo, float gloss, float occlusion) {
     s.occlusion = occlusion;
     s.tint_share = 0.0;
     s.bump = vec2(0.0);
+    s.height = 0.0;             // no wrinkles on the parts
+    s.detail = vec3(1.0);       // and all the diffuse light follows the one normal (shade() reads both)
+    s.smooth_normal = vec3(0.0);
     return s;
 }
 
