@@ -3,7 +3,8 @@
 ``stimuli/facs/data/appearance.toml`` holds, for each AU, the changes Ekman, Friesen & Hager (2002) list (the
 movement of features, changes of shape, bulges, and the wrinkles and furrows that appear), the rig regions where
 they are seen, the expression folds the AU drives and, where one was found, a real-face magnitude with its
-source. The AU atlas shows them beside the renders; the tests check each AU against its regions.
+source. The expression folds each AU drives come from ``stimuli/facs/data/wrinkles.toml``
+(:mod:`stimuli.facs.wrinkles`), the one place that names them. The tests check each AU against its regions.
 
 >>> appearance(4).regions
 ('brows', 'forehead', 'upper_lids')
@@ -20,6 +21,7 @@ from importlib import resources
 
 from ..errors import UnknownNameError
 from .au_table import au_info
+from .wrinkles import load_wrinkles
 
 __all__ = ["AUAppearance", "appearance", "appearance_codes", "appearance_sources"]
 
@@ -38,7 +40,7 @@ class AUAppearance:
     regions : tuple of str
         Rig regions (:mod:`stimuli.rig.regions`) where the change is seen at high intensity.
     wrinkles : tuple of str
-        The expression folds the AU drives (names of ``stimuli/facs/data/wrinkles.toml``).
+        The expression folds the AU drives (:mod:`stimuli.facs.wrinkles`), by name.
     magnitude : str
         A real-face figure with its source key, or ``""``.
     """
@@ -61,8 +63,10 @@ def _table() -> tuple[dict[int, AUAppearance], dict[str, str]]:
         if entry["name"] != au_info(code).name:
             raise ValueError(f"appearance.toml: au.{key} is named {entry['name']!r}, FACS 2002 says "
                              f"{au_info(code).name!r}")
-        out[code] = AUAppearance(code, entry["name"], tuple(entry["changes"]), tuple(entry["regions"]),
-                               tuple(entry.get("wrinkles", ())), entry.get("magnitude", ""))
+        folds = load_wrinkles()
+        driven = tuple(n for n in folds.names if code in folds.folds[n].drivers)
+        out[code] = AUAppearance(code, entry["name"], tuple(entry["changes"]), tuple(entry["regions"]), driven,
+                                 entry.get("magnitude", ""))
     return out, dict(data["sources"])
 
 
