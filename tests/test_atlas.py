@@ -70,7 +70,7 @@ def test_the_rows_are_every_supported_code_with_the_sides_a_researcher_checks():
     assert "L4" not in keys and "AU51" in keys and "AU61" in keys
     assert len(rows) == len(mapping.supported_codes()) + 2 * len(UNILATERAL_CHECKS) + 2
     l12 = rows[keys.index("L12")]
-    assert l12.title == "L12 Lip Corner Puller" and l12.shapes == (("mouthSmileLeft", 1.0),)
+    assert l12.title == "L12 Lip Corner Puller" and l12.shapes == (("fx/strict/mouthSmileLeft", 1.0),)
     assert "approximation" not in l12.notes and rows[keys.index("AU11")].notes
     missing = {u.unit.code: u.reason for u in unsupported_codes(mapping)}
     assert set(missing) == {31, 35, 36, 37} and "masseter" in missing[31]
@@ -86,7 +86,7 @@ def test_every_file_is_there_and_the_page_names_each_au(atlas):
     for title in ("AU4 Brow Lowerer", "AU12 Lip Corner Puller", "L12 Lip Corner Puller", "R12 Lip Corner Puller",
                   "AU38 Nostril Dilator"):
         assert title in text
-    assert "subject's left" in text and "mouthSmileLeft 1" in text and "browDownLeft 1" in text
+    assert "subject's left" in text and "fx/strict/mouthSmileLeft 1" in text and "fx/brow-lower-left 1" in text
     assert "Jaw Clencher" in text and "masseter" in text  # unsupported, with the mapping's reason
     assert [u["code"] for u in record["unsupported"]] == [31]
     for src in page.images:

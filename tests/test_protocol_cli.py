@@ -57,7 +57,7 @@ def test_validate_is_listed_in_the_help():
 def test_public_surface():
     assert sorted(stimuli.protocol.__all__) == sorted([
         "load_protocol", "validate_file", "check_file", "expand", "Problem", "ProtocolError", "Protocol",
-        "ProtocolModel", "StimulusRequest", "FACTOR_KEYS", "SCHEMA_VERSION", "canonical_json"])
+        "ProtocolModel", "protocol_model", "StimulusRequest", "FACTOR_KEYS", "SCHEMA_VERSION", "canonical_json"])
     for name in stimuli.protocol.__all__:
         assert getattr(stimuli.protocol, name) is not None
     assert issubclass(stimuli.protocol.ProtocolError, stimuli.FacsimError)
