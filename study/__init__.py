@@ -14,5 +14,6 @@ Where a click becomes a stored row:
 * ``study/web/`` -- the browser client: jsPsych 8 and its stock plugins from npm (``npm ci``), and
   the ES modules of ``client/``, which map plan nodes onto those plugins and keep an outbox of unsent records;
 * :mod:`study.export` -- the tidy table, the raw records and the Psych-DS layout;
-* :mod:`study.commands` -- ``facsim serve`` and ``facsim export``.
+* :mod:`study.commands` -- ``facsim serve`` and ``facsim export``;
+* :mod:`study.clock` -- the clocks the store, the session cache and the export read (a test drives its own).
 """

@@ -37,6 +37,7 @@ from stimuli.output.files import check_replaceable, fsync_dir, replace_folder
 from stimuli.errors import FacsimError
 from stimuli.versions import facsim_version
 
+from ..clock import SYSTEM, Clock
 from .columns import describe_column, type_word
 from .tidy import Table, _session_dict, records_of
 
@@ -75,10 +76,11 @@ def _file_names(studies: list[str]) -> dict[str, str]:
     return out
 
 
-def write_dataset(store, out_dir, study: str | None = None) -> Path:
+def write_dataset(store, out_dir, study: str | None = None, *, clock: Clock = SYSTEM) -> Path:
     """Write the records of ``store`` (every study, or ``study`` only) as a Psych-DS folder ``out_dir`` (see
-    the module docstring); returns its path. :class:`ExportError` when ``study`` has no session in the store,
-    or ``out_dir`` exists and holds anything but an earlier export."""
+    the module docstring); returns its path. ``dateCreated`` is read from ``clock`` (:mod:`study.clock`).
+    :class:`ExportError` when ``study`` has no session in the store, or ``out_dir`` exists and holds anything
+    but an earlier export."""
     out = Path(out_dir)
     present = sorted({entry["study"] for entry in store.summary()})
     if study is not None and study not in present:
@@ -89,7 +91,7 @@ def write_dataset(store, out_dir, study: str | None = None) -> Path:
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
     try:
-        _build(store, tmp, studies)
+        _build(store, tmp, studies, clock.now())
         _move_into_place(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -105,7 +107,7 @@ def _move_into_place(tmp: Path, out: Path) -> None:
     replace_folder(tmp, out, _check_target)
 
 
-def _build(store, folder: Path, studies: list[str]) -> None:
+def _build(store, folder: Path, studies: list[str], created: _dt.datetime) -> None:
     names = _file_names(studies)
     (folder / "data").mkdir()
     (folder / "raw_data").mkdir()
@@ -152,7 +154,7 @@ def _build(store, folder: Path, studies: list[str]) -> None:
         empty = Table().frame()
         for column in empty.columns:
             columns.setdefault(column, set()).add(type_word(empty[column].dtype))
-    description = _description(columns, files, studies, summary)
+    description = _description(columns, files, studies, summary, created)
     _write_text(folder / "dataset_description.json", json.dumps(description, indent=2, ensure_ascii=False) + "\n")
     _write_text(folder / "README.md", _readme(studies, names, summary))
     fsync_dir(folder / "data")
@@ -160,8 +162,8 @@ def _build(store, folder: Path, studies: list[str]) -> None:
     fsync_dir(folder)
 
 
-def _description(columns: dict[str, set[str]], files: list[dict], studies: list[str],
-                 summary: list[str]) -> dict:
+def _description(columns: dict[str, set[str]], files: list[dict], studies: list[str], summary: list[str],
+                 created: _dt.datetime) -> dict:
     variables = []
     for column, kinds in columns.items():
         _, text, unit = describe_column(column)
@@ -180,7 +182,7 @@ def _description(columns: dict[str, set[str]], files: list[dict], studies: list[
                         "face shown, with the response, its correctness, timing, ratings, the browser and the "
                         f"participant's demographic answers. Studies: {what}."),
         "schemaVersion": SCHEMA_VERSION,
-        "dateCreated": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
+        "dateCreated": created.replace(microsecond=0).isoformat(),
         "keywords": ["facial expression", "emotion recognition", "FACS", "avatar", "facsim"],
         "isAccessibleForFree": True,
         "measurementTechnique": f"online experiment (jsPsych 8), facsim {facsim_version()}",

@@ -26,6 +26,7 @@ from stimuli.protocol import load_protocol
 from stimuli.rig import FaceRig
 
 from ..catalogue import Catalogue
+from ..clock import SYSTEM, Clock
 from ..designer.routes import DesignerRoutes
 from ..plan import build_plan, choose_condition, conditions
 from ..store import RecordIn, Store
@@ -122,12 +123,13 @@ def resolve_token(store, *, env: Optional[dict] = None, new: bool = False) -> tu
 
 def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-study.db", cache_dir=None,
                store=None, token_hash_value: Optional[str] = None, web_dir: Path = WEB_DIR,
-               commit: str = "group") -> Starlette:
+               commit: str = "group", clock: Clock = SYSTEM) -> Starlette:
     """The study app for one protocol file and the stimulus set made from it.
 
     ``cache_dir`` holds the metadata-free copies of the images (default ``STIMULI_DIR/.served``); ``store``
     (a :class:`study.store.Store`) is opened from ``db_url`` when not given; the experimenter token comes from
-    :func:`resolve_token` unless ``token_hash_value`` is given."""
+    :func:`resolve_token` unless ``token_hash_value`` is given; ``clock`` (:mod:`study.clock`) times the
+    session cache and the store opened here."""
     protocol = load_protocol(protocol_path)
     stimuli_dir = Path(stimuli_dir)
     catalogue = Catalogue.build(stimuli_dir, Path(cache_dir) if cache_dir else stimuli_dir / ".served")
@@ -138,14 +140,14 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     web = WebFiles(web_dir)
     own_store = store is None
     if store is None:
-        store = Store(db_url, commit=commit)
+        store = Store(db_url, commit=commit, clock=clock)
     if token_hash_value is None:
         token_hash_value, token = resolve_token(store)
         if token:
             log.warning("experimenter token (shown once; set %s to choose your own): %s", TOKEN_ENV, token)
     state = StudyState(protocol=protocol, catalogue=catalogue, store=store, token_hash=token_hash_value,
                        conditions=conditions(protocol))
-    api = ParticipantAPI(state)
+    api = ParticipantAPI(state, clock=clock)
     pages = ExperimenterPages(state)
     designer = DesignerRoutes(FaceRig.default(), guard=pages.refusal)
 

@@ -8,7 +8,8 @@
 A process caches each session it serves (the plan, decoded once; the key hash and status, trusted for
 ``CACHE_S``). While the app runs, :meth:`ParticipantAPI.keep_fresh` re-reads the key hash and status of every
 session in use in one query every ``CACHE_S / 2``, so a request never waits for that read; a session the
-refresher has not reached in time is read by the request itself, as before.
+refresher has not reached in time is read by the request itself. Those intervals are measured on the API's
+``clock`` (:mod:`study.clock`).
 
 Every body is validated whole before anything is stored (:mod:`study.server.bodies`); a record is accepted
 only for a node of the session's plan that records, with data of that node's kind that fits the node. Writes
@@ -23,7 +24,6 @@ import json
 import logging
 import re
 import secrets
-import time
 from typing import Any
 from urllib.parse import quote
 
@@ -33,6 +33,7 @@ from starlette.responses import Response
 
 from stimuli.protocol.presentation import PLATFORM_PARAMETERS
 
+from ..clock import SYSTEM, Clock
 from .bodies import RECORD_MODELS, NodeSpec, RecordsBody, SessionBody, check_against_node
 
 __all__ = ["ParticipantAPI", "PROLIFIC_REDIRECT"]
@@ -75,10 +76,9 @@ class _Cached:
 
     __slots__ = ("row", "specs", "until", "recorded", "used")
 
-    def __init__(self, row, recorded: set[int] | None):
+    def __init__(self, row, recorded: set[int] | None, now: float):
         self.specs = tuple(NodeSpec.of(node) for node in row.plan)
         self.row = dataclasses.replace(row, plan=[])
-        now = time.monotonic()
         self.used, self.until = now, now + CACHE_S
         self.recorded = recorded
 
@@ -90,10 +90,12 @@ class _Cached:
 
 
 class ParticipantAPI:
-    """The participant endpoints over one study (``state``: :class:`study.server.app.StudyState`)."""
+    """The participant endpoints over one study (``state``: :class:`study.server.app.StudyState`); ``clock``
+    times the session cache (:data:`study.clock.SYSTEM`)."""
 
-    def __init__(self, state):
+    def __init__(self, state, clock: Clock = SYSTEM):
         self.state = state
+        self.clock = clock
         self._cache: dict[str, _Cached] = {}
         self._refresh_failed_at = None
 
@@ -102,14 +104,13 @@ class ParticipantAPI:
     async def keep_fresh(self) -> None:
         """Run for the app's lifetime (its lifespan starts it): every ``CACHE_S / 2`` seconds, :meth:`refresh`.
         Without it every session's next request after ``CACHE_S`` re-reads its key and status itself; with
-        hundreds of participants those reads come in bursts that delay every request (measured: p99 211 against
-        53 ms in the handler at 1,000 submissions/s, bench/README.md)."""
+        hundreds of participants those reads come in bursts that delay every request (bench/README.md)."""
         while True:
-            await asyncio.sleep(CACHE_S / 2)
+            await self.clock.sleep(CACHE_S / 2)
             try:
                 await self.refresh()
             except Exception as exc:  # noqa: BLE001 - the store is down: requests read (and report) themselves
-                now = time.monotonic()
+                now = self.clock.monotonic()
                 if self._refresh_failed_at is None or now - self._refresh_failed_at > 60:
                     log.warning("could not refresh the cached sessions (%s); requests read them themselves", exc)
                 self._refresh_failed_at = now
@@ -121,7 +122,7 @@ class ParticipantAPI:
         seconds, and trust them for ``CACHE_S`` from the moment the read began. A session that a request changed
         meanwhile keeps the request's row; a session gone from the store (or now of another protocol) leaves the
         cache. Returns the number of sessions refreshed."""
-        began = time.monotonic()
+        began = self.clock.monotonic()
         seen = {sid: (entry, entry.row) for sid, entry in self._cache.items() if began - entry.used < ACTIVE_S}
         if not seen:
             return 0
@@ -180,7 +181,7 @@ class ParticipantAPI:
                 key = await st.store.rotate_key(row.id)
                 row = await st.store.get_session(row.id)
         recorded = await st.store.recorded_nodes(row.id)
-        self._cache[row.id] = _Cached(row, set(recorded))
+        self._cache[row.id] = _Cached(row, set(recorded), self.clock.monotonic())
         return _json({"session": row.id, "key": key, "status": row.status, "title": st.title,
                       "nodes": st.public_nodes(row), "recorded": recorded})
 
@@ -266,12 +267,12 @@ class ParticipantAPI:
         if not _SESSION.match(sid):
             return _error(404, "no such session")
         entry = self._cache.get(sid)
-        now = time.monotonic()
+        now = self.clock.monotonic()
         if entry is None:  # the plan never changes: read (and decode) it once per process
             row = await self.state.store.get_session(sid)
             if row is None or row.protocol_hash != self.state.protocol.hash:
                 return _error(404, "no such session")
-            entry = _Cached(row, None)
+            entry = _Cached(row, None, now)
             if len(self._cache) > 100_000:
                 self._cache.clear()
             self._cache[sid] = entry

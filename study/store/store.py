@@ -46,7 +46,6 @@ import hmac
 import json
 import re
 import secrets
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Sequence
@@ -59,6 +58,7 @@ from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 
 from stimuli.errors import FacsimError
 
+from ..clock import SYSTEM, Clock
 from .tables import STATUSES, STORE_VERSION, meta, metadata, plans, records, sessions
 from .writer import Writer, WriterClosed
 
@@ -172,13 +172,14 @@ class Store:
 
     ``url``: the database (see the module docstring), default ``sqlite:///facsim-study.db``; a SQLite file's
     folder is made if missing. ``commit``: ``group`` (default) or ``each`` (:data:`COMMIT_MODES`).
-    ``max_batch``: most writes in one group commit (default 1024). Tables are created on open; a store
+    ``max_batch``: most writes in one group commit (default 1024). ``clock``: where the times it writes come
+    from (:data:`study.clock.SYSTEM`; :mod:`study.clock`). Tables are created on open; a store
     written by another layout version is refused. Close it (or use it as a context manager) to stop the
     writer after it has run every write already queued.
     """
 
     def __init__(self, url: str = "sqlite:///facsim-study.db", *, commit: Literal["group", "each"] = "group",
-                 max_batch: int = 1024) -> None:
+                 max_batch: int = 1024, clock: Clock = SYSTEM) -> None:
         self._raw_url = str(url) if "://" in str(url) else "sqlite:///" + str(url)  # a bare path: a SQLite file
         self._url = _mask(self._raw_url)
         self._writer: Writer | None = None  # set once the store is open (close() is safe before that)
@@ -187,6 +188,7 @@ class Store:
         if isinstance(max_batch, bool) or not isinstance(max_batch, int) or max_batch < 1:
             raise StoreError(f"max_batch must be an int >= 1, got {max_batch!r}")
         self.commit, self.max_batch = commit, max_batch
+        self.clock = clock
         sa_url = self._parse(self._raw_url)
         self.backend = sa_url.get_backend_name()
         self._password = sa_url.password
@@ -370,7 +372,7 @@ class Store:
             if chosen is None:
                 return None, None, False
             condition, seed, plan = self._check_choice(chosen)
-            key, now = secrets.token_urlsafe(24), time.time()
+            key, now = secrets.token_urlsafe(24), self.clock.time()
             row = dict(id=secrets.token_urlsafe(16), key_hash=_hash_key(key), study=study,
                        protocol_hash=protocol_hash, participant=participant, platform=platform, params=params_json,
                        condition=condition, seed=seed,
@@ -423,7 +425,7 @@ class Store:
         def op(conn: Connection) -> str:
             key = secrets.token_urlsafe(24)
             done = conn.execute(update(sessions).where(sessions.c.id == session_id).values(
-                key_hash=_hash_key(key), updated_at=time.time()))
+                key_hash=_hash_key(key), updated_at=self.clock.time()))
             if done.rowcount == 0:
                 raise self._unknown(session_id)
             return key
@@ -443,7 +445,7 @@ class Store:
             raise StoreError(f"unknown session status {status!r}; valid values: {', '.join(STATUSES)}")
 
         def op(conn: Connection) -> SessionRow:
-            now = time.time()
+            now = self.clock.time()
             values: dict[str, Any] = {"status": status, "updated_at": now}
             if status == "complete":
                 values["completed_at"] = func.coalesce(sessions.c.completed_at, now)
@@ -507,7 +509,7 @@ class Store:
         indices = sorted(rows)
 
         def op(conn: Connection) -> list[int]:
-            now = time.time()
+            now = self.clock.time()
             if conn.execute(self._touch, {"sid": session_id, "now": now}).rowcount == 0:
                 raise self._unknown(session_id)
             if rows:
@@ -522,7 +524,7 @@ class Store:
         """Every submit of one batch as two statements: one ``updated_at`` update per session, one insert of
         every record. An unknown session among them raises, and the writer runs the batch op by op, so it fails
         alone (with its own message)."""
-        now = time.time()
+        now = self.clock.time()
         sids = list(dict.fromkeys(op.session_id for op in ops))
         touched = conn.execute(self._touch, [{"sid": sid, "now": now} for sid in sids]).rowcount
         if touched != len(sids):
@@ -612,7 +614,7 @@ class Store:
         other active ones; started = completed + declined + abandoned + active) and ``records`` (stored).
         """
         s = sessions
-        cutoff = time.time() - abandoned_after_s
+        cutoff = self.clock.time() - abandoned_after_s
         per_session = select(records.c.session_id, func.count().label("n")).group_by(records.c.session_id).subquery()
         stale = and_(s.c.status == "active", s.c.updated_at < cutoff)
         fresh = and_(s.c.status == "active", s.c.updated_at >= cutoff)
