@@ -3,19 +3,19 @@
     python docs/designer_screen.py [-o docs/screenshots/11-designer.png] [--window 1400x980]
 
 The real ``facsim design`` server (a subprocess) and Debian's Chromium through Playwright (the browser tests'
-launcher). The link opens a face between happiness and sadness with a left-sided AU12 added, three-quarter left;
+server and launcher, ``tests/fixtures/``). The link opens a face between happiness and sadness with a left-sided AU12 added, three-quarter left;
 the screenshot is taken once the exact frame is on the canvas and "Save this face" has been pressed.
 """
 
 from __future__ import annotations
 
 import argparse
-import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-sys.path.insert(0, str(REPO / "tests"))
+sys.path.insert(0, str(REPO))
 
 LINK = "?map=0.35,0.55&au=L12:0.3&au=5:0.2&view=three-quarter-left&skin=preset:ita-light"
 
@@ -27,16 +27,12 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     from playwright.sync_api import sync_playwright
 
-    from study.commands import wait_until_up
-    from study_browser import free_port, launch
+    from tests.fixtures.browser import launch
+    from tests.fixtures.servers import DesignServer
 
-    port = free_port()
-    server = subprocess.Popen([sys.executable, "-m", "facsim", "design", "--no-browser", "--port", str(port)],
-                              cwd=REPO)
-    try:
-        url = f"http://127.0.0.1:{port}"
-        if wait_until_up(url, 60, server) != "up":
-            raise SystemExit("facsim design did not start")
+    with tempfile.TemporaryDirectory(prefix="facsim-designer-screen-") as tmp, \
+            DesignServer(Path(tmp) / "designer.log") as server:
+        url = server.url
         w, h = (int(v) for v in args.window.split("x"))
         with sync_playwright() as p:
             browser = launch(p)
@@ -49,9 +45,6 @@ def main(argv=None) -> int:
             args.output.parent.mkdir(parents=True, exist_ok=True)
             page.screenshot(path=str(args.output), full_page=True)
             browser.close()
-    finally:
-        server.terminate()
-        server.wait(timeout=20)
     print(args.output)
     return 0
 

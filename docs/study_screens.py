@@ -17,7 +17,7 @@ PNG is saved per kind of screen:
 Two more participants (one who declines, one who stops half-way) give the dashboard something to count; it is
 reached through its login form with the token the server was started with.
 
-The server, the browser and the click-through driver are those of the browser tests (``tests/study_browser.py``).
+The server, the browser and the click-through driver are those of the browser tests (``tests/fixtures/``).
 """
 
 from __future__ import annotations
@@ -32,13 +32,12 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.study_browser import (_SCREEN, Console, Driver, StudyServer, launch, make_study,  # noqa: E402
-                                 require_browser, wait_done, wait_state)
+from tests.fixtures.browser import _SCREEN, ClientHooks, Console, Driver, launch, missing_browser  # noqa: E402
+from tests.fixtures.servers import TOKEN, StudyServer  # noqa: E402
+from tests.fixtures.studies import StudyBuilder  # noqa: E402
 
 SEED = REPO / "protocols" / "alkawaz2015.toml"
-#: the experimenter token ``StudyServer`` starts the server with (``FACSIM_TOKEN``)
-TOKEN = "browser-tests-token-0123456789"
-
+HOOKS = ClientHooks()
 #: the study tables added to the seed protocol
 STUDY_TABLES = '''
 [presentation]
@@ -213,14 +212,14 @@ class Screens:
         raise AssertionError(f"no screen to answer within {timeout} s: {s}")
 
     def run(self) -> dict:
-        wait_state(self.page, "running")
+        HOOKS.wait_state(self.page, "running")
         self.nodes = {n["index"]: n for n in self.page.evaluate("() => window.facsim.nodes")}
         while (s := self.next_screen()) is not None:
             name = self.which(s)
             if name:
                 self.shoot(name)
             self.driver.step()
-        h = wait_done(self.page)
+        h = HOOKS.wait_done(self.page)
         if h["state"] != "complete":
             raise AssertionError(f"the session ended as {h['state']!r}, not complete")
         # the end screen says "taking you back" and goes to Prolific 1.5 s later (answered 204 here: no move)
@@ -258,10 +257,9 @@ def main() -> None:
     args = ap.parse_args()
     width, _, height = args.window.partition("x")
     viewport = {"width": int(width), "height": int(height)}
-    try:
-        require_browser()
-    except BaseException as e:  # noqa: BLE001 - pytest.skip's exception, outside pytest
-        raise SystemExit(f"cannot make the screenshots: {e}") from None
+    why = missing_browser()
+    if why:
+        raise SystemExit(f"cannot make the screenshots: {why}")
     from playwright.sync_api import sync_playwright
 
     text = protocol_text()  # before anything is deleted: a seed this script no longer fits stops it here
@@ -273,7 +271,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory(prefix="facsim-screens-") as tmp:
         work = (args.work or Path(tmp)).resolve()
         print(f"rendering the study in {work}")
-        study = make_study(work / "study", text)
+        study = StudyBuilder(work / "study")(text=text)
         (work / "db").mkdir(parents=True, exist_ok=True)
         errors: list[str] = []
         with StudyServer(study, work / "db" / "study.db") as server, sync_playwright() as p:
@@ -298,11 +296,11 @@ def main() -> None:
                     page = context.new_page()
                     console = Console(page)
                     page.goto(study_link(server, PARTICIPANTS[who]))
-                    wait_state(page, "running")
+                    HOOKS.wait_state(page, "running")
                     driver = Driver(page, decline=who == "declines")
                     if who == "declines":
                         driver.finish()
-                        wait_done(page)
+                        HOOKS.wait_done(page)
                     else:
                         form = next(n["index"] for n in page.evaluate("() => window.facsim.nodes")
                                     if n["kind"] == "demographics")

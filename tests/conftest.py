@@ -1,6 +1,11 @@
-"""Shared fixtures: the default rig, one EGL context per session, renderers that fail the test on GL errors."""
+"""Every shared fixture of the tests. The parts behind them are plain modules in ``tests/fixtures/`` (only this
+file imports them)."""
 
 from __future__ import annotations
+
+import doctest
+import importlib
+from functools import partial
 
 import numpy as np
 import pytest
@@ -9,7 +14,11 @@ from stimuli.render.context import create_context
 from stimuli.render.renderer import FaceRenderer
 from stimuli.rig import FaceRig
 
+from .fixtures import analysis, assets, golden, postgres, servers, studies
+from .fixtures import browser as browsers, clock as clocks, node as nodejs, obj_head as heads
+from .fixtures import protocols as protocol_files, study_app as apps
 
+# ------------------------------------------------------------------------------------------- rendering
 @pytest.fixture(scope="session")
 def rig() -> FaceRig:
     return FaceRig.default()
@@ -47,9 +56,184 @@ def zeros(rig):
 
 
 @pytest.fixture(scope="session")
-def pg_url():
-    """URL of a real PostgreSQL database (``tests/pg_server.py``): CI's, or a throwaway cluster; skips if none."""
-    from .pg_server import postgres_url
+def golden_faces() -> golden.GoldenFaces:
+    """The golden faces, their size, how they are drawn and where their images are (``tests/fixtures/golden.py``)."""
+    return golden.GoldenFaces()
 
-    with postgres_url() as url:
+
+@pytest.fixture(params=golden.GOLDEN_FACES, ids=[f"{r}-{e}" for r, e in golden.GOLDEN_FACES])
+def golden_face(request) -> tuple[str, str]:
+    """``(recipes, expression)``: a test that takes it runs once per golden face."""
+    return request.param
+
+
+# ------------------------------------------------------------------------------------------- assets and rigs
+@pytest.fixture(scope="session")
+def wheel_cache():
+    """Where the source wheels of the packaged assets are downloaded and kept (``FACSIM_WHEEL_CACHE``)."""
+    return assets.WHEEL_CACHE
+
+
+@pytest.fixture(scope="session")
+def assert_same_arrays():
+    """``assert_same_arrays(rebuilt, stored)``: a rebuilt asset has the stored one's arrays."""
+    return assets.assert_same_arrays
+
+
+@pytest.fixture(scope="session")
+def obj_head() -> heads.ObjHead:
+    """An OBJ rig folder made here: ``obj_head.write(folder)``, its mesh and targets."""
+    return heads.ObjHead()
+
+
+# ------------------------------------------------------------------------------------------- protocols, studies
+@pytest.fixture
+def protocols(tmp_path) -> protocol_files.ProtocolFiles:
+    """Protocol files in this test's folder: ``protocols.write(body)``, ``protocols.load(body)``, ``.ids``,
+    ``.by_key``, ``.HEAD``."""
+    return protocol_files.ProtocolFiles(tmp_path)
+
+
+@pytest.fixture(scope="session")
+def make_study(tmp_path_factory) -> studies.StudyBuilder:
+    """``make_study("rich")`` (a protocol of ``tests/studies/``, default ``basic``) or ``make_study(text=...)``:
+    the protocol file and its rendered stimulus set, made once per session."""
+    return studies.StudyBuilder(tmp_path_factory.mktemp("studies"))
+
+
+@pytest.fixture
+def study_app(tmp_path) -> apps.StudyApps:
+    """``study_app(study, clock=...)``: a test client of the study app in-process, on a SQLite file in this
+    test's folder (``.open_session``, ``.post_records``, ``.record``, ``.recording``)."""
+    return apps.StudyApps(tmp_path)
+
+
+@pytest.fixture(scope="session")
+def make_clock():
+    """``make_clock(tick=0.0)``: a new clock moved by hand (:class:`~tests.fixtures.clock.ManualClock`), for the
+    ``clock=`` of the store, the app and the export."""
+    return clocks.ManualClock
+
+
+@pytest.fixture
+def clock(make_clock) -> clocks.ManualClock:
+    """A clock this test moves by hand: ``clock.advance(s)``."""
+    return make_clock()
+
+
+@pytest.fixture(scope="session")
+def analysis_kit() -> analysis.AnalysisKit:
+    """The trial list of a rendered set, a standard observer, an export folder of simulated rows, a report
+    page's reader."""
+    return analysis.AnalysisKit()
+
+
+@pytest.fixture(scope="session")
+def doctests():
+    """``doctests("module.name")``: the module's docstring examples run (there must be some) and pass."""
+
+    def run(name: str, optionflags: int = doctest.ELLIPSIS) -> None:
+        result = doctest.testmod(importlib.import_module(name), optionflags=optionflags)
+        assert result.attempted > 0, f"{name} has no runnable example"
+        assert result.failed == 0, f"{result.failed} docstring example(s) failed in {name}"
+
+    return run
+
+
+# ------------------------------------------------------------------------------------------- servers, browser
+@pytest.fixture(scope="module")
+def serve(tmp_path_factory):
+    """``serve.study(study)`` (``facsim serve``) and ``serve.designer()`` (``facsim design``): real servers
+    started for this module (each on its own port and database) and stopped at its end."""
+    pool = servers.Servers(tmp_path_factory.mktemp("servers"))
+    yield pool
+    pool.close()
+
+
+@pytest.fixture(scope="session")
+def chromium() -> str:
+    """Debian's Chromium; skips (with the reason) where it, Playwright or the npm client is missing."""
+    why = browsers.missing_browser()
+    if why:
+        pytest.skip(why)
+    return browsers.CHROMIUM
+
+
+@pytest.fixture(scope="module")
+def browser(chromium):
+    """Chromium through Playwright, for this module."""
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        launched = browsers.launch(p)
+        yield launched
+        launched.close()
+
+
+@pytest.fixture
+def new_page(browser):
+    """``new_page(width, height)``: a page in a fresh browser context (its own localStorage, so its own
+    participant), and the page's :class:`~tests.fixtures.browser.Console`; ``new_page(context=c)``: a page in
+    the context ``c``."""
+    contexts = []
+
+    def make(width: int = 1000, height: int = 700, *, context=None):
+        if context is None:
+            context = browser.new_context(viewport={"width": width, "height": height})
+            contexts.append(context)
+        page = context.new_page()
+        return page, browsers.Console(page)
+
+    yield make
+    for context in contexts:
+        context.close()
+
+
+@pytest.fixture(scope="session")
+def hooks() -> browsers.ClientHooks:
+    """The study client's test hooks on a page: ``hooks.read(page)``, ``.wait_state``, ``.wait_done``,
+    ``.driver(page)`` (answers its screens)."""
+    return browsers.ClientHooks()
+
+
+@pytest.fixture(scope="session")
+def node() -> str:
+    """The ``node`` executable; skips (with the reason) where it is missing or too old."""
+    exe, why = nodejs.find_node()
+    if exe is None:
+        pytest.skip(why)
+    return exe
+
+
+@pytest.fixture(scope="session")
+def declared_fields(node) -> dict:
+    """kind -> the record fields the client's node builder of that kind declares."""
+    return nodejs.declared_fields(node)
+
+
+@pytest.fixture(scope="session")
+def check_declared(declared_fields):
+    """``check_declared(kind, data, where)``: a stored record's data has exactly the fields its kind declares."""
+    return partial(nodejs.check_declared, declared_fields)
+
+
+# ------------------------------------------------------------------------------------------- PostgreSQL
+@pytest.fixture(scope="session")
+def pg_url():
+    """URL of a real PostgreSQL database (``tests/fixtures/postgres.py``): CI's, or a throwaway cluster; skips
+    if none."""
+    with postgres.postgres_url() as url:
         yield url
+
+
+@pytest.fixture
+def pg_db(pg_url):
+    """URL of a schema of this test's own in :func:`pg_url`'s database (dropped after it)."""
+    with postgres.pg_schema(pg_url) as url:
+        yield url
+
+
+@pytest.fixture(scope="session")
+def pg_admin_url(pg_url) -> str:
+    """:func:`pg_url` as psycopg takes it, for connections beside the store's."""
+    return postgres.libpq_url(pg_url)

@@ -3,7 +3,6 @@ through JSON, no silent NaN, and the same answers from the Psych-DS CSV as from 
 
 from __future__ import annotations
 
-import doctest
 import importlib
 import json
 
@@ -69,9 +68,8 @@ def test_public_surface_is_what_we_meant(module):
 
 
 @pytest.mark.parametrize("module", ["analysis", "analysis.scores.unbiased", "analysis.domain"])
-def test_docstring_examples(module):
-    result = doctest.testmod(importlib.import_module(module), optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
+def test_docstring_examples(module, doctests):
+    doctests(module)
 
 
 @pytest.fixture(scope="module")

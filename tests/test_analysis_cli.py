@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,8 +15,6 @@ import pandas as pd
 import pytest
 
 from stimuli.protocol import load_protocol
-
-from .test_analysis_report import manifest_trials, observer, parse_page, write_export
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -125,12 +122,11 @@ def _session(store, protocol, catalogue, participant: str, seed: int, *, protoco
     store.submit_sync(row.id, records, protocol_hash=row.protocol_hash)
     if complete:
         store.set_status_sync(row.id, "complete")
-    time.sleep(0.002)
     return n_trials
 
 
 @pytest.fixture(scope="module")
-def stored(tmp_path_factory):
+def stored(make_study, make_clock, tmp_path_factory):
     """A real export of STORED: p01-p06 fine; p07 fails one of two attention checks; p08 leaves halfway; p09
     is simulated; p10 has two responses too fast, one too slow and a time-out; p11 took part under another
     version of the protocol (another hash)."""
@@ -138,14 +134,12 @@ def stored(tmp_path_factory):
     from study.export import write_dataset
     from study.store import Store
 
-    from .study_set import make_study
-
     root = tmp_path_factory.mktemp("analyse-cli")
-    protocol_path, stimuli = make_study(root / "study", STORED)
+    protocol_path, stimuli = make_study(text=STORED)
     protocol = load_protocol(protocol_path)
     catalogue = Catalogue.build(stimuli, root / "cache")
     counts = {}
-    with Store(f"sqlite:///{root / 'study.db'}") as store:
+    with Store(f"sqlite:///{root / 'study.db'}", clock=make_clock(tick=0.001)) as store:  # distinct times
         for i in range(1, 7):
             counts[f"p0{i}"] = _session(store, protocol, catalogue, f"p0{i}", 100 + i)
         counts["p07"] = _session(store, protocol, catalogue, "p07", 107, fail_checks=1)
@@ -207,11 +201,11 @@ def test_every_exclusion_of_the_real_export_is_counted(stored, stored_report):
     assert results["provenance"]["n_no_response"] == 1  # the time-out, kept and counted
 
 
-def test_the_report_of_the_real_export_reads_like_one(stored, stored_report):
+def test_the_report_of_the_real_export_reads_like_one(stored, stored_report, analysis_kit):
     out, _ = stored_report
     text = (out / "report.html").read_text()
     assert stored["hash"] in text and "7 analysed of 10 recorded under this protocol" in text
-    page = parse_page(out / "report.html")
+    page = analysis_kit.parse_page(out / "report.html")
     for tag, attrs in page.tags:
         for key in ("src", "href"):
             if key in attrs:
@@ -244,20 +238,18 @@ ALKAWAZ_THRESHOLDS = {"anger": 0.45, "fear": 0.6, "happiness": 0.3, "sadness": 0
 
 
 @pytest.fixture(scope="module")
-def alkawaz(tmp_path_factory):
+def alkawaz(make_study, analysis_kit, tmp_path_factory):
     """The seed paper's replication protocol (21 faces, default [analysis]) rendered at 32 px, and 30 simulated
     participants who see every face twice."""
-    from .study_set import make_study
-
     root = tmp_path_factory.mktemp("alkawaz")
     text = (REPO / "protocols" / "alkawaz2015.toml").read_text().replace("size = 512", "size = 32")
-    protocol_path, stimuli = make_study(root / "study", text)
+    protocol_path, stimuli = make_study(text=text)
     protocol = load_protocol(protocol_path)
-    obs = observer(errors={"fear": {"sadness": 1, "anger": 0.3, "happiness": 0.1, "neutral": 1},
-                           "anger": {"sadness": 0.5, "fear": 0.5, "happiness": 0.1, "neutral": 1}})
-    rows = obs.simulate(manifest_trials(stimuli), 30, seed=11, repetitions=2, study=protocol.name,
+    obs = analysis_kit.observer(errors={"fear": {"sadness": 1, "anger": 0.3, "happiness": 0.1, "neutral": 1},
+                                        "anger": {"sadness": 0.5, "fear": 0.5, "happiness": 0.1, "neutral": 1}})
+    rows = obs.simulate(analysis_kit.manifest_trials(stimuli), 30, seed=11, repetitions=2, study=protocol.name,
                         protocol_hash=protocol.hash)
-    export = write_export(rows, root / "export", protocol.name)
+    export = analysis_kit.write_export(rows, root / "export", protocol.name)
     out = root / "report"
     result = run_cli(protocol_path, "--data", export, "--stimuli", stimuli, "-o", out, "--include-simulated")
     assert result.returncode == 0, result.stderr
@@ -288,7 +280,7 @@ def test_a_realistic_study_recovers_what_was_simulated(alkawaz):
 
 # ------------------------------------------------------------------------------------------------ bad input
 @pytest.fixture()
-def bad(stored, tmp_path):
+def bad(stored, tmp_path, analysis_kit):
     """A copy of the stored export's table to spoil, in a new export folder."""
     from analysis.load import read_trials
 
@@ -296,7 +288,7 @@ def bad(stored, tmp_path):
     name = load_protocol(stored["protocol"]).name
 
     def write(frame):
-        return write_export(frame, tmp_path / "export", name)
+        return analysis_kit.write_export(frame, tmp_path / "export", name)
 
     return rows, write
 

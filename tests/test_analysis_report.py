@@ -9,7 +9,6 @@ import base64
 import hashlib
 import json
 import re
-from html.parser import HTMLParser
 from pathlib import Path
 
 import pandas as pd
@@ -20,7 +19,7 @@ from analysis.load import (FLOW_COLUMNS, PARTICIPANT_COLUMNS, analysis_config, a
                            default_factors, find_data_file, load_study, read_trials)
 from analysis.results import from_jsonable, is_not_estimable
 from analysis.run import TABLES, AnalysisConfig, AnalysisResults
-from analysis.simulate import Observer, Psychometric, Rating
+from analysis.simulate import Observer, Rating
 from stimuli.protocol import load_protocol
 from stimuli.protocol.loader import check_text
 
@@ -59,93 +58,26 @@ exclude_simulated = false
 """
 
 
-# ------------------------------------------------------------------------------------------------ helpers
-def manifest_trials(stimuli: Path) -> pd.DataFrame:
-    """The trial list of a rendered set (one row per stimulus, its factors) for :meth:`Observer.simulate`."""
-    from stimuli.sets.manifest import read_manifest
-
-    t = read_manifest(stimuli).rename(columns={"id": "stimulus_id"})
-    t["block"] = t["factor.block"]
-    return t[["stimulus_id", "block", *[c for c in t.columns if c.startswith("factor.")]]]
-
-
-def observer(**kw) -> Observer:
-    return Observer(LABELS, {"anger": Psychometric(0.45, 1.6, 0.04), "fear": Psychometric(0.6, 1.2, 0.05),
-                             "happiness": Psychometric(0.3, 2.2, 0.02), "sadness": Psychometric(0.5, 1.5, 0.05),
-                             "neutral": 0.85}, participant_logit_sd=0.3, **kw)
-
-
-def write_export(rows: pd.DataFrame, folder: Path, study: str) -> Path:
-    """``rows`` as the tidy table of an export folder (``data/study-<name>_data.csv``, as ``facsim export``
-    names it; no dataset description, so the reader falls back on the export's column dictionary)."""
-    from study.export.psychds import keyword_value
-
-    (folder / "data").mkdir(parents=True, exist_ok=True)
-    rows.to_csv(folder / "data" / f"study-{keyword_value(study)}_data.csv", index=False, lineterminator="\n")
-    return folder
-
-
-class _Page(HTMLParser):
-    """Every tag with its attributes, the text of every table cell, and the style sheets."""
-
-    def __init__(self):
-        super().__init__()
-        self.tags: list[tuple[str, dict]] = []
-        self.cells: list[tuple[dict, str]] = []
-        self.styles: list[str] = []
-        self._cell: "dict | None" = None
-        self._text: list[str] = []
-        self._in_style = False
-
-    def handle_starttag(self, tag, attrs):
-        a = dict(attrs)
-        self.tags.append((tag, a))
-        if tag == "td":
-            self._cell, self._text = a, []
-        self._in_style = tag == "style"
-
-    def handle_endtag(self, tag):
-        if tag == "td" and self._cell is not None:
-            self.cells.append((self._cell, "".join(self._text)))
-            self._cell = None
-        if tag == "style":
-            self._in_style = False
-
-    def handle_data(self, data):
-        if self._cell is not None:
-            self._text.append(data)
-        if self._in_style:
-            self.styles.append(data)
-
-
-def parse_page(path: Path) -> _Page:
-    page = _Page()
-    page.feed(path.read_text(encoding="utf-8"))
-    return page
-
-
 # ------------------------------------------------------------------------------------------------ the study
 @pytest.fixture(scope="module")
-def mixed(tmp_path_factory):
+def mixed(make_study, tmp_path_factory, analysis_kit):
     """A real rendered set of MIXED and 12 simulated participants' export (one stimulus shown to nobody, one
     participant's session incomplete, three responses too fast), with the report written from them."""
     from analysis.report import make_report
 
-    from .study_set import make_study
-
     root = tmp_path_factory.mktemp("report")
-    protocol_path, stimuli = make_study(root / "study", MIXED)
+    protocol_path, stimuli = make_study(text=MIXED)
     protocol = load_protocol(protocol_path)
-    trials = manifest_trials(stimuli)
+    trials = analysis_kit.manifest_trials(stimuli)
     unseen = trials["stimulus_id"].iloc[-1]  # a domain-map point
-    obs = observer(effects={"factor.tints": {"anger-flush:1@expression": 0.6}},
-                   ratings={"intensity": Rating(20, 60, 12, participant_sd=5)})
+    obs = analysis_kit.observer(effects={"factor.tints": {"anger-flush:1@expression": 0.6}},
+                                ratings={"intensity": Rating(20, 60, 12, participant_sd=5)})
     rows = obs.simulate(trials[trials["stimulus_id"] != unseen], 12, seed=4, study=protocol.name,
                         protocol_hash=protocol.hash)
     rows["status"] = rows["status"].mask(rows["participant"] == "sim-00011", "active")
     rows["rt_ms"] = rows["rt_ms"].astype("Float64")
     rows.loc[rows.index[[3, 10, 40]], "rt_ms"] = 100.0
-    export = write_export(rows, root / "export", protocol.name)
+    export = analysis_kit.write_export(rows, root / "export", protocol.name)
     report = make_report(protocol, export, stimuli, root / "report")
     return {"protocol": protocol, "stimuli": stimuli, "export": export, "rows": rows, "report": report,
             "unseen": unseen, "root": root}
@@ -470,9 +402,9 @@ def test_the_report_folder_holds_every_table_as_csv_and_json(mixed):
     assert prov["versions"]["facsim"] and prov["date"].endswith("+00:00")
 
 
-def test_the_report_is_self_contained_under_a_strict_policy(mixed):
+def test_the_report_is_self_contained_under_a_strict_policy(mixed, analysis_kit):
     path = mixed["report"] / "report.html"
-    page = parse_page(path)
+    page = analysis_kit.parse_page(path)
     tags = [t for t, _ in page.tags]
     assert "script" not in tags and "link" not in tags and "iframe" not in tags and "object" not in tags
     for tag, attrs in page.tags:
@@ -493,8 +425,8 @@ def test_the_report_is_self_contained_under_a_strict_policy(mixed):
     assert "url(" not in "".join(page.styles) and "@import" not in text
 
 
-def test_no_cell_reads_nan_and_every_empty_cell_has_its_reason(mixed):
-    page = parse_page(mixed["report"] / "report.html")
+def test_no_cell_reads_nan_and_every_empty_cell_has_its_reason(mixed, analysis_kit):
+    page = analysis_kit.parse_page(mixed["report"] / "report.html")
     assert len(page.cells) > 500
     for attrs, text in page.cells:
         assert not re.search(r"\b(nan|NaN|None|<NA>|inf)\b", text), text
@@ -514,13 +446,13 @@ def test_no_cell_reads_nan_and_every_empty_cell_has_its_reason(mixed):
                 assert is_not_estimable(table.loc[i, "note"]), (name, i)
 
 
-def test_the_figures_are_embedded_and_written(mixed):
+def test_the_figures_are_embedded_and_written(mixed, analysis_kit):
     out = mixed["report"]
     files = {p.stem: p.read_bytes() for p in (out / "figures").glob("*.png")}
     assert {"confusion", "hit_rates_hu", "psychometric", "ratings", "factor_effects", "stimuli"} <= set(files)
     assert any(n.startswith("domain_") and n.endswith("_recognition") for n in files)
     assert any(n.startswith("domain_") and n.endswith("_choices") for n in files)
-    page = parse_page(out / "report.html")
+    page = analysis_kit.parse_page(out / "report.html")
     embedded = {base64.b64decode(a["src"].split(",", 1)[1]) for t, a in page.tags if t == "img"}
     for name, data in files.items():
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and data in embedded, name
@@ -543,12 +475,12 @@ def test_the_report_says_what_each_section_shows_and_how(mixed):
         assert f'<section id="{anchor}">' in text, anchor
 
 
-def test_the_stimulus_table_lists_the_unseen_stimulus_and_the_files(mixed):
+def test_the_stimulus_table_lists_the_unseen_stimulus_and_the_files(mixed, analysis_kit):
     table = from_jsonable(json.loads((mixed["report"] / "tables" / "stimuli.json").read_text()))
     row = table[table["stimulus_id"] == mixed["unseen"]].iloc[0]
     assert row["note"] == "not estimable: in the manifest, shown to nobody" and row["n"] == 0
     assert table["file"].str.startswith("images/").all()
-    assert len(table) == len(manifest_trials(mixed["stimuli"]))
+    assert len(table) == len(analysis_kit.manifest_trials(mixed["stimuli"]))
 
 
 def test_the_fast_trials_and_the_incomplete_session_are_in_the_flow(mixed):
@@ -571,22 +503,22 @@ def test_a_report_replaces_an_earlier_one_only(mixed, tmp_path):
     assert sorted(p.name for p in busy.iterdir()) == ["notes.txt"]
 
 
-def test_one_participant_gives_marked_cells_not_an_error(mixed, tmp_path):
+def test_one_participant_gives_marked_cells_not_an_error(mixed, tmp_path, analysis_kit):
     from analysis.report import make_report
 
     rows = mixed["rows"][mixed["rows"]["participant"] == "sim-00000"]
-    export = write_export(rows, tmp_path / "export", mixed["protocol"].name)
+    export = analysis_kit.write_export(rows, tmp_path / "export", mixed["protocol"].name)
     out = make_report(mixed["protocol"], export, mixed["stimuli"], tmp_path / "report")
     tests = pd.read_csv(out / "tables" / "unbiased_hit_rate_tests.csv")
     assert not tests["estimable"].any()
     assert tests["note"].str.contains("the test needs at least 2 participants").all()
     hu = pd.read_csv(out / "tables" / "unbiased_hit_rates.csv")
     assert hu["note"].str.contains("interval not estimable: the participant bootstrap needs at least 2").all()
-    page = parse_page(out / "report.html")
+    page = analysis_kit.parse_page(out / "report.html")
     assert any(text == "n/e" for _, text in page.cells)
 
 
-def test_an_empty_condition_is_marked_in_every_table(mixed, tmp_path):
+def test_an_empty_condition_is_marked_in_every_table(mixed, tmp_path, analysis_kit):
     from analysis.report import make_report
 
     text = MIXED.replace("[analysis]\n", "[[presentation.conditions]]\nname = \"plain\"\nblocks = [\"emotions\", "
@@ -596,7 +528,7 @@ def test_an_empty_condition_is_marked_in_every_table(mixed, tmp_path):
     path.write_text(text)
     protocol = load_protocol(path)
     rows = mixed["rows"].assign(protocol_hash=protocol.hash, condition="plain")
-    export = write_export(rows, tmp_path / "export", protocol.name)
+    export = analysis_kit.write_export(rows, tmp_path / "export", protocol.name)
     out = make_report(protocol, export, mixed["stimuli"], tmp_path / "report",
                       accept_hashes=[])
     hits = pd.read_csv(out / "tables" / "hit_rates.csv", keep_default_na=False)
@@ -604,7 +536,7 @@ def test_an_empty_condition_is_marked_in_every_table(mixed, tmp_path):
     assert len(other) == 1 and other["note"].iloc[0] == "not estimable: no test trials in condition 'other'"
     assert set(hits["condition"]) == {"plain", "other"}
     assert (out / "figures" / "confusion_plain.png").is_file()
-    page = parse_page(out / "report.html")
+    page = analysis_kit.parse_page(out / "report.html")
     for _, text in page.cells:
         assert not re.search(r"\b(nan|NaN|None)\b", text), text
 

@@ -23,9 +23,6 @@ from analysis.simulate.observer_file import DEFAULT_OBSERVER, ObserverFileError,
 from analysis.simulate.respond import Respondent, trial_frame
 from facsim.simulation import SimulationSetup, simulate_study
 
-from .study_browser import free_port, require_browser
-from .study_set import STUDY_PROTOCOL, make_study
-
 SIX = ["anger", "disgust", "fear", "happiness", "sadness", "surprise"]
 
 #: The columns that may differ between --via browser and --via direct: ids and clocks, and what the browser
@@ -199,14 +196,13 @@ def test_respondent_answers_are_a_function_of_seed_and_participant():
 # ---------------------------------------------------------------------------------------------- the real runs
 
 @pytest.fixture(scope="module")
-def small(tmp_path_factory):
+def small(make_study):
     """The study-app tests' small study (practice, an attention check, a slider, a break), rendered once."""
-    return make_study(tmp_path_factory.mktemp("simulate-small"), STUDY_PROTOCOL)
+    return make_study()
 
 
 @pytest.fixture(scope="module")
-def browser_run(small, tmp_path_factory):
-    require_browser()
+def browser_run(small, chromium, tmp_path_factory):
     protocol, stimuli = small
     out = tmp_path_factory.mktemp("simulate-browser") / "export"
     db = out.parent / "keep.db"
@@ -264,25 +260,16 @@ def test_direct_and_browser_give_the_same_tidy_table(small, browser_run, tmp_pat
     assert trials["a"] == trials["b"]  # the raw trial records too, byte for byte
 
 
-def test_a_malformed_observer_answer_stops_the_page(small, tmp_path):
+def test_a_malformed_observer_answer_stops_the_page(small, serve, new_page):
     """The hook checks what it gets: a choice that is not a button of the node is an error, not a record."""
-    require_browser()
-    from playwright.sync_api import sync_playwright
-
-    from .study_browser import Study, StudyServer, launch
-
-    protocol, stimuli = small
-    with StudyServer(Study(protocol, stimuli), tmp_path / "db.sqlite", port=free_port()) as server, \
-            sync_playwright() as p:
-        chromium = launch(p)
-        page = chromium.new_page()
+    with serve.study(small) as server:
+        page, _ = new_page()
         page.expose_function("facsimObserver", lambda nodes: {
             str(next(n["index"] for n in nodes if n["kind"] == "trial")): {"choice": 99, "rt": 500, "ratings": {}}})
         page.goto(f"{server.url}/study?participant=bad-hook&simulate=data-only")
         page.wait_for_function("() => window.facsim && window.facsim.state === 'error'", timeout=20000)
         error = page.evaluate("() => window.facsim.error")
         recorded = page.evaluate("() => window.facsim.recorded")
-        chromium.close()
     assert "window.facsimObserver" in error and "choice 99" in error
     assert recorded == []
 
@@ -319,13 +306,13 @@ def test_command_line_direct_and_its_errors(small, tmp_path, capsys):
     assert not list(tmp_path.glob(".facsim-simulate-*"))  # no working folder left behind
 
 
-def test_parameter_recovery_through_the_direct_path(tmp_path_factory):
+def test_parameter_recovery_through_the_direct_path(make_study, tmp_path_factory):
     """150 participants x 42 faces via --via direct: the analysis of the export gets back the observer's Hu
     per emotion (its analytic truth) and each psychometric threshold lies in its bootstrap interval. (Over seeds
     0-5 the fear threshold's estimates average 0.553 for a true 0.55: no bias.)"""
     from analysis.run import analyse
 
-    protocol, stimuli = make_study(tmp_path_factory.mktemp("simulate-recovery"), RECOVERY_PROTOCOL)
+    protocol, stimuli = make_study(text=RECOVERY_PROTOCOL)
     folder = tmp_path_factory.mktemp("simulate-recovery-out")
     spec_path = write(folder, RECOVERY_OBSERVER)
     report = simulate_study(protocol, stimuli, 150, folder / "export", via="direct", seed=11, observer=spec_path)

@@ -7,18 +7,20 @@ from __future__ import annotations
 
 import re
 import subprocess
+from pathlib import Path
 
 import pytest
 
 from study.server.bodies import RECORD_MODELS
 
-from .client_js import REPO, UNIT_TESTS, declared_fields, node
+REPO = Path(__file__).resolve().parents[1]
+UNIT_TESTS = sorted((REPO / "tests" / "client").glob("*.test.mjs"))
 
 
-def test_the_client_modules_pass_their_node_unit_tests():
+def test_the_client_modules_pass_their_node_unit_tests(node):
     assert UNIT_TESTS, "no tests/client/*.test.mjs"
     try:
-        done = subprocess.run([node(), "--test", "--test-reporter=tap", *map(str, UNIT_TESTS)], cwd=REPO,
+        done = subprocess.run([node, "--test", "--test-reporter=tap", *map(str, UNIT_TESTS)], cwd=REPO,
                               capture_output=True, text=True, timeout=300)
     except subprocess.TimeoutExpired as exc:  # a send loop that never yields to the timers hangs the runner
         pytest.fail(f"node --test did not finish within 300 s:\n{(exc.stdout or b'')[-6000:]}")
@@ -72,8 +74,8 @@ def _compare(declared: dict, schema: dict, defs: dict, where: str) -> None:
                                                       f"the server admits {admitted}"
 
 
-def test_every_recording_kind_declares_the_fields_the_server_validates():
-    fields = declared_fields()
+def test_every_recording_kind_declares_the_fields_the_server_validates(declared_fields):
+    fields = declared_fields
     assert set(RECORD_MODELS) <= set(fields), f"no client builder for {set(RECORD_MODELS) - set(fields)}"
     for kind, declared in fields.items():
         if kind not in RECORD_MODELS:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import importlib
 import subprocess
 import sys
@@ -41,10 +40,8 @@ def test_every_module_declares_its_public_names(name):
 
 
 @pytest.mark.parametrize("name", MODULES)
-def test_docstring_examples(name):
-    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0, f"{name} has no runnable example"
-    assert result.failed == 0, f"{result.failed} docstring example(s) failed in {name}"
+def test_docstring_examples(name, doctests):
+    doctests(name)
 
 
 def test_importing_the_package_does_not_import_colour_science():

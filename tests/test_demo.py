@@ -12,11 +12,10 @@ import pandas as pd
 
 from stimuli.protocol import load_protocol
 
-from .study_browser import REPO, require_browser
+REPO = Path(__file__).resolve().parents[1]
 
 
-def test_the_demo_runs_the_whole_pipeline(tmp_path):
-    require_browser()
+def test_the_demo_runs_the_whole_pipeline(chromium, tmp_path):
     out = tmp_path / "demo"
     p = subprocess.run([sys.executable, "-m", "facsim", "demo", "-o", str(out), "--participants", "4"],
                        cwd=REPO, capture_output=True, text=True, timeout=600)

@@ -5,11 +5,10 @@ page showed, a bad link gives a clear message, and stale frames are dropped rath
 from __future__ import annotations
 
 import base64
-import urllib.request
-import os
 import shlex
 import subprocess
 import sys
+import urllib.request
 from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
@@ -18,48 +17,22 @@ import pytest
 
 from stimuli.output.images import read_image
 
-from .study_browser import CHROMIUM, REPO, Console, free_port, launch
+REPO = Path(__file__).resolve().parents[1]
 
 pytestmark = pytest.mark.filterwarnings("ignore::ResourceWarning")
 
 
 @pytest.fixture(scope="module")
-def server(tmp_path_factory):
-    pytest.importorskip("playwright.sync_api", reason="the browser tests need Playwright (pip install playwright)")
-    if not Path(CHROMIUM).exists():
-        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium, or set FACSIM_CHROMIUM)")
-    from study.commands import wait_until_up
-
-    port = free_port()
-    log = tmp_path_factory.mktemp("designer") / "server.log"
-    with open(log, "wb") as out:
-        proc = subprocess.Popen([sys.executable, "-m", "facsim", "design", "--no-browser", "--port", str(port)],
-                                cwd=REPO, stdout=out, stderr=subprocess.STDOUT, env=dict(os.environ, PYTHONUNBUFFERED="1"))
-    url = f"http://127.0.0.1:{port}"
-    if wait_until_up(url, 60, proc) != "up":
-        proc.kill()
-        pytest.fail(f"facsim design did not start:\n{log.read_text()[-3000:]}")
-    yield url
-    proc.terminate()
-    proc.wait(timeout=20)
-
-
-@pytest.fixture(scope="module")
-def browser(server):
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = launch(p)
-        yield b
-        b.close()
+def server(chromium, serve):
+    """The URL of ``facsim design`` on its own."""
+    return serve.designer().url
 
 
 @pytest.fixture
-def page(browser):
-    page = browser.new_page(viewport={"width": 1300, "height": 950})
-    page.console = Console(page)
-    yield page
-    page.close()
+def page(new_page):
+    page, console = new_page(1300, 950)
+    page.console = console
+    return page
 
 
 def open_page(page, server, query: str = "", frames: int = 1):
@@ -259,17 +232,12 @@ def test_the_shipped_page_takes_no_benchmark_switches(page, server):
     assert page.console.errors == []
 
 
-def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(browser, tmp_path):
-    from .study_browser import LAB, StudyServer, make_study, require_browser
-
-    require_browser()
-    study = make_study(tmp_path / "lab", LAB)
-    with StudyServer(study, tmp_path / "lab.db") as server:
-        page = browser.new_page(viewport={"width": 1300, "height": 950})
-        console = Console(page)
+def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(make_study, serve, new_page):
+    with serve.study(make_study("lab")) as server:
+        page, console = new_page(1300, 950)
         page.goto(f"{server.url}/experimenter/design/?map=0,0.8&size=128")
         assert "Experimenter login" in page.content()  # the token is needed
-        page.fill("input[name=token]", "browser-tests-token-0123456789")
+        page.fill("input[name=token]", server.token)
         page.click("button[type=submit]")
         page.wait_for_url(f"{server.url}/experimenter/design/")  # back where the experimenter was going
         wait_frames(page, 1)
@@ -277,4 +245,3 @@ def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(browser
         settle(page)
         assert shown(page).shape == (512, 512, 4)
         assert [e for e in console.errors if "status of 401" not in e] == []  # only the page before the login
-        page.close()

@@ -108,17 +108,9 @@ def test_a_request_older_than_the_pages_newest_is_dropped(client):
     assert client.app.app.state.designer.frames.frames_skipped >= 1
 
 
-def test_serve_offers_the_designer_behind_the_experimenter_token(tmp_path):
-    from study.server import create_app
-    from study.security import token_hash
-
-    from .study_set import make_study
-
-    protocol, folder = make_study(tmp_path / "set")
+def test_serve_offers_the_designer_behind_the_experimenter_token(make_study, study_app):
     token = "designer-test-token-0123456789"
-    app = create_app(protocol, folder, db_url=f"sqlite:///{tmp_path / 'study.db'}", cache_dir=tmp_path / "served",
-                     token_hash_value=token_hash(token))
-    with TestClient(app) as c:
+    with study_app(make_study(), token=token) as c:
         assert c.get("/experimenter/design/api/options").status_code == 401
         page = c.get("/experimenter/design/", headers={"accept": "text/html"})
         assert page.status_code == 401 and "token" in page.text  # the login form
@@ -132,12 +124,10 @@ def test_serve_offers_the_designer_behind_the_experimenter_token(tmp_path):
         assert "/experimenter/design/" in c.get("/experimenter", headers=auth).text
 
 
-def test_an_imported_rig_works_in_the_designer(tmp_path):
+def test_an_imported_rig_works_in_the_designer(obj_head, tmp_path):
     from stimuli.rig.importing import import_rig
 
-    from .test_rig_import import obj_rig
-
-    imported = import_rig(obj_rig(tmp_path / "head"))
+    imported = import_rig(obj_head.write(tmp_path / "head"))
     with TestClient(create_design_app(imported.rig)) as c:
         codes = {a["code"] for a in c.get("/api/options").json()["aus"]}
         assert {12, 26, 45} <= codes and 4 not in codes  # only what its five ARKit targets can show

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
-import importlib
-
 import pytest
 
 MODULES = ["stimuli", "stimuli.rig.facerig", "stimuli.blend.interpolation", "stimuli.render.renderer",
@@ -13,7 +10,5 @@ MODULES = ["stimuli", "stimuli.rig.facerig", "stimuli.blend.interpolation", "sti
 
 
 @pytest.mark.parametrize("name", MODULES)
-def test_docstring_examples(name):
-    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0, f"{name} has no runnable example"
-    assert result.failed == 0, f"{result.failed} docstring example(s) failed in {name}"
+def test_docstring_examples(name, doctests):
+    doctests(name)

@@ -15,16 +15,14 @@ from stimuli.identity.identities import IDENTITY_ASSET_PATH, face_modifiers, loa
 from stimuli.identity.macro import macro_weights
 from stimuli.rig import FaceRig
 
-from .asset_checks import WHEEL_CACHE, assert_same_arrays
-
 
 @pytest.fixture(scope="module")
-def wheel() -> Path:
+def wheel(wheel_cache) -> Path:
     """The CC0 makehuman wheel: downloaded (pip download --no-deps, never installed) into the cache as the rig's
     rebuild test does, so this comparison runs on a fresh machine too."""
     from stimuli.rig.build_default import fetch_wheels
 
-    return fetch_wheels(WHEEL_CACHE)["makehuman"]
+    return fetch_wheels(wheel_cache)["makehuman"]
 
 
 def _arrays() -> dict:
@@ -68,5 +66,5 @@ def test_face_modifiers_pair_decr_and_incr():
     assert set(mods["cheek-bones"][0]) == {"cheek/l-cheek-bones-incr", "cheek/r-cheek-bones-incr"}
 
 
-def test_rebuild_from_the_wheel_gives_the_same_arrays(wheel):
+def test_rebuild_from_the_wheel_gives_the_same_arrays(wheel, assert_same_arrays):
     assert_same_arrays(build({"makehuman": wheel}), _arrays())

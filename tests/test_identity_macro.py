@@ -16,16 +16,14 @@ import pytest
 from stimuli.identity.macro import (AGES, GENDERS, LEVELS, RACES, age_value, age_years, macro_values,
                                     macro_weights, race_name, universal_name)
 
-from .asset_checks import WHEEL_CACHE
-
 
 @pytest.fixture(scope="module")
-def wheel() -> Path:
+def wheel(wheel_cache) -> Path:
     """The CC0 makehuman wheel: downloaded (pip download --no-deps, never installed) into the cache as the rig's
     rebuild test does, so this comparison runs on a fresh machine too."""
     from stimuli.rig.build_default import fetch_wheels
 
-    return fetch_wheels(WHEEL_CACHE)["makehuman"]
+    return fetch_wheels(wheel_cache)["makehuman"]
 
 
 def _groups(w: dict) -> tuple[dict, dict]:

@@ -6,8 +6,6 @@ from __future__ import annotations
 import json
 import time
 
-import pytest
-
 from stimuli.identity.calibration import calibration_factors
 from stimuli.identity import identity_rig
 from stimuli.protocol import FACTOR_KEYS, expand, validate_file
@@ -15,7 +13,6 @@ from stimuli.rig import FaceRig
 from stimuli.sets import render_set
 from stimuli.sets.manifest import read_manifest
 
-from .protocol_helpers import by_key, ids, load, write
 
 BLOCK = """
     [stimuli]
@@ -30,33 +27,33 @@ BLOCK = """
 """
 
 
-def _protocol(tmp_path, defaults="", block="", name="p.toml"):
-    return load(tmp_path, BLOCK.format(defaults=defaults, block=block), name)
+def _protocol(protocols, defaults="", block="", name="p.toml"):
+    return protocols.load(BLOCK.format(defaults=defaults, block=block), name)
 
 
-def test_identities_cross_every_face_and_keep_base_ids(tmp_path):
-    plain = expand(_protocol(tmp_path, name="a.toml"))
-    both = expand(_protocol(tmp_path, block='identities = ["base", "F-Young-A"]', name="b.toml"))
+def test_identities_cross_every_face_and_keep_base_ids(protocols):
+    plain = expand(_protocol(protocols, name="a.toml"))
+    both = expand(_protocol(protocols, block='identities = ["base", "F-Young-A"]', name="b.toml"))
     assert len(both) == 2 * len(plain) == 6
     assert [r.factors["identity"] for r in both] == ["base", "f-young-a"] * 3
     assert all(tuple(r.factors) == FACTOR_KEYS for r in both)
     # the base identity's pictures keep the ids (and seeds) they had before identities existed
-    assert ids(both[0::2]) == ids(plain) and [r.seed for r in both[0::2]] == [r.seed for r in plain]
-    assert len(set(ids(both))) == 6
+    assert protocols.ids(both[0::2]) == protocols.ids(plain) and [r.seed for r in both[0::2]] == [r.seed for r in plain]
+    assert len(set(protocols.ids(both))) == 6
     assert "identity" not in both[0].parameters() and both[1].parameters()["identity"] == "f-young-a"
 
 
-def test_writing_the_defaults_keeps_the_protocol_hash(tmp_path):
-    a = _protocol(tmp_path, name="a.toml")
-    b = _protocol(tmp_path, defaults='identity = "base"\ncalibrate_intensity = false', block='identities = ["base"]',
+def test_writing_the_defaults_keeps_the_protocol_hash(protocols):
+    a = _protocol(protocols, name="a.toml")
+    b = _protocol(protocols, defaults='identity = "base"\ncalibrate_intensity = false', block='identities = ["base"]',
                   name="b.toml")
     assert a.hash == b.hash
-    c = _protocol(tmp_path, defaults="calibrate_intensity = true", name="c.toml")
+    c = _protocol(protocols, defaults="calibrate_intensity = true", name="c.toml")
     assert c.hash != a.hash
 
 
-def test_default_identity_and_calibration(tmp_path):
-    requests = expand(_protocol(tmp_path, defaults='identity = "m-old-c"\ncalibrate_intensity = true'))
+def test_default_identity_and_calibration(protocols):
+    requests = expand(_protocol(protocols, defaults='identity = "m-old-c"\ncalibrate_intensity = true'))
     assert {r.factors["identity"] for r in requests} == {"m-old-c"}
     assert all(r.factors["calibrate_intensity"] is True and r.calibrate_intensity for r in requests)
     assert all(r.parameters()["calibrate_intensity"] is True for r in requests)
@@ -67,8 +64,8 @@ def test_default_identity_and_calibration(tmp_path):
     assert requests[0].resolved.intensity_calibration["identity"] == "m-old-c"
 
 
-def test_list_items_take_an_identity(tmp_path):
-    requests = expand(load(tmp_path, """
+def test_list_items_take_an_identity(protocols):
+    requests = expand(protocols.load("""
         [stimuli]
         identity = "f-old-b"
         [[stimuli.blocks]]
@@ -83,20 +80,20 @@ def test_list_items_take_an_identity(tmp_path):
     assert [r.identity for r in requests] == ["m-young-b", "f-old-b"]
 
 
-def test_unknown_identity_gets_did_you_mean(tmp_path):
-    path = write(tmp_path, BLOCK.format(defaults="", block='identities = ["base", "f-yung-a"]'))
-    problems = by_key(validate_file(path))
+def test_unknown_identity_gets_did_you_mean(protocols):
+    path = protocols.write(BLOCK.format(defaults="", block='identities = ["base", "f-yung-a"]'))
+    problems = protocols.by_key(validate_file(path))
     (key,) = [k for k in problems if k.startswith("stimuli.blocks[0].identities")]
     assert "did you mean 'f-young-a'?" in problems[key].message and "m-old-c" in problems[key].message
-    path = write(tmp_path, BLOCK.format(defaults='identity = "nobody"', block=""), name="q.toml")
-    assert "unknown identity 'nobody'" in by_key(validate_file(path))["stimuli.identity"].message
+    path = protocols.write(BLOCK.format(defaults='identity = "nobody"', block=""), name="q.toml")
+    assert "unknown identity 'nobody'" in protocols.by_key(validate_file(path))["stimuli.identity"].message
 
 
-def test_a_two_identity_set_renders_with_its_columns(tmp_path):
+def test_a_two_identity_set_renders_with_its_columns(tmp_path, protocols):
     base = FaceRig.default()
-    one = expand(_protocol(tmp_path, block='identities = ["base"]\nviews = ["frontal", "three-quarter-left"]',
+    one = expand(_protocol(protocols, block='identities = ["base"]\nviews = ["frontal", "three-quarter-left"]',
                            name="one.toml"))
-    two = expand(_protocol(tmp_path, block='identities = ["base", "m-middle-a"]', name="two.toml"))
+    two = expand(_protocol(protocols, block='identities = ["base", "m-middle-a"]', name="two.toml"))
     assert len(one) == len(two) == 6
     identity_rig(base, "m-middle-a")  # built (and cached) once per process, outside the timing
     t0 = time.perf_counter()

@@ -22,11 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PROTOCOLS = ROOT / "protocols"
 
 
-from .protocol_helpers import ids, load
-
-
-def test_factorial_count_and_order(tmp_path):
-    proto = load(tmp_path, """
+def test_factorial_count_and_order(protocols):
+    proto = protocols.load("""
         [stimuli]
         repetitions = 2
         [[stimuli.blocks]]
@@ -41,7 +38,7 @@ def test_factorial_count_and_order(tmp_path):
     requests = expand(proto)
     # (S*E*I + 1) * A * V * M * R = (2*2*2 + 1) * 2 * 2 * 2 * 2
     assert len(requests) == 9 * 16
-    assert len(set(ids(requests))) == len(requests)
+    assert len(set(protocols.ids(requests))) == len(requests)
     levels = [(r.factors["recipes"], r.factors["expression"], r.factors["intensity"]) for r in requests[::16]]
     assert levels == [("emfacs", "fear", 0.5), ("emfacs", "fear", 1.0), (None, "neutral", 0.0),
                       ("emfacs", "happiness", 0.5), ("emfacs", "happiness", 1.0),
@@ -64,8 +61,8 @@ def test_neutral_appears_once_per_picture_condition(tmp_path):
     assert all(r.face == FaceSpec.parse(expression="neutral") and r.factors["recipes"] is None for r in neutral)
 
 
-def test_list_domain_map_and_continuum_designs(tmp_path):
-    proto = load(tmp_path, """
+def test_list_domain_map_and_continuum_designs(protocols):
+    proto = protocols.load("""
         [stimuli]
         recipes = "emfacs"
         size = 64
@@ -143,20 +140,20 @@ def test_requests_are_complete_and_json_able():
     assert hash(r) == hash(r)  # usable as a dict key
 
 
-def test_ids_are_opaque(tmp_path):
+def test_ids_are_opaque(protocols):
     everything = []
     for path in sorted(PROTOCOLS.glob("*.toml")):
         everything += expand(load_protocol(path))
     words = {str(v).lower() for r in everything for v in r.factors.values() if isinstance(v, str) and len(v) >= 3}
     words |= {"neutral", "fear", "anger", "happiness", "sadness", "frontal", "profile", "block"}
-    for sid in ids(everything, "06c81ded7f27b680", "0.1.0"):
+    for sid in protocols.ids(everything, "06c81ded7f27b680", "0.1.0"):
         assert re.fullmatch(r"s[0-9a-f]{16}", sid)
         assert not any(w in sid for w in words)
 
 
-def test_ids_are_stable_across_runs_and_pinned():
+def test_ids_are_stable_across_runs_and_pinned(protocols):
     proto = load_protocol(PROTOCOLS / "alkawaz2015.toml")
-    mine = ids(expand(proto), "06c81ded7f27b680", "0.1.0")
+    mine = protocols.ids(expand(proto), "06c81ded7f27b680", "0.1.0")
     code = ("from stimuli.protocol import load_protocol, expand; "
             "print(' '.join(r.stimulus_id('06c81ded7f27b680', '0.1.0') for r in expand(load_protocol("
             "'protocols/alkawaz2015.toml'))))")
@@ -172,16 +169,16 @@ def test_ids_are_stable_across_runs_and_pinned():
 PINNED_NEUTRAL_ID = "sd217aacd1b98b489"
 
 
-def test_ids_differ_per_condition_and_with_rig_and_software():
+def test_ids_differ_per_condition_and_with_rig_and_software(protocols):
     requests = expand(load_protocol(PROTOCOLS / "emfacs-basic6.toml"))
-    all_ids = ids(requests)
+    all_ids = protocols.ids(requests)
     assert len(set(all_ids)) == len(all_ids) == 38
     r = requests[0]
     assert len({r.stimulus_id("a", "1"), r.stimulus_id("b", "1"), r.stimulus_id("a", "2")}) == 3
 
 
-def test_one_picture_has_one_id_however_it_is_asked_for(tmp_path):
-    a = expand(load(tmp_path, """
+def test_one_picture_has_one_id_however_it_is_asked_for(protocols):
+    a = expand(protocols.load("""
         [stimuli]
         [[stimuli.blocks]]
         name = "first"
@@ -191,7 +188,7 @@ def test_one_picture_has_one_id_however_it_is_asked_for(tmp_path):
         aus = [["L14A", "12:0.5"]]
         views = ["profile"]
         """, "a.toml"))
-    b = expand(load(tmp_path, """
+    b = expand(protocols.load("""
         [stimuli]
         view = "Profile-Left"
         [[stimuli.blocks]]
@@ -199,16 +196,16 @@ def test_one_picture_has_one_id_however_it_is_asked_for(tmp_path):
         design = "list"
         items = [{ expression = "FEAR", intensity = 0.5, aus = ["12C", "l14a"], recipes = "alkawaz2015" }]
         """, "b.toml"))
-    assert ids(a) == ids(b)
+    assert protocols.ids(a) == protocols.ids(b)
     assert a[0].factors["block"] != b[0].factors["block"]
     # the same picture in two shipped protocols (neutral, frontal, same options) has the same id
     alkawaz = expand(load_protocol(PROTOCOLS / "alkawaz2015.toml"))
     emfacs = expand(load_protocol(PROTOCOLS / "emfacs-basic6.toml"))
     assert alkawaz[0].factors["expression"] == emfacs[0].factors["expression"] == "neutral"
-    assert ids(alkawaz[:1]) == ids(emfacs[:1])
+    assert protocols.ids(alkawaz[:1]) == protocols.ids(emfacs[:1])
 
 
-def test_repetitions_and_seeds(tmp_path):
+def test_repetitions_and_seeds(protocols):
     body = """
         [stimuli]
         repetitions = 3
@@ -217,14 +214,14 @@ def test_repetitions_and_seeds(tmp_path):
         design = "factorial"
         expressions = ["fear"]
         """
-    one = expand(load(tmp_path, body.format(seed=0)))
-    again = expand(load(tmp_path, body.format(seed=0)))
-    other = expand(load(tmp_path, body.format(seed=1)))
+    one = expand(protocols.load(body.format(seed=0)))
+    again = expand(protocols.load(body.format(seed=0)))
+    other = expand(protocols.load(body.format(seed=1)))
     assert [r.factors["repetition"] for r in one] == [0, 1, 2]
     assert len({r.seed for r in one}) == 3 and all(0 <= r.seed < 2 ** 32 for r in one)
     assert [r.seed for r in one] == [r.seed for r in again]
     assert not {r.seed for r in one} & {r.seed for r in other}
-    assert len(set(ids(one))) == 3
+    assert len(set(protocols.ids(one))) == 3
     assert len({r.face for r in one}) == 1
 
 

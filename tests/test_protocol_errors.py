@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-
 import pytest
 
 from stimuli.errors import FacsimError
 from stimuli.protocol import ProtocolError, load_protocol, validate_file
 
-from .protocol_helpers import HEAD, by_key, write
 
-
-def test_three_mistakes_are_all_reported_with_their_lines(tmp_path):
-    path = write(tmp_path, """
+def test_three_mistakes_are_all_reported_with_their_lines(protocols):
+    path = protocols.write("""
         [stimuli]
         size = 8
 
@@ -40,8 +37,8 @@ def test_three_mistakes_are_all_reported_with_their_lines(tmp_path):
     assert str(problems[0]) == f"{path}:7: stimuli.size: must be at least 16, got 8"
 
 
-def test_load_protocol_raises_with_every_problem(tmp_path):
-    path = write(tmp_path, """
+def test_load_protocol_raises_with_every_problem(protocols):
+    path = protocols.write("""
         [stimuli]
         recipes = "nope"
 
@@ -54,7 +51,7 @@ def test_load_protocol_raises_with_every_problem(tmp_path):
         load_protocol(path)
     exc = info.value
     assert isinstance(exc, FacsimError)
-    found = by_key(exc.problems)
+    found = protocols.by_key(exc.problems)
     assert set(found) == {"stimuli.recipes", "stimuli.blocks[0].aus[0][0]"}
     assert "unknown recipe set 'nope'" in found["stimuli.recipes"].message
     assert "alkawaz2015, emfacs" in found["stimuli.recipes"].message
@@ -65,8 +62,8 @@ def test_load_protocol_raises_with_every_problem(tmp_path):
     assert validate_file(path) == exc.problems
 
 
-def test_unknown_keys_get_suggestions_everywhere(tmp_path):
-    path = write(tmp_path, """
+def test_unknown_keys_get_suggestions_everywhere(protocols):
+    path = protocols.write("""
         [stimulus]
         size = 64
 
@@ -80,7 +77,7 @@ def test_unknown_keys_get_suggestions_everywhere(tmp_path):
           { morph = { from = "fear", too = "anger", t = 0.5 } },
         ]
         """)
-    found = by_key(validate_file(path))
+    found = protocols.by_key(validate_file(path))
     assert "did you mean 'stimuli'?" in found["stimulus"].message and found["stimulus"].line == 6
     assert "did you mean 'background'?" in found["stimuli.backgroud"].message
     assert found["stimuli.backgroud"].line == 10
@@ -90,8 +87,8 @@ def test_unknown_keys_get_suggestions_everywhere(tmp_path):
     assert found["stimuli.blocks[0].items[1].morph.too"].line == 16
 
 
-def test_unknown_key_without_close_match_lists_the_valid_keys(tmp_path):
-    found = by_key(validate_file(write(tmp_path, """
+def test_unknown_key_without_close_match_lists_the_valid_keys(protocols):
+    found = protocols.by_key(validate_file(protocols.write("""
         [stimuli]
         zzzz = 1
         [[stimuli.blocks]]
@@ -101,7 +98,7 @@ def test_unknown_key_without_close_match_lists_the_valid_keys(tmp_path):
     assert "valid keys: recipes, size, samples" in found["stimuli.zzzz"].message
 
 
-def test_the_study_tables_may_be_empty_and_unknown_analysis_keys_are_named(tmp_path):
+def test_the_study_tables_may_be_empty_and_unknown_analysis_keys_are_named(protocols):
     # [analysis] was reserved (no keys) until the analysis defined its keys (stimuli/protocol/analysis.py)
     body = """
         [stimuli]
@@ -114,15 +111,15 @@ def test_the_study_tables_may_be_empty_and_unknown_analysis_keys_are_named(tmp_p
         [recruitment]
         [analysis]
         """
-    assert validate_file(write(tmp_path, body)) == []
-    found = by_key(validate_file(write(tmp_path, body + "order = 'random'\n")))
+    assert validate_file(protocols.write(body)) == []
+    found = protocols.by_key(validate_file(protocols.write(body + "order = 'random'\n")))
     assert "unknown key `order`; valid keys: alpha, n_boot" in found["analysis.order"].message
 
 
-def test_misspelt_skin_keys_suggest_the_defined_ones(tmp_path):
+def test_misspelt_skin_keys_suggest_the_defined_ones(protocols):
     # skin and tint keys are defined now (tests/test_protocol_skin.py): a singular/plural slip is an unknown
     # key with a suggestion, and the refusal "not defined yet" is gone
-    found = by_key(validate_file(write(tmp_path, """
+    found = protocols.by_key(validate_file(protocols.write("""
         [stimuli]
         tint = "warm"
         [[stimuli.blocks]]
@@ -143,9 +140,9 @@ def test_misspelt_skin_keys_suggest_the_defined_ones(tmp_path):
     ("facsim_protocol = 1\n", "study", "missing required table `[study]`"),
     ("facsim_protocol = 1\n[study]\nname = 'has space'\n", "study.name", "a study name is 1-64 characters"),
 ])
-def test_schema_version_and_study(tmp_path, head, key, words):
-    path = write(tmp_path, "[stimuli]\n[[stimuli.blocks]]\ndesign = 'factorial'\nexpressions = ['fear']\n", head=head)
-    found = by_key(validate_file(path))
+def test_schema_version_and_study(protocols, head, key, words):
+    path = protocols.write("[stimuli]\n[[stimuli.blocks]]\ndesign = 'factorial'\nexpressions = ['fear']\n", head=head)
+    found = protocols.by_key(validate_file(path))
     assert words in found[key].message, found
 
 
@@ -163,16 +160,16 @@ def test_schema_version_and_study(tmp_path, head, key, words):
     ("seed = -1", "stimuli.seed", "must be at least 0"),
     ("size = nan", "stimuli.size", "must be an integer"),
 ])
-def test_bad_default_values(tmp_path, line, key, words):
-    path = write(tmp_path, f"[stimuli]\n{line}\n[[stimuli.blocks]]\ndesign = 'factorial'\nexpressions = ['fear']\n")
+def test_bad_default_values(protocols, line, key, words):
+    path = protocols.write(f"[stimuli]\n{line}\n[[stimuli.blocks]]\ndesign = 'factorial'\nexpressions = ['fear']\n")
     problems = validate_file(path)
     assert [p.key for p in problems] == [key]
     assert words in problems[0].message
     assert problems[0].line == 6
 
 
-def test_format_must_hold_the_dtype(tmp_path):
-    problems = validate_file(write(tmp_path, """
+def test_format_must_hold_the_dtype(protocols):
+    problems = validate_file(protocols.write("""
         [stimuli]
         format = "png"
         dtype = "float"
@@ -201,16 +198,16 @@ def test_format_must_hold_the_dtype(tmp_path):
     ('expressions = ["surprise"]', "expressions[0]", "not in recipe set 'alkawaz2015'"),
     ('expressions = ["fear"]\nrecipes = ["emfacs", "emfacs"]', "recipes", "item 1 repeats item 0"),
 ])
-def test_bad_factorial_blocks(tmp_path, block, key, words):
-    path = write(tmp_path, f"[stimuli]\n[[stimuli.blocks]]\ndesign = 'factorial'\n{block}\n")
-    found = by_key(validate_file(path))
+def test_bad_factorial_blocks(protocols, block, key, words):
+    path = protocols.write(f"[stimuli]\n[[stimuli.blocks]]\ndesign = 'factorial'\n{block}\n")
+    found = protocols.by_key(validate_file(path))
     full = f"stimuli.blocks[0].{key}"
     assert full in found, found
     assert words in found[full].message, found[full].message
 
 
-def test_bad_designs(tmp_path):
-    found = by_key(validate_file(write(tmp_path, """
+def test_bad_designs(protocols):
+    found = protocols.by_key(validate_file(protocols.write("""
         [stimuli]
         [[stimuli.blocks]]
         design = "factorail"
@@ -243,8 +240,8 @@ def test_bad_designs(tmp_path):
     assert found["stimuli.blocks[5].pairs[1][1]"].line == 23
 
 
-def test_bad_list_items(tmp_path):
-    found = by_key(validate_file(write(tmp_path, """
+def test_bad_list_items(protocols):
+    found = protocols.by_key(validate_file(protocols.write("""
         [stimuli]
         [[stimuli.blocks]]
         design = "list"
@@ -280,8 +277,8 @@ def test_bad_list_items(tmp_path):
     assert found[f"{items}[6].expression"].line == 26
 
 
-def test_duplicate_stimuli_and_block_names(tmp_path):
-    problems = validate_file(write(tmp_path, """
+def test_duplicate_stimuli_and_block_names(protocols):
+    problems = validate_file(protocols.write("""
         [stimuli]
         [[stimuli.blocks]]
         name = "a"
@@ -293,10 +290,10 @@ def test_duplicate_stimuli_and_block_names(tmp_path):
         design = "list"
         items = [{ expression = "fear", intensity = 0.5 }]
         """))
-    found = by_key(problems)
+    found = protocols.by_key(problems)
     assert "block name 'a' is already used by stimuli.blocks[0]" in found["stimuli.blocks[1].name"].message
     assert found["stimuli.blocks[1].name"].line == 13
-    problems = validate_file(write(tmp_path, """
+    problems = validate_file(protocols.write("""
         [stimuli]
         [[stimuli.blocks]]
         design = "factorial"
@@ -311,8 +308,8 @@ def test_duplicate_stimuli_and_block_names(tmp_path):
     assert "the same stimulus as stimuli.blocks[0].expressions[0]" in problems[1].message
 
 
-def test_problems_in_a_failing_protocol_still_include_the_recipe_checks(tmp_path):
-    problems = validate_file(write(tmp_path, """
+def test_problems_in_a_failing_protocol_still_include_the_recipe_checks(protocols):
+    problems = validate_file(protocols.write("""
         [stimuli]
         size = 1
         [[stimuli.blocks]]
@@ -329,9 +326,9 @@ def test_problems_in_a_failing_protocol_still_include_the_recipe_checks(tmp_path
         "stimuli.blocks[1].items[1].expression"]
 
 
-def test_a_bad_recipe_set_is_not_guessed(tmp_path):
+def test_a_bad_recipe_set_is_not_guessed(protocols):
     # with an unknown set, "surprise" cannot be checked against it: only the set itself is reported
-    problems = validate_file(write(tmp_path, """
+    problems = validate_file(protocols.write("""
         [stimuli]
         recipes = "emfac"
         [[stimuli.blocks]]
@@ -342,8 +339,8 @@ def test_a_bad_recipe_set_is_not_guessed(tmp_path):
     assert "did you mean 'emfacs'?" in problems[0].message
 
 
-def test_syntax_errors_and_unreadable_files(tmp_path):
-    problems = validate_file(write(tmp_path, "[stimuli]\nsize = = 3\n"))
+def test_syntax_errors_and_unreadable_files(tmp_path, protocols):
+    problems = validate_file(protocols.write("[stimuli]\nsize = = 3\n"))
     assert len(problems) == 1 and problems[0].line == 6 and problems[0].key == ""
     assert problems[0].message.startswith("TOML syntax:")
     assert str(problems[0]).startswith(f"{tmp_path / 'p.toml'}:6: TOML syntax:")
@@ -352,6 +349,6 @@ def test_syntax_errors_and_unreadable_files(tmp_path):
     assert problem.line is None and "cannot read the protocol" in problem.message
     assert str(problem).startswith(f"{missing}: cannot read")
     bad = tmp_path / "latin1.toml"
-    bad.write_bytes(HEAD.encode() + b"# caf\xe9\n")
+    bad.write_bytes(protocols.HEAD.encode() + b"# caf\xe9\n")
     (problem,) = validate_file(bad)
     assert problem.line == 5 and "not UTF-8" in problem.message

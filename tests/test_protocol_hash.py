@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import os
 import subprocess
 import sys
@@ -139,6 +138,5 @@ def test_canonical_json_rules():
         canonical_json(object())
 
 
-def test_docstring_examples():
-    result = doctest.testmod(hashing)
-    assert result.attempted > 0 and result.failed == 0
+def test_docstring_examples(doctests):
+    doctests(hashing.__name__, optionflags=0)

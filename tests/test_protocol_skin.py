@@ -14,19 +14,16 @@ ROOT = Path(__file__).resolve().parents[1]
 SKIN_TINT = ROOT / "protocols" / "skin-tint.toml"
 ITA = ("ita-very-light", "ita-light", "ita-intermediate", "ita-tan", "ita-brown", "ita-dark")
 
-from .protocol_helpers import by_key, ids, load, write
-
-
 
 # -- the shipped protocol -----------------------------------------------------------------------------------------
 
-def test_skin_tint_protocol_validates_and_expands_to_its_documented_count():
+def test_skin_tint_protocol_validates_and_expands_to_its_documented_count(protocols):
     assert validate_file(SKIN_TINT) == []
     requests = expand(load_protocol(SKIN_TINT))
     assert len(requests) == 78 == 4 * 6 * 3 + 6
     assert "78 stimuli" in SKIN_TINT.read_text().split("facsim_protocol")[0]
     assert "| `skin-tint.toml` |" in (ROOT / "protocols" / "README.md").read_text()
-    assert len(set(ids(requests))) == 78
+    assert len(set(protocols.ids(requests))) == 78
     emotions = [r for r in requests if r.factors["block"] == "emotions"]
     cells = {(r.factors["expression"], r.factors["skin"], r.factors["tints"]) for r in emotions}
     assert cells == {(e, f"preset:{s}", t) for e in ("anger", "fear", "sadness", "happiness") for s in ITA
@@ -45,8 +42,8 @@ def test_skin_tint_protocol_validates_and_expands_to_its_documented_count():
 
 # -- expansion ------------------------------------------------------------------------------------------------------
 
-def test_factorial_crosses_skins_and_tint_combinations_in_order(tmp_path):
-    requests = expand(load(tmp_path, """
+def test_factorial_crosses_skins_and_tint_combinations_in_order(protocols):
+    requests = expand(protocols.load("""
         [stimuli]
         recipes = "emfacs"
         [[stimuli.blocks]]
@@ -64,8 +61,8 @@ def test_factorial_crosses_skins_and_tint_combinations_in_order(tmp_path):
     assert requests[4].options.skin == "L=62,a=12,b=18"
 
 
-def test_defaults_list_items_domain_map_and_continuum(tmp_path):
-    requests = expand(load(tmp_path, """
+def test_defaults_list_items_domain_map_and_continuum(protocols):
+    requests = expand(protocols.load("""
         [stimuli]
         recipes = "emfacs"
         skin = "preset:ita-brown"
@@ -117,8 +114,8 @@ PLAIN = """
     """
 
 
-def variant(tmp_path, name, skin="preset:ita-brown", tint='"anger-flush:1@expression", "cheeks:da=+8"'):
-    return load(tmp_path, PLAIN.format(skin=skin, tint=tint), name)
+def variant(protocols, name, skin="preset:ita-brown", tint='"anger-flush:1@expression", "cheeks:da=+8"'):
+    return protocols.load(PLAIN.format(skin=skin, tint=tint), name)
 
 
 @pytest.mark.parametrize("skin, tint", [
@@ -126,29 +123,29 @@ def variant(tmp_path, name, skin="preset:ita-brown", tint='"anger-flush:1@expres
     ("preset:ita-brown", '"Anger-Flush @Expression", "cheeks: dL=0, da=8.0"'),
     ("preset:ita-brown", '"anger-flush:1.0@expression", "CHEEKS:da=+8,db=0"'),
 ])
-def test_equivalent_spellings_have_one_hash_and_one_id(tmp_path, skin, tint):
-    base = variant(tmp_path, "a.toml")
-    other = variant(tmp_path, "b.toml", skin, tint)
+def test_equivalent_spellings_have_one_hash_and_one_id(protocols, skin, tint):
+    base = variant(protocols, "a.toml")
+    other = variant(protocols, "b.toml", skin, tint)
     assert other.hash == base.hash
-    assert ids(expand(other)) == ids(expand(base))
+    assert protocols.ids(expand(other)) == protocols.ids(expand(base))
 
 
-def test_equivalent_lab_and_region_spellings(tmp_path):
-    a = variant(tmp_path, "a.toml", "L=62,a=12,b=18", '"cheeks,nose:dL=-2,da=+6"')
-    b = variant(tmp_path, "b.toml", "b=18.0, L = 62, a*=12", '"nose,cheeks,nose:da=6,dL=-2.0,db=0"')
-    assert a.hash == b.hash and ids(expand(a)) == ids(expand(b))
+def test_equivalent_lab_and_region_spellings(protocols):
+    a = variant(protocols, "a.toml", "L=62,a=12,b=18", '"cheeks,nose:dL=-2,da=+6"')
+    b = variant(protocols, "b.toml", "b=18.0, L = 62, a*=12", '"nose,cheeks,nose:da=6,dL=-2.0,db=0"')
+    assert a.hash == b.hash and protocols.ids(expand(a)) == protocols.ids(expand(b))
     assert expand(a)[0].options.skin == "L=62,a=12,b=18"
     assert expand(a)[0].options.tints == ("cheeks,nose:dL=-2,da=+6",)
 
 
-def test_the_default_skin_written_or_not_is_one_protocol_and_keeps_older_ids(tmp_path):
-    bare = load(tmp_path, """
+def test_the_default_skin_written_or_not_is_one_protocol_and_keeps_older_ids(protocols):
+    bare = protocols.load("""
         [stimuli]
         [[stimuli.blocks]]
         design = "factorial"
         expressions = ["neutral", "fear"]
         """, "bare.toml")
-    written = load(tmp_path, """
+    written = protocols.load("""
         [stimuli]
         skin = "preset:ita-intermediate"
         tints = []
@@ -159,7 +156,7 @@ def test_the_default_skin_written_or_not_is_one_protocol_and_keeps_older_ids(tmp
         tints = [[]]
         """, "written.toml")
     assert bare.hash == written.hash
-    assert ids(expand(bare)) == ids(expand(written))
+    assert protocols.ids(expand(bare)) == protocols.ids(expand(written))
     # the canonical form of a protocol without skin or tints holds no skin or tint key (older hashes hold)
     canonical = bare.model.canonical()
     assert "skin" not in canonical["stimuli"] and "tints" not in canonical["stimuli"]
@@ -175,15 +172,15 @@ def test_the_default_skin_written_or_not_is_one_protocol_and_keeps_older_ids(tmp
     ("preset:ita-brown", '"cheeks:da=+8", "anger-flush:1@expression"'),     # tints in another order
     ("preset:ita-brown", '"anger-flush:1@expression"'),                     # a tint fewer
 ])
-def test_a_real_skin_or_tint_change_changes_the_hash_and_the_ids(tmp_path, skin, tint):
-    base = variant(tmp_path, "a.toml")
-    other = variant(tmp_path, "b.toml", skin, tint)
+def test_a_real_skin_or_tint_change_changes_the_hash_and_the_ids(protocols, skin, tint):
+    base = variant(protocols, "a.toml")
+    other = variant(protocols, "b.toml", skin, tint)
     assert other.hash != base.hash
-    assert not set(ids(expand(other))) & set(ids(expand(base)))
+    assert not set(protocols.ids(expand(other))) & set(protocols.ids(expand(base)))
 
 
-def test_ids_differ_by_skin_and_by_tint(tmp_path):
-    requests = expand(load(tmp_path, """
+def test_ids_differ_by_skin_and_by_tint(protocols):
+    requests = expand(protocols.load("""
         [stimuli]
         recipes = "emfacs"
         [[stimuli.blocks]]
@@ -193,14 +190,14 @@ def test_ids_differ_by_skin_and_by_tint(tmp_path):
         tints = [[], ["fear-pallor"], ["fear-pallor:0.5"], ["face:haemoglobin=-0.004"]]
         """))
     assert len(requests) == 12
-    assert len(set(ids(requests))) == 12
+    assert len(set(protocols.ids(requests))) == 12
     assert len({r.seed for r in requests}) == 12
 
 
 # -- errors ---------------------------------------------------------------------------------------------------------
 
-def test_bad_skin_and_tint_values_are_reported_with_key_path_and_line(tmp_path):
-    path = write(tmp_path, """
+def test_bad_skin_and_tint_values_are_reported_with_key_path_and_line(protocols):
+    path = protocols.write("""
         [stimuli]
         skin = "preset:ita-purple"
         tints = ["anger-flush:2"]
@@ -221,7 +218,7 @@ def test_bad_skin_and_tint_values_are_reported_with_key_path_and_line(tmp_path):
         skin = 3
         tints = ["anger-flush@sometimes"]
         """)
-    found = by_key(validate_file(path))
+    found = protocols.by_key(validate_file(path))
     assert set(found) == {"stimuli.skin", "stimuli.tints[0]", "stimuli.blocks[0].skins[1]",
                           "stimuli.blocks[0].tints[1]", "stimuli.blocks[0].tints[2][0]",
                           "stimuli.blocks[1].items[0].skin", "stimuli.blocks[1].items[0].tints[0]"}
@@ -239,8 +236,8 @@ def test_bad_skin_and_tint_values_are_reported_with_key_path_and_line(tmp_path):
     assert all(p.file == str(path) for p in found.values())
 
 
-def test_a_flat_tint_list_in_a_block_says_to_write_combinations(tmp_path):
-    found = by_key(validate_file(write(tmp_path, """
+def test_a_flat_tint_list_in_a_block_says_to_write_combinations(protocols):
+    found = protocols.by_key(validate_file(protocols.write("""
         [stimuli]
         [[stimuli.blocks]]
         design = "factorial"
@@ -251,8 +248,8 @@ def test_a_flat_tint_list_in_a_block_says_to_write_combinations(tmp_path):
     assert "list of tint combinations" in found["stimuli.blocks[0].tints"].message
 
 
-def test_repeated_levels_after_canonicalisation_are_errors(tmp_path):
-    found = by_key(validate_file(write(tmp_path, """
+def test_repeated_levels_after_canonicalisation_are_errors(protocols):
+    found = protocols.by_key(validate_file(protocols.write("""
         [stimuli]
         [[stimuli.blocks]]
         design = "factorial"
@@ -264,8 +261,8 @@ def test_repeated_levels_after_canonicalisation_are_errors(tmp_path):
     assert all("repeats item 0" in p.message for p in found.values())
 
 
-def test_coupled_tint_on_neutral_is_reported_as_the_same_picture(tmp_path):
-    found = validate_file(write(tmp_path, """
+def test_coupled_tint_on_neutral_is_reported_as_the_same_picture(protocols):
+    found = validate_file(protocols.write("""
         [stimuli]
         recipes = "emfacs"
         [[stimuli.blocks]]
@@ -277,7 +274,7 @@ def test_coupled_tint_on_neutral_is_reported_as_the_same_picture(tmp_path):
     assert found[0].key == "stimuli.blocks[0].expressions[0]"
     assert "makes the same stimulus" in found[0].message and "coupled to the expression" in found[0].message
     # an uncoupled tint does change neutral: no problem
-    assert validate_file(write(tmp_path, """
+    assert validate_file(protocols.write("""
         [stimuli]
         recipes = "emfacs"
         [[stimuli.blocks]]

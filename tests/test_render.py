@@ -13,32 +13,30 @@ from stimuli.output import read_image
 from stimuli.render.context import check_gl
 from stimuli.render.renderer import FaceRenderer
 
-from .golden import GOLDEN_DIR, GOLDEN_FACES, GOLDEN_SIZE, golden_frame, golden_name
-
 
 def _luma(img):
     return img[..., :3] @ np.array([0.2126, 0.7152, 0.0722], np.float32)
 
 
-@pytest.mark.parametrize("recipes, expression", GOLDEN_FACES)
-def test_golden_images(make_renderer, rig, recipes, expression):
+def test_golden_images(make_renderer, rig, golden_faces, golden_face):
     """Tolerance: mean |difference| <= 0.5/255 and 99.5 % of samples within 3/255 (uint8 sRGB).
 
     llvmpipe frames were bit-identical across runs and thread counts; the tolerance absorbs a Mesa or
     compiler update that changes rounding, not a change in the face.
     """
-    r = make_renderer(size=GOLDEN_SIZE)
-    img = encode(golden_frame(r, recipes, expression), "uint8")
-    golden, _ = read_image(GOLDEN_DIR / golden_name(recipes, expression))
+    recipes, expression = golden_face
+    r = make_renderer(size=golden_faces.size)
+    img = encode(golden_faces.frame(r, recipes, expression), "uint8")
+    golden, _ = read_image(golden_faces.path(recipes, expression))
     diff = np.abs(img[..., :3].astype(np.int16) - golden[..., :3].astype(np.int16))
     assert diff.mean() <= 0.5, f"mean difference {diff.mean():.3f}/255"
     assert np.quantile(diff, 0.995) <= 3, f"99.5% quantile {np.quantile(diff, 0.995)}/255"
 
 
-def test_recipes_differ_from_neutral(make_renderer, rig):
-    r = make_renderer(size=GOLDEN_SIZE)
+def test_recipes_differ_from_neutral(make_renderer, rig, golden_faces):
+    r = make_renderer(size=golden_faces.size)
     neutral = r.render(resolve(FaceSpec.parse(expression="neutral"), rig).shape_weights)
-    for recipes, expression in GOLDEN_FACES:
+    for recipes, expression in golden_faces.faces:
         if expression == "neutral":
             continue
         img = r.render(resolve(FaceSpec.parse(expression=expression, recipes=recipes), rig).shape_weights)

@@ -12,8 +12,6 @@ from stimuli.errors import RigError
 from stimuli.rig import DEFAULT_RIG_PATH, FaceRig
 from stimuli.rig.build_default import BUILD_SCRIPT_VERSION, WHEELS, build, fetch_wheels
 
-from .asset_checks import WHEEL_CACHE, assert_same_arrays
-
 
 def _arrays(path=DEFAULT_RIG_PATH) -> dict:
     with np.load(path) as z:
@@ -103,6 +101,6 @@ def test_unreadable_rig_files(tmp_path):
         FaceRig.load(truncated)
 
 
-def test_rebuild_from_the_wheels_gives_the_same_arrays():
+def test_rebuild_from_the_wheels_gives_the_same_arrays(wheel_cache, assert_same_arrays):
     """Downloads the two CC0 source wheels (pip download --no-deps; cached) and rebuilds the asset."""
-    assert_same_arrays(build(fetch_wheels(WHEEL_CACHE)), _arrays())
+    assert_same_arrays(build(fetch_wheels(wheel_cache)), _arrays())

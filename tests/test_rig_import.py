@@ -17,90 +17,30 @@ from stimuli.rig import FaceRig
 from stimuli.rig.importing import import_rig, mapping_template, save_rig
 
 FACSIM = [sys.executable, "-m", "facsim"]
-MOUTH_Y, EYE_Y, EYE_X = -0.45, 0.25, 0.32  # decimetres, head centre at the origin
-
-
-def head_mesh(n_lat: int = 20, n_lon: int = 28):
-    """A head-sized ellipsoid (decimetres: 1.5 wide, 2.2 tall, 1.9 deep) with a nose toward +z, as OBJ data:
-    ``(v (n,3), vt (t,2), faces [[(vi, ti), ...], ...])``, quads counter-clockwise from outside, triangles at
-    the poles."""
-    v = [[0.0, 1.1, 0.0]]
-    for i in range(1, n_lat):
-        th = np.pi * i / n_lat
-        for j in range(n_lon):
-            ph = 2 * np.pi * j / n_lon
-            v.append([0.75 * np.sin(th) * np.sin(ph), 1.1 * np.cos(th), 0.95 * np.sin(th) * np.cos(ph)])
-    v.append([0.0, -1.1, 0.0])
-    v = np.array(v)
-    v[:, 2] += 0.25 * np.exp(-((v[:, 0] / 0.12) ** 2 + ((v[:, 1] + 0.05) / 0.2) ** 2)) * (v[:, 2] > 0)
-    vt = np.array([[j / n_lon, 1 - i / n_lat] for i in range(n_lat + 1) for j in range(n_lon + 1)])
-
-    def vid(i, j):
-        return 0 if i == 0 else len(v) - 1 if i == n_lat else 1 + (i - 1) * n_lon + j % n_lon
-
-    faces = []
-    for i in range(n_lat):
-        for j in range(n_lon):
-            corners = []
-            for a, b in ((i, j), (i + 1, j), (i + 1, j + 1), (i, j + 1)):
-                if vid(a, b) not in [c[0] for c in corners]:
-                    corners.append((vid(a, b), a * (n_lon + 1) + b))
-            faces.append(corners)
-    return v, vt, faces
-
-
-def head_targets(v: np.ndarray) -> dict[str, np.ndarray]:
-    """Five ARKit-named targets as deltas (decimetres): jaw drop, smile per side, blink per side."""
-    front = (v[:, 2] > 0.2).astype(float)
-    jaw = front * np.clip((MOUTH_Y - v[:, 1]) / 0.3, 0, 1)
-    t = {"jawOpen": np.outer(jaw, [0.0, -0.25, -0.08])}
-    for side, sx in (("Left", 1), ("Right", -1)):
-        w = front * np.exp(-(((v[:, 0] - sx * 0.25) / 0.12) ** 2 + ((v[:, 1] - MOUTH_Y) / 0.12) ** 2))
-        t[f"mouthSmile{side}"] = np.outer(w, [sx * 0.05, 0.1, -0.03])
-        w = front * np.exp(-(((v[:, 0] - sx * EYE_X) / 0.1) ** 2 + ((v[:, 1] - EYE_Y) / 0.1) ** 2))
-        t[f"eyeBlink{side}"] = np.outer(w, [0.0, -0.06, 0.0])
-    return {k: np.where(np.abs(d) < 1e-4, 0.0, d) for k, d in t.items()}
-
-
-def write_obj(path: Path, v, vt, faces) -> None:
-    lines = [f"v {x:.8f} {y:.8f} {z:.8f}" for x, y, z in v] + [f"vt {a:.6f} {b:.6f}" for a, b in vt]
-    lines += ["f " + " ".join(f"{vi + 1}/{ti + 1}" for vi, ti in f) for f in faces]
-    path.write_text("\n".join(lines) + "\n")
-
-
-def obj_rig(folder: Path, scale: float = 0.1, transform=None, names=None) -> Path:
-    """Write the test head as an OBJ rig folder (default: in metres, so the import rescales it)."""
-    folder.mkdir(parents=True, exist_ok=True)
-    v, vt, faces = head_mesh()
-    move = transform or (lambda p: p)
-    write_obj(folder / "neutral.obj", move(v) * scale, vt, faces)
-    for name, d in head_targets(v).items():
-        write_obj(folder / f"{(names or {}).get(name, name)}.obj", move(v + d) * scale, vt, faces)
-    return folder
 
 
 @pytest.fixture(scope="module")
-def imported(tmp_path_factory):
-    return import_rig(obj_rig(tmp_path_factory.mktemp("objrig") / "head"))
+def imported(obj_head, tmp_path_factory):
+    return import_rig(obj_head.write(tmp_path_factory.mktemp("objrig") / "head"))
 
 
 # ------------------------------------------------------------------------------------------------ OBJ import
 
 
-def test_obj_folder_imports_with_rescale_and_default_warnings(imported):
+def test_obj_folder_imports_with_rescale_and_default_warnings(imported, obj_head):
     rig = imported.rig
-    v, _, faces = head_mesh()
-    assert rig.n_vertices == len(v) and set(rig.target_names) == set(head_targets(v))
+    v, _, faces = obj_head.mesh()
+    assert rig.n_vertices == len(v) and set(rig.target_names) == set(obj_head.targets(v))
     assert np.allclose(rig.neutral, v, atol=1e-6)  # metres -> decimetres
     text = "\n".join(imported.warnings)
     for expected in ("units look like metres: rescaled by 10", "arkit52.toml", "shaded as skin",
                      "landmarks estimated", "regions computed"):
         assert expected in text
     jaw = rig.deltas[rig.target_index("jawOpen")]
-    assert np.abs(jaw - head_targets(v)["jawOpen"]).max() <= 0.0005 + 1e-7  # thousandths of a decimetre
+    assert np.abs(jaw - obj_head.targets(v)["jawOpen"]).max() <= 0.0005 + 1e-7  # thousandths of a decimetre
     lm = rig.landmarks
-    assert lm["eye_l"][0] > 0.2 > -0.2 > lm["eye_r"][0] and abs(lm["eye_l"][1] - EYE_Y) < 0.05
-    assert abs(lm["mouth_center"][1] - MOUTH_Y) < 0.08 and lm["head_top"][1] == pytest.approx(1.1)
+    assert lm["eye_l"][0] > 0.2 > -0.2 > lm["eye_r"][0] and abs(lm["eye_l"][1] - obj_head.EYE_Y) < 0.05
+    assert abs(lm["mouth_center"][1] - obj_head.MOUTH_Y) < 0.08 and lm["head_top"][1] == pytest.approx(1.1)
     assert lm["chin"][1] < lm["mouth_center"][1] < lm["nose_tip"][1] < lm["eye_l"][1]
     prov = rig.provenance
     assert prov["importer_version"] and prov["source_units"] == "metres" and len(prov["source"]["files_sha256"]) == 6
@@ -141,40 +81,40 @@ def _rewrite(path: Path, edit) -> None:
     path.write_text("\n".join(edit(lines)) + "\n")
 
 
-def test_wrong_vertex_count_names_the_file_and_the_counts(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_wrong_vertex_count_names_the_file_and_the_counts(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     _rewrite(folder / "jawOpen.obj", lambda ls: [ls_ for i, ls_ in enumerate(ls) if i != 5])
     with pytest.raises(RigError) as err:
         import_rig(folder)
-    n = len(head_mesh()[0])
+    n = len(obj_head.mesh()[0])
     assert f"jawOpen.obj: {n - 1} vertices, but neutral.obj has {n} (1 fewer)" in str(err.value)
 
 
-def test_changed_faces_are_named(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_changed_faces_are_named(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     _rewrite(folder / "eyeBlinkLeft.obj", lambda ls: ls[:-1])
     with pytest.raises(RigError, match=r"eyeBlinkLeft.obj: \d+ faces, but neutral.obj has \d+"):
         import_rig(folder)
 
 
-def test_nan_names_the_file_and_vertex(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_nan_names_the_file_and_vertex(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     _rewrite(folder / "mouthSmileLeft.obj", lambda ls: [ls[0], "v nan 0 0", *ls[2:]])
     with pytest.raises(RigError, match=r"mouthSmileLeft.obj: 1 vertices hold NaN or infinite coordinates "
                                        r"\(first: vertex 1\)"):
         import_rig(folder)
 
 
-def test_missing_neutral(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_missing_neutral(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     (folder / "neutral.obj").unlink()
     with pytest.raises(RigError, match=r"rig: no neutral.obj \(the neutral face\) in the folder \(found: "
                                        r"eyeBlinkLeft.obj"):
         import_rig(folder)
 
 
-def test_unknown_target_names_need_a_mapping(tmp_path):
-    folder = obj_rig(tmp_path / "rig", names={"jawOpen": "mouth_open", "mouthSmileLeft": "smile_L"})
+def test_unknown_target_names_need_a_mapping(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig", names={"jawOpen": "mouth_open", "mouthSmileLeft": "smile_L"})
     with pytest.raises(RigError) as err:
         import_rig(folder)
     text = str(err.value)
@@ -188,8 +128,8 @@ def test_unknown_target_names_need_a_mapping(tmp_path):
     (lambda p: p * [1, -1, -1], "the eyes lie toward -y of the mouth"),                # upside down
     (lambda p: p * [-1, 1, 1], "move the -x side, but +x is the subject's left"),      # mirrored
 ])
-def test_wrong_orientation_says_what_and_how_to_fix(tmp_path, transform, message):
-    folder = obj_rig(tmp_path / "rig", transform=transform)
+def test_wrong_orientation_says_what_and_how_to_fix(tmp_path, transform, message, obj_head):
+    folder = obj_head.write(tmp_path / "rig", transform=transform)
     with pytest.raises(RigError) as err:
         import_rig(folder)
     assert str(folder) in str(err.value) and message in str(err.value)
@@ -198,8 +138,8 @@ def test_wrong_orientation_says_what_and_how_to_fix(tmp_path, transform, message
 
 @pytest.mark.parametrize("scale, accepted", [(1.0, "decimetres"), (10.0, "centimetres"), (100.0, "millimetres"),
                                              (1000.0, None), (0.001, None)])
-def test_scale_is_read_from_the_head_height(tmp_path, scale, accepted):
-    folder = obj_rig(tmp_path / "rig", scale=scale)
+def test_scale_is_read_from_the_head_height(tmp_path, scale, accepted, obj_head):
+    folder = obj_head.write(tmp_path / "rig", scale=scale)
     if accepted is None:
         with pytest.raises(RigError, match="fits no unit facsim accepts"):
             import_rig(folder)
@@ -209,8 +149,8 @@ def test_scale_is_read_from_the_head_height(tmp_path, scale, accepted):
     assert np.ptp(rig.neutral[:, 1]) == pytest.approx(2.2, abs=1e-5)
 
 
-def test_off_centre_head_is_moved_onto_the_midline(tmp_path):
-    folder = obj_rig(tmp_path / "rig", transform=lambda p: p + [0.4, 3.0, 0.0])
+def test_off_centre_head_is_moved_onto_the_midline(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig", transform=lambda p: p + [0.4, 3.0, 0.0])
     imported = import_rig(folder)
     assert any("midline was at x = 0.400 dm" in w for w in imported.warnings)
     assert abs(imported.rig.neutral[:, 0].max() + imported.rig.neutral[:, 0].min()) < 1e-5
@@ -219,8 +159,8 @@ def test_off_centre_head_is_moved_onto_the_midline(tmp_path):
 # ------------------------------------------------------------------------------------------------ mapping file
 
 
-def test_mapping_template_then_import_with_the_mapping(tmp_path):
-    folder = obj_rig(tmp_path / "rig", names={"jawOpen": "mouth_open"})
+def test_mapping_template_then_import_with_the_mapping(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig", names={"jawOpen": "mouth_open"})
     text = mapping_template(folder)
     assert "'mouth_open': midline" in text and "'eyeBlinkLeft': left" in text
     assert "[au.26]" in text and "[au.12]" in text and 'unsupported = "not mapped yet"' in text
@@ -235,8 +175,8 @@ def test_mapping_template_then_import_with_the_mapping(tmp_path):
     assert weights[rig.target_index("mouth_open")] == pytest.approx(0.6)
 
 
-def test_a_mapping_naming_missing_targets_is_refused(tmp_path):
-    folder = obj_rig(tmp_path / "rig", names={"jawOpen": "mouth_open"})
+def test_a_mapping_naming_missing_targets_is_refused(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig", names={"jawOpen": "mouth_open"})
     m = tmp_path / "map.toml"
     m.write_text('schema = 1\n[au.26]\nboth = { jaw_drop = 1.0 }\n')
     with pytest.raises(RigError, match=r"map.toml: the AU mapping does not fit the rig rig: .*AU26: jaw_drop"):
@@ -250,8 +190,8 @@ def run(*args, cwd=None):
     return subprocess.run([*FACSIM, *map(str, args)], capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
-def test_cli_import_render_and_stimuli_with_an_imported_rig(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_cli_import_render_and_stimuli_with_an_imported_rig(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     out = run("rig", "import", folder, "-o", tmp_path / "head.npz")
     assert out.returncode == 0, out.stderr
     assert "facsim: warning: the head is 0.22 units tall" in out.stderr and "version" in out.stdout
@@ -276,8 +216,8 @@ def test_cli_import_render_and_stimuli_with_an_imported_rig(tmp_path):
     assert own != sorted(p.name for p in (tmp_path / "set_default" / "images").iterdir())
 
 
-def test_cli_protocol_needing_an_au_the_rig_lacks_is_refused(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_cli_protocol_needing_an_au_the_rig_lacks_is_refused(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     assert run("rig", "import", folder, "-o", tmp_path / "head.npz").returncode == 0
     protocol = tmp_path / "p.toml"
     protocol.write_text('facsim_protocol = 1\n[study]\nname = "own-rig"\n[stimuli]\nsize = 32\n'
@@ -286,8 +226,8 @@ def test_cli_protocol_needing_an_au_the_rig_lacks_is_refused(tmp_path):
     assert out.returncode == 2 and "browDownLeft" in out.stderr and not (tmp_path / "set").exists()
 
 
-def test_cli_errors_are_one_line_with_status_2(tmp_path):
-    folder = obj_rig(tmp_path / "rig")
+def test_cli_errors_are_one_line_with_status_2(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig")
     (folder / "neutral.obj").unlink()
     out = run("rig", "import", folder, "-o", tmp_path / "x.npz")
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "no neutral.obj" in out.stderr
@@ -296,8 +236,8 @@ def test_cli_errors_are_one_line_with_status_2(tmp_path):
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "rig file not found" in out.stderr
 
 
-def test_cli_template_and_export(tmp_path):
-    folder = obj_rig(tmp_path / "rig", names={"jawOpen": "mouth_open"})
+def test_cli_template_and_export(tmp_path, obj_head):
+    folder = obj_head.write(tmp_path / "rig", names={"jawOpen": "mouth_open"})
     out = run("rig", "import", folder, "-o", tmp_path / "x.npz")
     assert out.returncode == 2 and "--write-mapping-template" in out.stderr
     out = run("rig", "import", folder, "--write-mapping-template", tmp_path / "map.toml")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import io
 import json
 import subprocess
@@ -155,8 +154,8 @@ def test_merge():
         mf.merge([])
 
 
-def test_progress_docstring():
-    assert doctest.testmod(progress).failed == 0
+def test_progress_docstring(doctests):
+    doctests(progress.__name__, optionflags=0)
 
 
 def test_progress_lines_off_a_terminal():

@@ -7,70 +7,53 @@ from __future__ import annotations
 
 import pytest
 
-from .client_js import check_declared
-from .study_browser import browser, new_page  # noqa: F401 - fixtures
-from .study_browser import (BRIEF, LAB, RICH, TIMED, Driver, StudyServer, expected_nodes, make_study,
-                            require_browser, session_row, stored, wait_done, wait_state)
-
 TRIAL_KEYS = {"choice", "rt", "onset", "offset", "duration", "frame_interval", "ratings", "free_text",
               "fullscreen_exits", "simulated"}
 
 
 @pytest.fixture(scope="module")
-def rich(tmp_path_factory):
-    require_browser()
-    study = make_study(tmp_path_factory.mktemp("rich"), RICH)
-    with StudyServer(study, tmp_path_factory.mktemp("rich-db") / "study.db") as server:
-        yield server
+def rich(chromium, make_study, serve):
+    return serve.study(make_study("rich"))
 
 
 @pytest.fixture(scope="module")
-def timed(tmp_path_factory):
-    require_browser()
-    study = make_study(tmp_path_factory.mktemp("timed"), TIMED)
-    with StudyServer(study, tmp_path_factory.mktemp("timed-db") / "study.db") as server:
-        yield server
+def timed(chromium, make_study, serve):
+    return serve.study(make_study("timed"))
 
 
 @pytest.fixture(scope="module")
-def brief(tmp_path_factory):
-    require_browser()
-    study = make_study(tmp_path_factory.mktemp("brief"), BRIEF)
-    with StudyServer(study, tmp_path_factory.mktemp("brief-db") / "study.db") as server:
-        yield server
+def brief(chromium, make_study, serve):
+    return serve.study(make_study("brief"))
 
 
 @pytest.fixture(scope="module")
-def lab(tmp_path_factory):
-    require_browser()
-    study = make_study(tmp_path_factory.mktemp("lab"), LAB)
-    with StudyServer(study, tmp_path_factory.mktemp("lab-db") / "study.db") as server:
-        yield server
+def lab(chromium, make_study, serve):
+    return serve.study(make_study("lab"))
 
 
 def plan_of(server, session):
-    return {n["index"]: n for n in session_row(server.db, session)["plan"]}
+    return {n["index"]: n for n in server.session_row(session)["plan"]}
 
 
-def check_complete(server, h):
+def check_complete(server, h, check_declared):
     """Every expected record stored exactly once, each with the fields its node builder declares, the session
     complete, nothing left in the browser."""
     assert h["state"] == "complete", h
     assert h["outbox"] == 0 and h["rejected"] == []
-    rows = stored(server.db, h["session"])
+    rows = server.stored(h["session"])
     nodes = [n for n, _, _ in rows]
-    assert nodes == expected_nodes(server.db, h["session"])  # all of them, none twice
+    assert nodes == server.expected_nodes(h["session"])  # all of them, none twice
     for n, kind, data in rows:
         check_declared(kind, data, f"node {n} ({kind})")
-    assert session_row(server.db, h["session"])["status"] == "complete"
+    assert server.session_row(h["session"])["status"] == "complete"
     return {n: (kind, data) for n, kind, data in rows}
 
 
-def test_a_data_only_simulation_stores_every_record(rich, new_page):
+def test_a_data_only_simulation_stores_every_record(rich, new_page, hooks, check_declared):
     page, console = new_page()
     page.goto(rich.url + "/study?simulate=data-only")
-    h = wait_done(page)
-    records = check_complete(rich, h)
+    h = hooks.wait_done(page)
+    records = check_complete(rich, h, check_declared)
     plan = plan_of(rich, h["session"])
     assert h["code"] == "FACSIM-TEST-1" and page.text_content("#facsim-code") == "FACSIM-TEST-1"
     kinds = [kind for kind, _ in records.values()]
@@ -91,11 +74,11 @@ def test_a_data_only_simulation_stores_every_record(rich, new_page):
     assert console.errors == []
 
 
-def test_a_visual_simulation_measures_each_brief_face(timed, new_page):
+def test_a_visual_simulation_measures_each_brief_face(timed, new_page, hooks, check_declared):
     page, console = new_page()
     page.goto(timed.url + "/study?simulate=visual")
-    h = wait_done(page, timeout=90)
-    records = check_complete(timed, h)
+    h = hooks.wait_done(page, timeout=90)
+    records = check_complete(timed, h, check_declared)
     plan = plan_of(timed, h["session"])
     assert [kind for kind, _ in records.values()] == ["consent", "instructions", "trial", "trial"]
     assert h["code"] == "" and page.locator("#facsim-code").count() == 0
@@ -118,10 +101,10 @@ def test_a_visual_simulation_measures_each_brief_face(timed, new_page):
     assert console.errors == []
 
 
-def test_a_face_shown_briefly_then_blanked_is_timed(brief, new_page):
+def test_a_face_shown_briefly_then_blanked_is_timed(brief, new_page, hooks, check_declared):
     page, console = new_page()
     page.goto(brief.url + "/study?simulate=visual")
-    records = check_complete(brief, wait_done(page))
+    records = check_complete(brief, hooks.wait_done(page), check_declared)
     trials = [data for kind, data in records.values() if kind == "trial"]
     assert len(trials) == 4
     for data in trials:
@@ -133,12 +116,12 @@ def test_a_face_shown_briefly_then_blanked_is_timed(brief, new_page):
     assert console.errors == []
 
 
-def test_a_participant_clicks_through_the_whole_study(rich, new_page):
+def test_a_participant_clicks_through_the_whole_study(rich, new_page, hooks, check_declared):
     page, console = new_page(800, 600)
     page.goto(rich.url + "/study")
-    wait_state(page, "running")
+    hooks.wait_state(page, "running")
     last = lambda node: len(node["choices"]) - 1  # noqa: E731 - the rightmost button
-    driver = Driver(page, choose=last)
+    driver = hooks.driver(page, choose=last)
     nodes = {n["index"]: n for n in page.evaluate("() => window.facsim.nodes")}
     first_trial = min(i for i, n in nodes.items() if n["kind"] == "trial")
     driver.until(first_trial)
@@ -148,10 +131,10 @@ def test_a_participant_clicks_through_the_whole_study(rich, new_page):
     page.wait_for_selector("#jspsych-image-slider-response-response")
     assert page.is_disabled("#jspsych-image-slider-response-next")  # the slider must be moved first
     driver.finish()
-    h = wait_done(page)
+    h = hooks.wait_done(page)
     assert page.text_content("#facsim-code") == "FACSIM-TEST-1"
     assert "Thank you for taking part" in page.text_content("#facsim-screen")
-    records = check_complete(rich, h)
+    records = check_complete(rich, h, check_declared)
     plan = plan_of(rich, h["session"])
     assert records[0] == ("consent", {"consent": True})
     kind, check = records[1]
@@ -175,32 +158,32 @@ def test_a_participant_clicks_through_the_whole_study(rich, new_page):
     assert console.errors == []
 
 
-def test_declining_consent_stores_the_consent_record_only(rich, new_page):
+def test_declining_consent_stores_the_consent_record_only(rich, new_page, hooks):
     page, console = new_page()
     page.goto(rich.url + "/study")
-    wait_state(page, "running")
-    Driver(page, decline=True).finish()
-    h = wait_done(page)
+    hooks.wait_state(page, "running")
+    hooks.driver(page, decline=True).finish()
+    h = hooks.wait_done(page)
     assert h["state"] == "declined" and h["outbox"] == 0
     assert "You chose not to take part" in page.text_content("#facsim-screen")
-    assert stored(rich.db, h["session"]) == [(0, "consent", {"consent": False})]
-    assert session_row(rich.db, h["session"])["status"] == "declined"
+    assert rich.stored(h["session"]) == [(0, "consent", {"consent": False})]
+    assert rich.session_row(h["session"])["status"] == "declined"
     page.reload()  # coming back changes nothing
-    h = wait_done(page)
+    h = hooks.wait_done(page)
     assert h["state"] == "declined" and "You chose not to take part" in page.text_content("#facsim-screen")
-    assert len(stored(rich.db, h["session"])) == 1
+    assert len(rich.stored(h["session"])) == 1
     assert console.errors == []
 
 
-def test_a_window_too_small_is_recorded_and_ends_the_study(rich, new_page):
+def test_a_window_too_small_is_recorded_and_ends_the_study(rich, new_page, hooks, check_declared):
     page, console = new_page(640, 480)
     page.goto(rich.url + "/study")
-    wait_state(page, "running")
-    Driver(page).finish()  # consent, then "I cannot make the window any larger"
-    h = wait_done(page)
+    hooks.wait_state(page, "running")
+    hooks.driver(page).finish()  # consent, then "I cannot make the window any larger"
+    h = hooks.wait_done(page)
     assert h["state"] == "excluded"
     assert "needs a larger browser window" in page.text_content("#facsim-root")
-    rows = stored(rich.db, h["session"])
+    rows = rich.stored(h["session"])
     assert [(n, kind) for n, kind, _ in rows] == [(0, "consent"), (1, "browser-check")]
     check = rows[1][2]
     assert check["passed"] is False and (check["width"], check["height"]) == (640, 480)
@@ -208,7 +191,7 @@ def test_a_window_too_small_is_recorded_and_ends_the_study(rich, new_page):
     assert console.errors == []
 
 
-def test_the_lab_prompt_starts_the_session_of_the_typed_id(lab, new_page):
+def test_the_lab_prompt_starts_the_session_of_the_typed_id(lab, new_page, hooks):
     page, console = new_page()
     page.goto(lab.url + "/study")  # a lab study without an id goes to the prompt
     page.wait_for_url("**/lab")
@@ -220,7 +203,7 @@ def test_the_lab_prompt_starts_the_session_of_the_typed_id(lab, new_page):
     page.fill("#facsim-lab-id2", "P-007")
     page.click("#facsim-lab-start")
     page.wait_for_url("**/study?participant=P-007")
-    h = wait_state(page, "running")
+    h = hooks.wait_state(page, "running")
     assert h["participant"] == "P-007" and h["nodes"][0]["kind"] == "consent"
     assert page.get_by_role("button", name="I agree").is_visible()
     assert console.errors == []

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import json
 import re
-import time
 
 import pandas as pd
 import pytest
@@ -100,7 +99,6 @@ def open_session(store, participant, *, plan, condition="plain", study="pilot", 
         study=study, protocol_hash=protocol_hash, participant=participant, platform="link", params={"pid": participant},
         client=dict(client), choose=lambda counts: (condition, seed, plan))
     assert created
-    time.sleep(0.002)  # distinct creation times
     return row
 
 
@@ -131,8 +129,10 @@ def full_session(store, participant, *, condition="plain", shuffled=("happiness"
 
 
 @pytest.fixture
-def store(tmp_path):
-    with Store(f"sqlite:///{tmp_path / 'study.db'}") as s:
+def store(tmp_path, make_clock):
+    """A SQLite store whose clock moves a millisecond at every reading: each session has a creation time of its
+    own."""
+    with Store(f"sqlite:///{tmp_path / 'study.db'}", clock=make_clock(tick=0.001)) as s:
         yield s
 
 
@@ -337,11 +337,11 @@ def test_raw_records_and_sessions_round_trip_through_jsonl(store, tmp_path):
 DATAFILE = re.compile(r"([a-z]+-[a-zA-Z0-9]+)(_[a-z]+-[a-zA-Z0-9]+)*_data\.csv")
 
 
-def test_psychds_folder(store, tmp_path):
+def test_psychds_folder(store, tmp_path, clock):
     full_session(store, "p1")
     full_session(store, "p2", condition="tinted")
     full_session(store, "p3", study="face_study-2", protocol_hash="b" * 64)
-    out = write_dataset(store, tmp_path / "ds")
+    out = write_dataset(store, tmp_path / "ds", clock=clock)
     assert out == tmp_path / "ds"
     files = sorted(str(p.relative_to(out)) for p in out.rglob("*") if p.is_file())
     assert files == ["README.md", "data/study-facestudy2_data.csv", "data/study-pilot_data.csv",
@@ -354,6 +354,7 @@ def test_psychds_folder(store, tmp_path):
     desc = json.loads((out / "dataset_description.json").read_text())
     assert desc["@context"] == "https://schema.org/" and desc["@type"] == "Dataset"
     assert desc["schemaVersion"] == "Psych-DS 0.1.0" and desc["name"] and desc["description"]
+    assert desc["dateCreated"] == clock.now().isoformat() == "2023-11-14T22:13:20+00:00"
     names = [v["name"] for v in desc["variableMeasured"]]
     assert all(v["@type"] == "PropertyValue" and v["description"] for v in desc["variableMeasured"])
     csv_columns: list[str] = []
@@ -451,15 +452,12 @@ def test_describe_column_families():
 
 # ------------------------------------------------------------------------------------------------ a real plan
 @pytest.fixture(scope="module")
-def real_study(tmp_path_factory):
+def real_study(make_study, tmp_path_factory):
     from stimuli.protocol import load_protocol
     from study.catalogue import Catalogue
 
-    from .study_set import make_study
-
-    folder = tmp_path_factory.mktemp("export-study")
-    path, stimuli = make_study(folder)
-    return load_protocol(path), Catalogue.build(stimuli, folder / "cache")
+    path, stimuli = make_study()
+    return load_protocol(path), Catalogue.build(stimuli, tmp_path_factory.mktemp("export-study") / "cache")
 
 
 def test_a_plan_from_build_plan_exports(real_study, store, tmp_path):
@@ -502,11 +500,5 @@ def test_a_plan_from_build_plan_exports(real_study, store, tmp_path):
     assert [v["name"] for v in desc["variableMeasured"]] == header
 
 
-
-def test_docstring_examples():
-    import doctest
-
-    import study.export.psychds
-
-    result = doctest.testmod(study.export.psychds)
-    assert result.attempted > 0 and result.failed == 0
+def test_docstring_examples(doctests):
+    doctests("study.export.psychds", optionflags=0)

@@ -11,12 +11,9 @@ import time
 from stimuli.errors import FacsimError
 from study.commands import find_browser, kiosk_command
 
-from .study_browser import CHROMIUM, LAB, StudyServer, make_study, require_browser
 
-
-def test_kiosk_mode_opens_chromium_on_the_lab_prompt(tmp_path):
-    require_browser()
-    study = make_study(tmp_path / "lab", LAB)
+def test_kiosk_mode_opens_chromium_on_the_lab_prompt(chromium, make_study, serve, tmp_path):
+    study = make_study("lab")
     dump, argv = tmp_path / "dom.html", tmp_path / "argv.txt"
     wrapper = tmp_path / "kiosk-browser"
     # headless Chromium cannot dump an --app window's page, so the wrapper records the kiosk flags and drops
@@ -24,10 +21,10 @@ def test_kiosk_mode_opens_chromium_on_the_lab_prompt(tmp_path):
     wrapper.write_text(f"""#!/bin/sh
 printf '%s\\n' "$@" > {argv}
 for a; do shift; case "$a" in --app=*|--kiosk) ;; *) set -- "$@" "$a" ;; esac; done
-exec {CHROMIUM} --headless=new --no-sandbox --disable-gpu --dump-dom --virtual-time-budget=3000 "$@" > {dump} 2>/dev/null
+exec {chromium} --headless=new --no-sandbox --disable-gpu --dump-dom --virtual-time-budget=3000 "$@" > {dump} 2>/dev/null
 """)
     wrapper.chmod(wrapper.stat().st_mode | stat.S_IXUSR)
-    with StudyServer(study, tmp_path / "lab.db", args=("--kiosk", "--browser", str(wrapper))) as server:
+    with serve.study(study, args=("--kiosk", "--browser", str(wrapper))) as server:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not (dump.exists() and dump.stat().st_size > 0):
             time.sleep(0.2)
@@ -38,7 +35,7 @@ exec {CHROMIUM} --headless=new --no-sandbox --disable-gpu --dump-dom --virtual-t
         assert 'id="facsim-lab-form"' in page and 'id="facsim-lab-id"' in page
 
 
-def test_the_kiosk_command_line_and_a_missing_browser():
+def test_the_kiosk_command_line_and_a_missing_browser(chromium):
     cmd = kiosk_command("/usr/bin/chromium", "http://127.0.0.1:8000/lab", "/tmp/p")
     assert cmd[0] == "/usr/bin/chromium" and "--kiosk" in cmd and cmd[-1] == "http://127.0.0.1:8000/lab"
     assert "--no-first-run" in cmd and "--disable-background-networking" in cmd
@@ -48,4 +45,4 @@ def test_the_kiosk_command_line_and_a_missing_browser():
         assert "/no/such/browser" in str(exc)
     else:
         raise AssertionError("a missing --browser must be an error")
-    assert os.path.basename(find_browser(CHROMIUM)) in ("chromium", os.path.basename(CHROMIUM))
+    assert os.path.basename(find_browser(chromium)) in ("chromium", os.path.basename(chromium))

@@ -4,14 +4,12 @@ may see, the records expected, the JSON round trip."""
 
 from __future__ import annotations
 
-import doctest
 import json
 import re
 from collections import Counter
 
 import pytest
 
-import study.plan
 from stimuli.protocol import expand, load_protocol
 from stimuli.protocol.presentation import default_labels
 from stimuli.sets.render_set import render_set
@@ -526,6 +524,5 @@ def test_a_stored_plan_that_is_no_plan_is_refused(nodes, message):
         Plan.from_json(1, "main", nodes)
 
 
-def test_the_module_examples_run():
-    result = doctest.testmod(study.plan, optionflags=doctest.ELLIPSIS)
-    assert result.attempted > 0 and result.failed == 0
+def test_the_module_examples_run(doctests):
+    doctests("study.plan")

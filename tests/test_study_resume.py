@@ -4,26 +4,17 @@ server, real clicks."""
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
-from .client_js import check_declared
-from .study_browser import browser  # noqa: F401 - a fixture
-from .study_browser import (RICH, Console, Driver, StudyServer, expected_nodes, hooks, make_study, require_browser,
-                            session_row, stored, wait_done, wait_state)
+
+@pytest.fixture(scope="module")
+def study(chromium, make_study):
+    return make_study("rich")
 
 
 @pytest.fixture(scope="module")
-def study(tmp_path_factory):
-    require_browser()
-    return make_study(tmp_path_factory.mktemp("rich"), RICH)
-
-
-@pytest.fixture(scope="module")
-def server(study, tmp_path_factory):
-    with StudyServer(study, tmp_path_factory.mktemp("resume-db") / "study.db") as running:
-        yield running
+def server(study, serve):
+    return serve.study(study)
 
 
 @pytest.fixture
@@ -33,11 +24,17 @@ def context(browser):
     context.close()
 
 
-def open_study(context, server):
-    page = context.new_page()
-    console = Console(page)
-    page.goto(server.url + "/study")
-    return page, console, wait_state(page, "running")
+@pytest.fixture
+def open_study(new_page, hooks):
+    """``open_study(context, server)``: a new page of ``context`` on the server's study, once the client runs:
+    ``(page, its console, the client's state)``."""
+
+    def open_(context, server):
+        page, console = new_page(context=context)
+        page.goto(server.url + "/study")
+        return page, console, hooks.wait_state(page, "running")
+
+    return open_
 
 
 def trial_nodes(h):
@@ -48,31 +45,38 @@ def wait_outbox_empty(page, timeout=30.0):
     page.wait_for_function("() => window.facsim.outboxSize() === 0", timeout=timeout * 1000)
 
 
-def check_complete(server, page):
-    h = wait_done(page)
-    assert h["state"] == "complete" and h["outbox"] == 0 and h["rejected"] == []
-    assert page.text_content("#facsim-code") == "FACSIM-TEST-1"
-    rows = stored(server.db, h["session"])
-    assert [n for n, _, _ in rows] == expected_nodes(server.db, h["session"])  # every record, none twice
-    for n, kind, data in rows:
-        check_declared(kind, data, f"node {n} ({kind})")
-    assert session_row(server.db, h["session"])["status"] == "complete"
-    return h, rows
+@pytest.fixture
+def check_complete(hooks, check_declared):
+    """``check_complete(server, page)``: the session done, every expected record stored once with its declared
+    fields, nothing left in the browser; returns the client's state and the stored rows."""
+
+    def check(server, page):
+        h = hooks.wait_done(page)
+        assert h["state"] == "complete" and h["outbox"] == 0 and h["rejected"] == []
+        assert page.text_content("#facsim-code") == "FACSIM-TEST-1"
+        rows = server.stored(h["session"])
+        assert [n for n, _, _ in rows] == server.expected_nodes(h["session"])  # every record, none twice
+        for n, kind, data in rows:
+            check_declared(kind, data, f"node {n} ({kind})")
+        assert server.session_row(h["session"])["status"] == "complete"
+        return h, rows
+
+    return check
 
 
-def test_a_closed_tab_resumes_at_the_first_unrecorded_node(server, context):
+def test_a_closed_tab_resumes_at_the_first_unrecorded_node(server, context, hooks, open_study, check_complete):
     page, console, h = open_study(context, server)
     trials = trial_nodes(h)
-    first = Driver(page)
+    first = hooks.driver(page)
     first.until(trials[1])
     wait_outbox_empty(page)
     context.set_offline(True)  # the next answer cannot leave the browser before the tab is closed
     first.until(trials[1] + 1)
-    h = hooks(page)
+    h = hooks.read(page)
     assert trials[1] in h["recorded"] and trials[1] not in h["acknowledged"] and h["outbox"] == 1
     session = h["session"]
     page.close()
-    assert trials[1] not in [n for n, _, _ in stored(server.db, session)]
+    assert trials[1] not in [n for n, _, _ in server.stored(session)]
     context.set_offline(False)
 
     page, console2, h = open_study(context, server)
@@ -81,8 +85,8 @@ def test_a_closed_tab_resumes_at_the_first_unrecorded_node(server, context):
     rerun = [n["index"] for n in h["nodes"] if n["rerun"]]
     assert h["ran"][:len(rerun)] == rerun and h["ran"][len(rerun)] == h["start"]  # fullscreen, preload again
     wait_outbox_empty(page)  # the answer left behind in the closed tab arrives
-    assert trials[1] in [n for n, _, _ in stored(server.db, session)]
-    second = Driver(page)
+    assert trials[1] in [n for n, _, _ in server.stored(session)]
+    second = hooks.driver(page)
     second.finish()
     h, rows = check_complete(server, page)
     answered = {**first.answers, **second.answers}
@@ -92,24 +96,28 @@ def test_a_closed_tab_resumes_at_the_first_unrecorded_node(server, context):
     assert console.errors == [] and console2.errors == []
 
 
-def test_answers_given_offline_arrive_when_the_browser_is_back_online(server, context):
+def test_answers_given_offline_arrive_when_the_browser_is_back_online(server, context, hooks, open_study,
+                                                                     check_complete):
+    context.clock.install()  # the page's timers on a clock the test can run forward; meanwhile it keeps time
     page, console, h = open_study(context, server)
     trials = trial_nodes(h)
-    driver = Driver(page, choose=lambda node: 1)
+    driver = hooks.driver(page, choose=lambda node: 1)
     driver.until(trials[0])
     wait_outbox_empty(page)
     session = h["session"]
-    before = {n for n, _, _ in stored(server.db, session)}
+    before = {n for n, _, _ in server.stored(session)}
     context.set_offline(True)
-    offline_at = time.monotonic()
     driver.finish()  # every trial, the break and the end, answered offline
-    h = wait_state(page, "saving")
+    h = hooks.wait_state(page, "saving")
     assert h["outbox"] >= len(trials) + 2  # the trials, the instructions after the practice, the break
     assert page.is_visible("#facsim-status") and "offline" in page.text_content("#facsim-status")
     assert "Saving your answers" in page.text_content("#facsim-screen")
-    time.sleep(max(0.0, 10.0 - (time.monotonic() - offline_at)))
-    assert {n for n, _, _ in stored(server.db, session)} == before  # nothing got through
-    assert hooks(page)["state"] == "saving"
+    # half a minute offline on the page's clock, its timers fired as they fall due: the outbox retries (its
+    # backoff doubles from 1 s to 15 s) and gets nowhere
+    with page.expect_event("requestfailed", lambda r: r.url.endswith("/records"), timeout=10_000):
+        page.clock.run_for(30_000)
+    assert {n for n, _, _ in server.stored(session)} == before  # nothing got through
+    assert hooks.read(page)["state"] == "saving"
     context.set_offline(False)
     h, rows = check_complete(server, page)
     assert {n for n, _, _ in rows} - before == set(h["acknowledged"]) - before
@@ -119,31 +127,32 @@ def test_answers_given_offline_arrive_when_the_browser_is_back_online(server, co
     assert console.errors == []
 
 
-def test_a_server_killed_mid_session_loses_no_acknowledged_record(study, tmp_path, context):
-    server = StudyServer(study, tmp_path / "study.db").start()
+def test_a_server_killed_mid_session_loses_no_acknowledged_record(study, serve, context, hooks, open_study,
+                                                                  check_complete):
+    server = serve.study(study)
     try:
         page, console, h = open_study(context, server)
         trials = trial_nodes(h)
         session = h["session"]
-        driver = Driver(page)
+        driver = hooks.driver(page)
         driver.until(trials[1])
         server.kill()  # kill -9 at once: records may be on their way
-        acknowledged = set(hooks(page)["acknowledged"])
+        acknowledged = set(hooks.read(page)["acknowledged"])
         assert acknowledged
         driver.until(trials[1] + 1)  # one more trial while the server is down
-        h = hooks(page)
+        h = hooks.read(page)
         assert h["outbox"] >= 1 and trials[1] in h["recorded"] and trials[1] not in h["acknowledged"]
 
         server.start()  # the same port and database
-        kept = [n for n, _, _ in stored(server.db, session)]
+        kept = [n for n, _, _ in server.stored(session)]
         assert acknowledged <= set(kept)  # every acknowledged record survived the kill
         assert len(kept) == len(set(kept))
 
         page.reload()  # the participant comes back too
-        h = wait_state(page, "running")
+        h = hooks.wait_state(page, "running")
         assert h["session"] == session and h["start"] == trials[1] + 1
         wait_outbox_empty(page)
-        Driver(page).finish()
+        hooks.driver(page).finish()
         check_complete(server, page)
         assert console.errors == []
     finally:

@@ -8,7 +8,6 @@ import pytest
 from stimuli.protocol import validate_file
 from stimuli.protocol.presentation import DEMOGRAPHICS, PLATFORM_PARAMETERS, default_labels
 
-from .protocol_helpers import by_key, load, write
 
 STIMULI = """
 [stimuli]
@@ -84,13 +83,13 @@ target = 40
 """
 
 
-def problems(tmp_path, body):
-    return by_key(validate_file(write(tmp_path, body)))
+def problems(protocols, body):
+    return protocols.by_key(validate_file(protocols.write(body)))
 
 
-def test_a_full_example_validates_with_its_values(tmp_path):
-    assert validate_file(write(tmp_path, FULL)) == []
-    model = load(tmp_path, FULL).model
+def test_a_full_example_validates_with_its_values(protocols):
+    assert validate_file(protocols.write(FULL)) == []
+    model = protocols.load(FULL).model
     pres, resp, recr = model.presentation, model.responses, model.recruitment
     assert (pres.blocks, pres.block_order, pres.order, pres.repetitions) == (["map", "faces"], "random", "fixed", 2)
     assert (pres.stimulus_ms, pres.after_stimulus, pres.image_px, pres.fullscreen) == (500, "mask", 300, False)
@@ -101,8 +100,8 @@ def test_a_full_example_validates_with_its_values(tmp_path):
     assert (recr.platform, recr.completion_code, recr.target) == ("prolific", "C1A2B3", 40)
 
 
-def test_no_study_tables_is_a_valid_study(tmp_path):
-    model = load(tmp_path, STIMULI).model
+def test_no_study_tables_is_a_valid_study(protocols):
+    model = protocols.load(STIMULI).model
     pres, resp, recr = model.presentation, model.responses, model.recruitment
     assert pres.blocks is None and pres.conditions == [] and pres.repetitions == 1 and pres.order == "random"
     assert pres.practice.trials == 0 and pres.attention.checks == 0 and "{label}" in pres.attention.prompt
@@ -111,13 +110,13 @@ def test_no_study_tables_is_a_valid_study(tmp_path):
     assert default_labels(model) == ["anger", "happiness", "sadness", "fear", "neutral"]
 
 
-def test_the_study_tables_change_the_protocol_hash(tmp_path):
-    assert load(tmp_path, STIMULI, "a.toml").hash != load(tmp_path, STIMULI + "[presentation]\nrepetitions = 2\n",
+def test_the_study_tables_change_the_protocol_hash(protocols):
+    assert protocols.load(STIMULI, "a.toml").hash != protocols.load(STIMULI + "[presentation]\nrepetitions = 2\n",
                                                           "b.toml").hash
 
 
-def test_unknown_keys_get_a_suggestion_and_their_line(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_unknown_keys_get_a_suggestion_and_their_line(protocols):
+    found = problems(protocols, STIMULI + """
 [presentation]
 repetition = 2
 [presentation.practice]
@@ -135,8 +134,8 @@ platfrom = "prolific"
     }
 
 
-def test_values_are_checked_at_their_keys(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_values_are_checked_at_their_keys(protocols):
+    found = problems(protocols, STIMULI + """
 [presentation]
 repetitions = "2"
 order = "shuffled"
@@ -163,8 +162,8 @@ platform = "prolifc"
     assert "did you mean 'prolific'" in found["recruitment.platform"].message
 
 
-def test_a_condition_naming_a_missing_block(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_a_condition_naming_a_missing_block(protocols):
+    found = problems(protocols, STIMULI + """
 [[presentation.conditions]]
 name = "a"
 blocks = ["faces"]
@@ -178,8 +177,8 @@ blocks = ["faces",
     assert p.message == "no stimulus block is named 'mapp'; did you mean 'map'? blocks: faces, map"
 
 
-def test_conditions_and_presentation_blocks_are_not_both_given(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_conditions_and_presentation_blocks_are_not_both_given(protocols):
+    found = problems(protocols, STIMULI + """
 [presentation]
 blocks = ["faces"]
 [[presentation.conditions]]
@@ -187,22 +186,22 @@ name = "a"
 blocks = ["map"]
 """)
     assert found["presentation.blocks"].line == 18 and "would be ignored" in found["presentation.blocks"].message
-    found = problems(tmp_path, STIMULI + "[presentation]\nblocks = [\"faces\", \"faces\"]\n")
+    found = problems(protocols, STIMULI + "[presentation]\nblocks = [\"faces\", \"faces\"]\n")
     assert "'faces' is listed twice" in found["presentation.blocks"].message
 
 
-def test_prolific_and_mturk_need_a_completion_code(tmp_path):
+def test_prolific_and_mturk_need_a_completion_code(protocols):
     for platform in ("prolific", "mturk"):
-        found = problems(tmp_path, STIMULI + f"\n[recruitment]\nplatform = \"{platform}\"\n")
+        found = problems(protocols, STIMULI + f"\n[recruitment]\nplatform = \"{platform}\"\n")
         p = found["recruitment.completion_code"]
         assert p.line == 17  # the table's line, as the key is absent
         assert p.message == f"platform {platform!r} pays on a completion code: set `completion_code`"
     for platform in ("none", "lab", "sona"):
-        assert problems(tmp_path, STIMULI + f"[recruitment]\nplatform = \"{platform}\"\n") == {}
+        assert problems(protocols, STIMULI + f"[recruitment]\nplatform = \"{platform}\"\n") == {}
 
 
-def test_redirect_placeholders_follow_the_platform(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_redirect_placeholders_follow_the_platform(protocols):
+    found = problems(protocols, STIMULI + """
 [recruitment]
 platform = "sona"
 redirect = "https://example.org/done?id={id}&w={workerId}"
@@ -210,13 +209,13 @@ redirect = "https://example.org/done?id={id}&w={workerId}"
     message = found["recruitment.redirect"].message
     assert found["recruitment.redirect"].line == 19
     assert message.startswith("unknown placeholder {workerId}; with platform 'sona'") and "{id}" in message
-    found = problems(tmp_path, STIMULI + "[recruitment]\nredirect = \"ftp://x/{code}\"\n")
+    found = problems(protocols, STIMULI + "[recruitment]\nredirect = \"ftp://x/{code}\"\n")
     assert found["recruitment.redirect"].message == "a redirect is an http(s) URL"
     assert set(PLATFORM_PARAMETERS["mturk"]) >= {"workerId", "assignmentId"}
 
 
-def test_a_rating_with_max_not_above_min(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_a_rating_with_max_not_above_min(protocols):
+    found = problems(protocols, STIMULI + """
 [[responses.ratings]]
 name = "ok"
 prompt = "Fine?"
@@ -249,19 +248,19 @@ anchors = ["a", "b", "c"]
     assert "5-point Likert scale takes 5 anchors" in found["responses.ratings[4].anchors"].message
 
 
-def test_labels_missing_an_expression_shown(tmp_path):
-    found = problems(tmp_path, STIMULI + "[responses]\nlabels = [\"anger\", \"neutral\"]\n")
+def test_labels_missing_an_expression_shown(protocols):
+    found = problems(protocols, STIMULI + "[responses]\nlabels = [\"anger\", \"neutral\"]\n")
     p = found["responses.labels"]
     assert p.line == 17 and "include happiness, which no label names" in p.message
     # a block no condition shows does not count
     body = STIMULI + "[presentation]\nblocks = [\"faces\"]\n[responses]\nlabels = [\"anger\", \"happiness\", \"neutral\"]\n"
-    assert problems(tmp_path, body) == {}
+    assert problems(protocols, body) == {}
     body = body.replace('labels = ["anger", "happiness", "neutral"]', 'labels = ["anger", "neutral"]')
-    assert "happiness" in problems(tmp_path, body)["responses.labels"].message
+    assert "happiness" in problems(protocols, body)["responses.labels"].message
 
 
-def test_label_text_names_labels(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_label_text_names_labels(protocols):
+    found = problems(protocols, STIMULI + """
 [responses]
 labels = ["anger", "happiness", "neutral"]
 label_text = { angr = "Angry", none = "Other" }
@@ -270,17 +269,17 @@ label_text = { angr = "Angry", none = "Other" }
     assert "did you mean 'anger'?" in found["responses.label_text.angr"].message
     assert found["responses.label_text.angr"].line == 19
     # without `labels`, the labels are the expressions shown (the map's poles included)
-    found = problems(tmp_path, STIMULI + "[responses]\nlabel_text = { fear = \"Afraid\", sadnes = \"Sad\" }\n")
+    found = problems(protocols, STIMULI + "[responses]\nlabel_text = { fear = \"Afraid\", sadnes = \"Sad\" }\n")
     assert list(found) == ["responses.label_text.sadnes"]
     assert "the labels (the expressions shown); did you mean 'sadness'?" in found["responses.label_text.sadnes"].message
-    assert problems(tmp_path, STIMULI + "[responses]\nother = true\nlabel_text = { none = \"Other\" }\n") == {}
-    found = problems(tmp_path, STIMULI + "[responses]\nother = true\nlabels = [\"anger\", \"happiness\", \"neutral\", "
+    assert problems(protocols, STIMULI + "[responses]\nother = true\nlabel_text = { none = \"Other\" }\n") == {}
+    found = problems(protocols, STIMULI + "[responses]\nother = true\nlabels = [\"anger\", \"happiness\", \"neutral\", "
                                          "\"none\"]\n")
     assert "'none' is the label of the `other` choice" in found["responses.labels"].message
 
 
-def test_a_mask_needs_a_timed_face_and_a_check_names_its_label(tmp_path):
-    found = problems(tmp_path, STIMULI + """
+def test_a_mask_needs_a_timed_face_and_a_check_names_its_label(protocols):
+    found = problems(protocols, STIMULI + """
 [presentation]
 after_stimulus = "mask"
 [presentation.attention]
@@ -292,7 +291,7 @@ prompt = "Press the first button."
     assert found["presentation.attention.prompt"].line == 21
     assert "write {label} where it goes" in found["presentation.attention.prompt"].message
     # without checks, the prompt is never shown
-    assert problems(tmp_path, STIMULI + "[presentation.attention]\nprompt = \"Press.\"\n") == {}
+    assert problems(protocols, STIMULI + "[presentation.attention]\nprompt = \"Press.\"\n") == {}
 
 
 @pytest.mark.parametrize("design, expected", [
@@ -303,6 +302,6 @@ prompt = "Press the first button."
      'poles = ["surprise", "anger", "sadness", "fear"]',
      ["anger", "fear", "surprise", "sadness", "neutral"]),
 ])
-def test_default_labels_cover_morphs_and_map_points(tmp_path, design, expected):
+def test_default_labels_cover_morphs_and_map_points(protocols, design, expected):
     body = "[stimuli]\nrecipes = \"emfacs\"\n[[stimuli.blocks]]\n" + design + "\n"
-    assert default_labels(load(tmp_path, body).model) == expected
+    assert default_labels(protocols.load(body).model) == expected

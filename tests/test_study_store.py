@@ -22,8 +22,6 @@ from stimuli.errors import FacsimError
 from study.store import RecordIn, SessionRow, Store, StoreError
 from study.store.tables import meta, records, sessions
 
-from .pg_server import libpq_url, pg_schema
-
 ROOT = Path(__file__).resolve().parents[1]
 H = "c0ffee" * 10 + "abcd"  # a protocol hash
 PLAN = [{"kind": "consent", "record": False}, {"kind": "trial", "record": True}, {"kind": "trial", "record": True},
@@ -34,10 +32,8 @@ PLAN = [{"kind": "consent", "record": False}, {"kind": "trial", "record": True},
 def db_url(request, tmp_path):
     """A fresh, empty database: a SQLite file, or a PostgreSQL schema of its own."""
     if request.param == "sqlite":
-        yield f"sqlite:///{tmp_path / 'study.db'}"
-        return
-    with pg_schema(request.getfixturevalue("pg_url")) as url:
-        yield url
+        return f"sqlite:///{tmp_path / 'study.db'}"
+    return request.getfixturevalue("pg_db")
 
 
 def chooser(conditions=("a", "b"), *, calls=None, seed=2**62 + 7):
@@ -431,13 +427,13 @@ def test_sqlite_pragmas_are_in_effect(tmp_path):
         assert store._write_sync(pragmas) == expected  # the writer's own connection
 
 
-def test_the_writer_reconnects_after_its_connection_is_killed(pg_url):
+def test_the_writer_reconnects_after_its_connection_is_killed(pg_db, pg_admin_url):
     import psycopg
 
-    with pg_schema(pg_url) as url, Store(url) as store:
+    with Store(pg_db) as store:
         row, _, _ = open_sync(store, "p1")
         pid = store._write_sync(lambda conn: conn.exec_driver_sql("SELECT pg_backend_pid()").scalar())
-        with psycopg.connect(libpq_url(pg_url), autocommit=True) as admin:
+        with psycopg.connect(pg_admin_url, autocommit=True) as admin:
             assert admin.execute("SELECT pg_terminate_backend(%s)", [pid]).fetchone()[0]
             for _ in range(500):  # until it is gone
                 if not admin.execute("SELECT 1 FROM pg_stat_activity WHERE pid = %s", [pid]).fetchone():
