@@ -1,5 +1,14 @@
-"""Every shared fixture of the tests. The parts behind them are plain modules in ``tests/fixtures/`` (only this
-file imports them)."""
+"""Every shared fixture of the tests, and the markers they bring.
+
+The parts behind them are plain modules in ``tests/fixtures/`` (only this file imports them). Markers, so the
+fast part can run alone (``pytest -m "not browser and not postgres and not slow"``; see the README):
+
+* ``browser``: the test drives Debian's Chromium (any test that uses the ``chromium`` fixture, which the
+  browser, page and server fixtures of the browser tests build on);
+* ``postgres``: the test needs a real PostgreSQL server (any test that uses ``pg_url``, or the PostgreSQL
+  case of a test that runs on both back ends);
+* ``slow``: the test takes more than about 10 s (marked where it is written).
+"""
 
 from __future__ import annotations
 
@@ -17,6 +26,17 @@ from stimuli.rig import FaceRig
 from .fixtures import analysis, assets, golden, postgres, servers, studies
 from .fixtures import browser as browsers, clock as clocks, node as nodejs, obj_head as heads
 from .fixtures import protocols as protocol_files, study_app as apps
+
+#: Fixtures whose use marks a test (the marker follows every fixture that builds on them).
+MARKED_BY_FIXTURE = {"chromium": "browser", "pg_url": "postgres"}
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        for fixture, marker in MARKED_BY_FIXTURE.items():
+            if fixture in getattr(item, "fixturenames", ()):
+                item.add_marker(marker)
+
 
 # ------------------------------------------------------------------------------------------- rendering
 @pytest.fixture(scope="session")

@@ -306,6 +306,7 @@ def test_command_line_direct_and_its_errors(small, tmp_path, capsys):
     assert not list(tmp_path.glob(".facsim-simulate-*"))  # no working folder left behind
 
 
+@pytest.mark.slow
 def test_parameter_recovery_through_the_direct_path(make_study, tmp_path_factory):
     """150 participants x 42 faces via --via direct: the analysis of the export gets back the observer's Hu
     per emotion (its analytic truth) and each psychometric threshold lies in its bootstrap interval. (Over seeds

@@ -9,12 +9,14 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from stimuli.protocol import load_protocol
 
 REPO = Path(__file__).resolve().parents[1]
 
 
+@pytest.mark.slow
 def test_the_demo_runs_the_whole_pipeline(chromium, tmp_path):
     out = tmp_path / "demo"
     p = subprocess.run([sys.executable, "-m", "facsim", "demo", "-o", str(out), "--participants", "4"],

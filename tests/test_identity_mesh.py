@@ -85,6 +85,7 @@ def test_every_identity_neutral_is_clean(base):
             assert len(flipped) <= 20 and area.sum() * MM ** 2 < 10.0, (name, region, len(flipped), area.sum())
 
 
+@pytest.mark.slow
 def test_expressions_at_e_stay_clean_on_every_identity(base):
     regions = _regions(base)
     ref = _worst(base, base, regions)

@@ -190,6 +190,7 @@ def run(*args, cwd=None):
     return subprocess.run([*FACSIM, *map(str, args)], capture_output=True, text=True, timeout=300, cwd=cwd)
 
 
+@pytest.mark.slow
 def test_cli_import_render_and_stimuli_with_an_imported_rig(tmp_path, obj_head):
     folder = obj_head.write(tmp_path / "rig")
     out = run("rig", "import", folder, "-o", tmp_path / "head.npz")

@@ -126,6 +126,7 @@ def larger(tmp_path_factory):
     return path, tmp / "whole"
 
 
+@pytest.mark.slow
 def test_kill_9_mid_set_then_resume_equals_an_uninterrupted_run(larger, tmp_path):
     path, whole = larger
     out = tmp_path / "killed"
@@ -174,6 +175,7 @@ def test_killing_only_the_command_leaves_no_worker_behind(larger, tmp_path):
     assert assert_consistent(out) < 100
 
 
+@pytest.mark.slow
 def test_ctrl_c_stops_cleanly(larger, tmp_path):
     path, whole = larger
     out = tmp_path / "stopped"
@@ -212,6 +214,7 @@ def test_every_shipped_protocol_plans(name):
     assert plan.n_design == len(plan.todo) > 0 and not plan.kept
 
 
+@pytest.mark.slow
 def test_shards_merged_equal_a_single_run(tmp_path):
     path = shipped(tmp_path, "alkawaz2015.toml")  # 21 images
     assert facsim("stimuli", path, "-o", tmp_path / "single").returncode == 0
@@ -289,6 +292,7 @@ def _can_mount_tmpfs() -> bool:
 
 
 @pytest.mark.skipif(not _can_mount_tmpfs(), reason="needs root and mount namespaces to make a small tmpfs")
+@pytest.mark.slow
 def test_a_full_disk_is_a_clear_error_and_the_manifest_stays_consistent(tmp_path):
     small = protocol(tmp_path)
     bigger = protocol(tmp_path, SMALL.replace("[0.5, 1.0]", "[0.25, 0.5, 0.8, 1.0]"), "bigger.toml")  # 17 images

@@ -28,7 +28,7 @@ PLAN = [{"kind": "consent", "record": False}, {"kind": "trial", "record": True},
         {"kind": "break"}, {"kind": "survey", "record": True}]
 
 
-@pytest.fixture(params=["sqlite", "postgresql"])
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
 def db_url(request, tmp_path):
     """A fresh, empty database: a SQLite file, or a PostgreSQL schema of its own."""
     if request.param == "sqlite":
