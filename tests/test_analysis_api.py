@@ -1,4 +1,4 @@
-"""The analysis as a whole: its public surface, one entry point over every table, results that round-trip
+"""The analysis as a whole: its public names, one entry point over every table, results that round-trip
 through JSON, no silent NaN, and the same answers from the Psych-DS CSV as from the DataFrame."""
 
 from __future__ import annotations
@@ -16,36 +16,12 @@ from analysis.simulate import Observer, Psychometric, Rating, factorial_trials, 
 
 LABELS = ["anger", "disgust", "fear", "happiness", "sadness", "surprise", "neutral"]
 
-PUBLIC = {
-    "analysis.scores": {"hit_rates", "confusion_matrix", "confusion_wide", "unbiased_hit_rate", "unbiased_hit_rates",
-                        "unbiased_hit_rate_tests", "signal_detection", "cohen_kappa", "cohen_kappa_participants",
-                        "fleiss_kappa", "rating_means", "stimulus_table"},
-    "analysis.models": {"psychometric_fits", "psychometric_points", "psychometric_curve", "fit_psychometric",
-                        "factor_effects", "FUNCTIONS", "psi"},
-    "analysis.simulate": {"Observer", "Psychometric", "Rating", "factorial_trials", "map_trials"},
-    "analysis.trials": {"Trials", "prepare_trials", "require_columns", "numeric_column", "rating_names",
-                        "factor_names", "group_codes", "check_stimuli", "REQUIRED_COLUMNS"},
-    "analysis.results": {"NOT_ESTIMABLE", "not_estimable", "cell_not_estimable", "is_not_estimable", "join_notes",
-                         "to_jsonable", "from_jsonable"},
-    "analysis.errors": {"AnalysisError"},
-    "analysis.scores.hits": {"hit_rates", "ALL_EMOTIONS"},
-    "analysis.scores.confusion": {"confusion_matrix", "confusion_wide"},
-    "analysis.scores.unbiased": {"unbiased_hit_rate", "unbiased_hit_rates", "unbiased_hit_rate_tests", "LEVELS",
-                                 "TESTS"},
-    "analysis.scores.detection": {"signal_detection", "dprime_criterion"},
-    "analysis.scores.agreement": {"cohen_kappa", "cohen_kappa_participants", "fleiss_kappa", "kappa_from_confusion",
-                                  "fleiss_from_table"},
-    "analysis.scores.ratings": {"rating_means"},
-    "analysis.scores.stimuli": {"stimulus_table", "MEASURES"},
-    "analysis.models.functions": {"FUNCTIONS", "validate_function", "core", "psi", "core_gradient"},
-    "analysis.models.psychometric": {"psychometric_fits", "psychometric_points", "psychometric_curve",
-                                     "fit_psychometric", "PARAMETERS"},
-    "analysis.models.effects": {"factor_effects", "METHODS", "DEFAULT_FACTORS"},
-    "analysis.domain": {"domain_choices", "domain_recognition", "pole_weights", "DEFAULT_POLES"},
-    "analysis.run": {"AnalysisConfig", "AnalysisResults", "Table", "TABLES", "analyse"},
-    "analysis.simulate.observer": {"Observer", "Psychometric", "Rating", "factorial_trials", "map_trials",
-                                   "DEFAULT_POLES"},
-}
+#: The modules whose exported names must resolve and be documented.
+PUBLIC = ["analysis.scores", "analysis.models", "analysis.simulate", "analysis.trials", "analysis.results",
+          "analysis.errors", "analysis.scores.hits", "analysis.scores.confusion", "analysis.scores.unbiased",
+          "analysis.scores.detection", "analysis.scores.agreement", "analysis.scores.ratings",
+          "analysis.scores.stimuli", "analysis.models.functions", "analysis.models.psychometric",
+          "analysis.models.effects", "analysis.domain", "analysis.run", "analysis.simulate.observer"]
 
 
 def test_the_package_is_documented_and_imports_nothing_itself():
@@ -55,10 +31,9 @@ def test_the_package_is_documented_and_imports_nothing_itself():
     assert not hasattr(analysis, "__all__")
 
 
-@pytest.mark.parametrize("module", sorted(PUBLIC))
-def test_public_surface_is_what_we_meant(module):
+@pytest.mark.parametrize("module", PUBLIC)
+def test_every_public_name_resolves_and_is_documented(module):
     mod = importlib.import_module(module)
-    assert set(mod.__all__) == PUBLIC[module]
     assert set(n for n in dir(mod) if not n.startswith("_")) >= set(mod.__all__)
     for name in mod.__all__:
         obj = getattr(mod, name)

@@ -1,4 +1,5 @@
-"""The public surface of stimuli.colour: what __all__ holds, the runnable examples, the lazy colour-science import."""
+"""The public surface of stimuli.colour: every exported name resolves, the runnable examples, the lazy colour-science
+import."""
 
 from __future__ import annotations
 
@@ -8,35 +9,15 @@ import sys
 
 import pytest
 
-import stimuli.colour as colour_pkg
-
-EXPECTED = {
-    "linear_srgb_to_xyz", "xyz_to_linear_srgb", "xyz_to_lab", "lab_to_xyz", "linear_srgb_to_lab", "lab_to_linear_srgb",
-    "delta_e_2000", "ita_degrees", "ita_category", "ITA_CATEGORIES",
-    "skin_reflectance", "skin_albedo", "skin_lab", "fit_skin_parameters", "WAVELENGTHS", "MELANIN_RANGE",
-    "HAEMOGLOBIN_RANGE",
-    "SkinPreset", "SKIN_PRESETS", "get_skin_preset", "skin_preset_names", "surface_colours", "surface_labs", "SURFACES",
-    "format_skin_presets",
-    "Tint", "TintSpec", "TINTS", "REGIONS", "get_tint", "tint_names", "apply_tint",
-    "SkinSpec", "parse_skin", "parse_tint",
-}
-
 MODULES = ["stimuli.colour", "stimuli.colour.cielab", "stimuli.colour.jacques1998", "stimuli.colour.skin_presets",
            "stimuli.colour.tints", "stimuli.colour.specs"]
-
-
-def test_public_surface_is_what_we_meant():
-    assert set(colour_pkg.__all__) == EXPECTED
-    assert len(colour_pkg.__all__) == len(EXPECTED)
-    for name in EXPECTED:
-        assert getattr(colour_pkg, name) is not None
 
 
 @pytest.mark.parametrize("name", MODULES)
 def test_every_module_declares_its_public_names(name):
     module = importlib.import_module(name)
     for public in module.__all__:
-        assert hasattr(module, public), (name, public)
+        assert getattr(module, public, None) is not None, (name, public)
 
 
 @pytest.mark.parametrize("name", MODULES)

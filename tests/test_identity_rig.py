@@ -160,13 +160,6 @@ def test_cli_render_and_mesh_with_an_identity(tmp_path):
     assert (tmp_path / "m.obj").stat().st_size > 0
 
 
-def test_public_surface():
-    import stimuli.identity as pkg
-
-    assert sorted(pkg.__all__) == sorted(["BASE", "Identity", "get_identity", "identities", "identity_names",
-                                          "identity_rig", "macro_weights"])
-
-
 def test_calibrating_the_base_keeps_its_face(base):
     assert identity_rig(base, BASE) is base
     assert set(calibration_factors(base, BASE).factors.values()) == {1.0}

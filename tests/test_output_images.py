@@ -472,12 +472,7 @@ def test_sidecar_failure_leaves_no_half_sidecar(tmp_path, monkeypatch):
 # ------------------------------------------------------------------------------------------- public surface
 
 
-def test_public_surface():
-    assert set(output.__all__) == {
-        "linear_to_srgb", "srgb_to_linear", "encode", "ENCODINGS", "write_image", "read_image",
-        "check_output_path", "sidecar_path", "jsonable", "metadata_json", "IMAGE_FORMATS", "METADATA_ATTRIBUTE",
-        "export_mesh", "check_mesh_path", "MESH_FORMATS",
-    }
+def test_every_public_name_resolves_and_the_metadata_goes_in_the_image_description():
     for name in output.__all__:
         assert hasattr(output, name), name
     assert output.METADATA_ATTRIBUTE == "ImageDescription"

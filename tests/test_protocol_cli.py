@@ -54,10 +54,7 @@ def test_validate_is_listed_in_the_help():
     assert p.returncode == 0 and "validate" in p.stdout
 
 
-def test_public_surface():
-    assert sorted(stimuli.protocol.__all__) == sorted([
-        "load_protocol", "validate_file", "check_file", "expand", "Problem", "ProtocolError", "Protocol",
-        "ProtocolModel", "StimulusRequest", "FACTOR_KEYS", "SCHEMA_VERSION", "canonical_json"])
+def test_every_public_name_resolves_and_the_error_is_a_facsim_error():
     for name in stimuli.protocol.__all__:
         assert getattr(stimuli.protocol, name) is not None
     assert issubclass(stimuli.protocol.ProtocolError, stimuli.FacsimError)

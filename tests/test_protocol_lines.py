@@ -42,11 +42,8 @@ w = 6
 '''
 
 
-def test_the_text_is_valid_toml():
-    tomllib.loads(TEXT)
-
-
 def test_every_key_path_has_its_line():
+    tomllib.loads(TEXT)  # the text is TOML, as the loader reads it
     lines = key_lines(TEXT)
     expect = {
         ("top",): 2, ("quoted.key",): 3,

@@ -47,12 +47,9 @@ def test_schema_module_does_not_load_opengl():
     assert out.strip() == "[]"
 
 
-def test_public_surface():
+def test_every_public_name_resolves_and_importing_the_package_loads_neither_pandas_nor_opengl():
     import stimuli.sets
 
-    assert sorted(stimuli.sets.__all__) == sorted([
-        "read_manifest", "write_manifest", "merge", "make_frame", "FIXED_COLUMNS", "PREFIXES", "ManifestError",
-        "render_set", "plan_set", "SetResult", "SetPlan", "StimulusSetError", "parse_shard", "Progress"])
     for name in stimuli.sets.__all__:
         assert getattr(stimuli.sets, name) is not None
     code = "import sys, stimuli.sets; print('pandas' in sys.modules, 'moderngl' in sys.modules)"

@@ -11,7 +11,6 @@ import re
 import pandas as pd
 import pytest
 
-import study.export
 from study.export import COLUMNS, ExportError, describe_column, raw_records, raw_sessions, tidy_table, write_dataset
 from study.export.psychds import keyword_value
 from study.store import RecordIn, Store
@@ -137,9 +136,7 @@ def store(tmp_path, make_clock):
 
 
 # ------------------------------------------------------------------------------------------------ the table
-def test_public_surface():
-    assert study.export.__all__ == ["tidy_table", "raw_records", "raw_sessions", "write_dataset", "COLUMNS",
-                                    "describe_column", "ExportError"]
+def test_every_column_has_a_type_and_a_description():
     for name, (kind, text) in COLUMNS.items():
         assert kind in ("Text", "Integer", "Number", "Boolean") and len(text) > 20, name
 

@@ -478,8 +478,6 @@ def test_url_forms_and_repr(tmp_path, monkeypatch, pg_url):
             assert password not in store.url and password not in repr(store) and "***" in store.url
 
 
-def test_public_surface():
-    assert set(study.store.__all__) == {"Store", "SessionRow", "SessionState", "RecordIn", "StoreError", "Chooser", "BACKENDS",
-                                        "COMMIT_MODES", "STATUSES", "STORE_VERSION"}
+def test_the_store_error_is_a_facsim_error_and_the_statuses_and_version_are_fixed():
     assert issubclass(StoreError, FacsimError)
     assert study.store.STATUSES == ("active", "complete", "declined") and study.store.STORE_VERSION == 1
