@@ -37,7 +37,7 @@ def test_identities_cross_every_face_and_keep_base_ids(protocols):
     assert len(both) == 2 * len(plain) == 6
     assert [r.factors["identity"] for r in both] == ["base", "f-young-a"] * 3
     assert all(tuple(r.factors) == FACTOR_KEYS for r in both)
-    # the base identity's pictures keep the ids (and seeds) they had before identities existed
+    # the base identity's pictures keep the ids (and seeds) of the same protocol without identities
     assert protocols.ids(both[0::2]) == protocols.ids(plain) and [r.seed for r in both[0::2]] == [r.seed for r in plain]
     assert len(set(protocols.ids(both))) == 6
     assert "identity" not in both[0].parameters() and both[1].parameters()["identity"] == "f-young-a"
