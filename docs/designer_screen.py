@@ -3,8 +3,9 @@
     python docs/designer_screen.py [-o docs/screenshots/11-designer.png] [--window 1400x980]
 
 The real ``facsim design`` server (a subprocess) and Debian's Chromium through Playwright (the browser tests'
-server and launcher, ``tests/fixtures/``). The link opens a face between happiness and sadness with a left-sided AU12 added, three-quarter left;
-the screenshot is taken once the exact frame is on the canvas and "Save this face" has been pressed.
+server and launcher, ``tests/fixtures/``). The link opens a face between happiness and sadness with a
+left-sided AU12 added, three-quarter left; the screenshot is taken once the exact frame is on the canvas and
+"Save this face" has been pressed.
 """
 
 from __future__ import annotations

@@ -32,7 +32,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from tests.fixtures.browser import _SCREEN, ClientHooks, Console, Driver, launch, missing_browser  # noqa: E402
+from tests.fixtures.browser import (_SCREEN, ClientHooks, Console, Driver, launch, missing_browser,  # noqa: E402
+                                   missing_client)
 from tests.fixtures.servers import TOKEN, StudyServer  # noqa: E402
 from tests.fixtures.studies import StudyBuilder  # noqa: E402
 
@@ -257,7 +258,7 @@ def main() -> None:
     args = ap.parse_args()
     width, _, height = args.window.partition("x")
     viewport = {"width": int(width), "height": int(height)}
-    why = missing_browser()
+    why = missing_browser() or missing_client()
     if why:
         raise SystemExit(f"cannot make the screenshots: {why}")
     from playwright.sync_api import sync_playwright

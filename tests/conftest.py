@@ -172,11 +172,19 @@ def serve(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def chromium() -> str:
-    """Debian's Chromium; skips (with the reason) where it, Playwright or the npm client is missing."""
+    """Debian's Chromium; skips (with the reason) where it or Playwright is missing."""
     why = browsers.missing_browser()
     if why:
         pytest.skip(why)
     return browsers.CHROMIUM
+
+
+@pytest.fixture(scope="session")
+def web_client() -> None:
+    """Skips (with the reason) where the study client's npm packages are missing (``facsim serve`` needs them)."""
+    why = browsers.missing_client()
+    if why:
+        pytest.skip(why)
 
 
 @pytest.fixture(scope="module")

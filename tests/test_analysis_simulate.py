@@ -202,7 +202,7 @@ def small(make_study):
 
 
 @pytest.fixture(scope="module")
-def browser_run(small, chromium, tmp_path_factory):
+def browser_run(small, chromium, web_client, tmp_path_factory):
     protocol, stimuli = small
     out = tmp_path_factory.mktemp("simulate-browser") / "export"
     db = out.parent / "keep.db"
@@ -260,7 +260,7 @@ def test_direct_and_browser_give_the_same_tidy_table(small, browser_run, tmp_pat
     assert trials["a"] == trials["b"]  # the raw trial records too, byte for byte
 
 
-def test_a_malformed_observer_answer_stops_the_page(small, serve, new_page):
+def test_a_malformed_observer_answer_stops_the_page(small, web_client, serve, new_page):
     """The hook checks what it gets: a choice that is not a button of the node is an error, not a record."""
     with serve.study(small) as server:
         page, _ = new_page()

@@ -17,7 +17,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 @pytest.mark.slow
-def test_the_demo_runs_the_whole_pipeline(chromium, tmp_path):
+def test_the_demo_runs_the_whole_pipeline(chromium, web_client, tmp_path):
     out = tmp_path / "demo"
     p = subprocess.run([sys.executable, "-m", "facsim", "demo", "-o", str(out), "--participants", "4"],
                        cwd=REPO, capture_output=True, text=True, timeout=600)

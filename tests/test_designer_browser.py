@@ -232,7 +232,7 @@ def test_the_shipped_page_takes_no_benchmark_switches(page, server):
     assert page.console.errors == []
 
 
-def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(make_study, serve, new_page):
+def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(web_client, make_study, serve, new_page):
     with serve.study(make_study("lab")) as server:
         page, console = new_page(1300, 950)
         page.goto(f"{server.url}/experimenter/design/?map=0,0.8&size=128")

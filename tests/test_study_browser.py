@@ -12,22 +12,22 @@ TRIAL_KEYS = {"choice", "rt", "onset", "offset", "duration", "frame_interval", "
 
 
 @pytest.fixture(scope="module")
-def rich(chromium, make_study, serve):
+def rich(chromium, web_client, make_study, serve):
     return serve.study(make_study("rich"))
 
 
 @pytest.fixture(scope="module")
-def timed(chromium, make_study, serve):
+def timed(chromium, web_client, make_study, serve):
     return serve.study(make_study("timed"))
 
 
 @pytest.fixture(scope="module")
-def brief(chromium, make_study, serve):
+def brief(chromium, web_client, make_study, serve):
     return serve.study(make_study("brief"))
 
 
 @pytest.fixture(scope="module")
-def lab(chromium, make_study, serve):
+def lab(chromium, web_client, make_study, serve):
     return serve.study(make_study("lab"))
 
 

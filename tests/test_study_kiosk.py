@@ -12,7 +12,7 @@ from stimuli.errors import FacsimError
 from study.commands import find_browser, kiosk_command
 
 
-def test_kiosk_mode_opens_chromium_on_the_lab_prompt(chromium, make_study, serve, tmp_path):
+def test_kiosk_mode_opens_chromium_on_the_lab_prompt(chromium, web_client, make_study, serve, tmp_path):
     study = make_study("lab")
     dump, argv = tmp_path / "dom.html", tmp_path / "argv.txt"
     wrapper = tmp_path / "kiosk-browser"

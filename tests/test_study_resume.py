@@ -8,7 +8,7 @@ import pytest
 
 
 @pytest.fixture(scope="module")
-def study(chromium, make_study):
+def study(chromium, web_client, make_study):
     return make_study("rich")
 
 
