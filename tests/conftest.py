@@ -90,8 +90,8 @@ def golden_face(request) -> tuple[str, str]:
 # ------------------------------------------------------------------------------------------- assets and rigs
 @pytest.fixture(scope="session")
 def wheel_cache():
-    """Where the source wheels of the packaged assets are downloaded and kept (``FACSIM_WHEEL_CACHE``)."""
-    return assets.WHEEL_CACHE
+    """Where the source wheels of the packaged assets are kept (``FACSIM_WHEEL_CACHE``), with both in it."""
+    return assets.fetched_wheel_cache()
 
 
 @pytest.fixture(scope="session")
