@@ -19,7 +19,6 @@ from stimuli.atlas.sheet import COLUMNS
 from stimuli.facs.mapping import AUMapping
 from stimuli.output import read_image
 
-from .test_rig_import import obj_rig
 
 FACSIM = [sys.executable, "-m", "facsim"]
 SIZE = 96
@@ -177,9 +176,9 @@ def test_an_identity_with_calibrated_intensity_and_a_replaced_atlas(tmp_path):
     assert sorted(x.name for x in tmp_path.iterdir()) == ["old-face"]  # no temporary folder left
 
 
-def test_an_imported_rig_shows_what_its_mapping_supports(tmp_path):
+def test_an_imported_rig_shows_what_its_mapping_supports(tmp_path, obj_head):
     rig = tmp_path / "head.npz"
-    p = facsim("rig", "import", obj_rig(tmp_path / "head"), "-o", rig)
+    p = facsim("rig", "import", obj_head.write(tmp_path / "head"), "-o", rig)
     assert p.returncode == 0, p.stderr
     out = tmp_path / "atlas"
     p = facsim("au", "atlas", "--rig", rig, "-o", out, "--size", 48, "--views", "frontal", "--aus", "1,12,26")

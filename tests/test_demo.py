@@ -9,14 +9,15 @@ import sys
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
 from stimuli.protocol import load_protocol
 
-from .study_browser import REPO, require_browser
+REPO = Path(__file__).resolve().parents[1]
 
 
-def test_the_demo_runs_the_whole_pipeline(tmp_path):
-    require_browser()
+@pytest.mark.slow
+def test_the_demo_runs_the_whole_pipeline(chromium, web_client, tmp_path):
     out = tmp_path / "demo"
     p = subprocess.run([sys.executable, "-m", "facsim", "demo", "-o", str(out), "--participants", "4"],
                        cwd=REPO, capture_output=True, text=True, timeout=600)

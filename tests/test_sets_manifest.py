@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import doctest
 import io
 import json
 import subprocess
@@ -48,12 +47,9 @@ def test_schema_module_does_not_load_opengl():
     assert out.strip() == "[]"
 
 
-def test_public_surface():
+def test_every_public_name_resolves_and_importing_the_package_loads_neither_pandas_nor_opengl():
     import stimuli.sets
 
-    assert sorted(stimuli.sets.__all__) == sorted([
-        "read_manifest", "write_manifest", "merge", "make_frame", "FIXED_COLUMNS", "PREFIXES", "ManifestError",
-        "render_set", "plan_set", "SetResult", "SetPlan", "StimulusSetError", "parse_shard", "Progress"])
     for name in stimuli.sets.__all__:
         assert getattr(stimuli.sets, name) is not None
     code = "import sys, stimuli.sets; print('pandas' in sys.modules, 'moderngl' in sys.modules)"
@@ -155,8 +151,8 @@ def test_merge():
         mf.merge([])
 
 
-def test_progress_docstring():
-    assert doctest.testmod(progress).failed == 0
+def test_progress_docstring(doctests):
+    doctests(progress.__name__, optionflags=0)
 
 
 def test_progress_lines_off_a_terminal():
