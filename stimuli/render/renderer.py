@@ -425,10 +425,7 @@ class FaceRenderer:
         raw = self.resolve_fbo.read(components=4, dtype="f4")
         img = np.frombuffer(raw, np.float32).reshape(self.size, self.size, 4)[::-1]
         if measure:
-            # (drawing the region pass before reading the colour, so that its vertex work overlaps llvmpipe's
-            # rasterising of the colour pass, measured no faster: 150 interleaved frames, within 1 %; nor with a
-            # glFlush after the colour pass, which starts its rasterising early: 300 frames, within 1 % in wall
-            # time and 1 ms more CPU time)
+            # the region pass after the colour read (bench/README.md: other orders were no faster)
             self._draw_region_pass()
             self.last_measurement = measure_regions(img, *self._read_region_pass())
         if light is not None:
@@ -534,8 +531,8 @@ class FaceRenderer:
         self.region_depth = self._keep(ctx.depth_renderbuffer((rs, rs)))
         self.region_fbo = self._keep(ctx.framebuffer(color_attachments=[self.region_bits, self.region_added],
                                                      depth_attachment=self.region_depth))
-        # untinted frames need only the bits: without the colour attachment (cleared and written for nothing)
-        # the lean pass takes 1.5 ms against 1.9 (100 draws, 512 px)
+        # untinted frames need only the bits: a lean framebuffer without the colour attachment, which would be
+        # cleared and written for nothing
         self.region_fbo_lean = self._keep(ctx.framebuffer(color_attachments=[self.region_bits],
                                                           depth_attachment=self.region_depth))
         self._set_static_uniforms()

@@ -112,8 +112,8 @@ class FrameMaker:
     def __init__(self, rig, *, process: bool = True):
         self.rig = rig
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="facsim-design")
-        # frames come back through shared memory (one frame at a time: one dispatcher thread), not through the
-        # pipe: pickling a 1 MB frame through a pipe cost about 4 ms
+        # frames come back through shared memory (one frame at a time: one dispatcher thread), not pickled
+        # through the pipe, which copies each 1 MB frame twice
         self._shared = shared_memory.SharedMemory(create=True, size=_MAX_FRAME_BYTES) if process else None
         self._process = self._start_process() if process else None
         self._local = None if process else _Drawer(rig)

@@ -83,9 +83,8 @@ void main() {
 #ifdef MEASURE_TINT
     // what the tints add, shaded per vertex: the diffuse light and the tints' weights are smooth over the
     // skin; what is not (brow hair, the cavity's edge) the region pass's fragments apply as tint_share. The
-    // geometric normal stands in for the grain-tilted one: the grain's small tilts average out over a region
-    // (every region's recorded CIEDE2000 moved by at most 0.4 %, 0.014, over five expressions and tints at
-    // 512 px) and evaluating its noise per vertex cost 0.3 ms of the region pass's 2.6-3.0
+    // geometric normal stands in for the grain-tilted one: the grain's small tilts average out over a region,
+    // so its noise is not evaluated per vertex (bench/README.md has what that changes and saves)
     v_tint_light = vec3(0.0);
     if (v_material == SKIN && any(greaterThan(in_tint, vec4(0.0)))) {
         vec3 delta = in_tint.x * u_tint_delta[0] + in_tint.y * u_tint_delta[1] + in_tint.z * u_tint_delta[2]
