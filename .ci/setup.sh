@@ -57,6 +57,6 @@ fi
 export OPENBLAS_NUM_THREADS=1   # BLAS threads fight llvmpipe's on small machines
 case "$job" in
   demo) exec .venv/bin/facsim demo -o demo-out ;;
-  # two test processes (pytest-xdist), each test module whole in one of them (its servers and browser once)
-  test) exec .venv/bin/python -m pytest -q -p no:cacheprovider -n 2 --dist loadfile ;;
+  # one process: the browser tests time frames, which a second process rendering beside them would delay
+  test) exec .venv/bin/python -m pytest -q -p no:cacheprovider ;;
 esac
