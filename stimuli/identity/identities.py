@@ -35,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import RigError, UnknownNameError
+from ..rig.asset_file import read_arrays
 from ..rig.facerig import FaceRig
 from ..rig.mesh_check import self_intersections
 from ..rig.regions import landmarks_from_mesh
@@ -125,14 +126,9 @@ class IdentityAsset:
 @lru_cache(maxsize=4)
 def load_asset(path: str = str(IDENTITY_ASSET_PATH)) -> IdentityAsset:
     """Load and check the identity asset; raises :class:`RigError` naming the array at fault."""
-    if not Path(path).is_file():
-        raise RigError(f"{path}: identity asset not found (build it with python -m stimuli.identity.build)")
-    with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-        a = {k: z[k] for k in z.files}
-    for name in ("target_names", "target_offsets", "target_indices", "target_deltas_milli", "neck_ring",
-                 "provenance_json"):
-        if name not in a:
-            raise RigError(f"{path}: array '{name}' is missing")
+    a = read_arrays(path, "identity asset", missing="not found (build it with python -m stimuli.identity.build)",
+                    need=("target_names", "target_offsets", "target_indices", "target_deltas_milli", "neck_ring",
+                          "provenance_json"))
     names = tuple(str(s) for s in a["target_names"])
     off = a["target_offsets"]
     if len(off) != len(names) + 1 or off[0] != 0 or off[-1] != len(a["target_indices"]):

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 
 from ..facs.wrinkles import N_CHANNELS, WrinkleSet, load_wrinkles
+from .build_default import save
 from .facerig import DEFAULT_RIG_PATH, FaceRig
 
 __all__ = ["BUILD_SCRIPT_VERSION", "TEXELS_PER_UV", "build", "main", "DEFAULT_OUT"]
@@ -491,14 +492,6 @@ def _owners(rig: FaceRig, uvmap: UVMap, idx: np.ndarray, per_fold: list, channel
                              f"{len(clash) - 1} more: move them apart or give one another channel")
         owners[verts, c] = k + 1
     return owners
-
-
-def save(arrays: dict, out: Path) -> None:
-    """Write the maps as a compressed npz (deterministic content; written atomically)."""
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_suffix(".tmp.npz")
-    np.savez_compressed(tmp, **arrays)
-    tmp.replace(out)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import zipfile
 from dataclasses import dataclass, field
 from functools import cached_property
 from importlib import resources
@@ -21,6 +20,7 @@ import numpy as np
 
 from ..errors import FACSError, RigError, UnknownNameError
 from ..facs.mapping import AUMapping
+from .asset_file import read_arrays
 
 __all__ = ["FaceRig", "DEFAULT_RIG_PATH"]
 
@@ -119,16 +119,8 @@ class FaceRig:
     @classmethod
     def load(cls, path: "str | Path") -> "FaceRig":
         """Load and validate a rig ``.npz``; raises :class:`RigError` naming the array and the problem."""
-        path = Path(path)
-        if not path.is_file():
-            raise RigError(f"{path}: rig file not found")
-        try:
-            # open the file ourselves: np.load leaks its handle when a truncated zip fails to parse
-            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-                arrays = {k: z[k] for k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise RigError(f"{path}: not a readable rig file ({exc})") from exc
-        return cls.from_arrays(arrays, source=str(path))
+        arrays = read_arrays(path, "rig", missing="file not found")
+        return cls.from_arrays(arrays, source=str(Path(path)))
 
     @classmethod
     def from_arrays(cls, a: dict, source: str = "<arrays>") -> "FaceRig":

@@ -9,7 +9,6 @@ imported one) has none and is drawn without wrinkles.
 from __future__ import annotations
 
 import json
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +16,7 @@ import numpy as np
 
 from ..errors import RigError
 from ..facs.wrinkles import N_CHANNELS, WrinkleSet, combine_weights, load_wrinkles
+from .asset_file import read_arrays
 from .facerig import DEFAULT_RIG_PATH, FaceRig
 
 __all__ = ["WrinkleMaps", "wrinkle_maps_for", "WRINKLE_MAPS_PATH", "REBUILD_COMMAND"]
@@ -61,18 +61,9 @@ class WrinkleMaps:
     def load(cls, path: "str | Path" = WRINKLE_MAPS_PATH) -> "WrinkleMaps":
         """Read and check a maps file; raises :class:`~stimuli.errors.RigError` naming the array at fault."""
         path = Path(path)
-        if not path.is_file():
-            raise RigError(f"{path}: wrinkle maps not found (build them with {REBUILD_COMMAND})")
-        try:
-            with open(path, "rb") as fh, np.load(fh, allow_pickle=False) as z:
-                a = {k: z[k] for k in z.files}
-        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
-            raise RigError(f"{path}: not a readable wrinkle maps file ({exc})") from exc
-        need = ("heights", "uv_origin", "texels_per_uv", "channel_scale", "geometry_names", "geometry_channel",
-                "owners", "provenance_json")
-        for name in need:
-            if name not in a:
-                raise RigError(f"{path}: array '{name}' is missing")
+        a = read_arrays(path, "wrinkle maps", missing=f"not found (build them with {REBUILD_COMMAND})",
+                        need=("heights", "uv_origin", "texels_per_uv", "channel_scale", "geometry_names",
+                              "geometry_channel", "owners", "provenance_json"))
         h = a["heights"]
         if h.dtype != np.uint8 or h.ndim != 3 or h.shape[2] != N_CHANNELS:
             raise RigError(f"{path}: array 'heights' must be (H, W, {N_CHANNELS}) uint8, got {h.shape} {h.dtype}")
