@@ -52,7 +52,25 @@ class Expression:
 
     @classmethod
     def parse(cls, token: str, recipes: str | None = None) -> "Expression":
-        """Read ``NAME``, ``NAME:0.8`` or ``NAME:C`` (checked against ``recipes`` when given)."""
+        """Read ``NAME``, ``NAME:0.8`` or ``NAME:C`` (checked against ``recipes`` when given).
+
+        Parameters
+        ----------
+        token : str
+            ``NAME`` (intensity 1.0), ``NAME:0.8`` (a number in 0..1) or ``NAME:C`` (an intensity letter A-E).
+        recipes : str, optional
+            A recipe set whose expressions the name must be one of.
+
+        Returns
+        -------
+        Expression
+
+        Raises
+        ------
+        stimuli.errors.FACSError
+            A token that cannot be read; :class:`~stimuli.errors.WeightRangeError` for an intensity outside
+            0..1, :class:`~stimuli.errors.UnknownNameError` for a name not in ``recipes``.
+        """
         name, intensity = parse_expression_token(token, recipes)
         return cls(name, intensity)
 
@@ -104,6 +122,27 @@ class FaceSpec:
               morph: tuple[str, str, float] | None = None) -> "FaceSpec":
         """A spec from text, as the edges give it: ``expression`` ``NAME[:INTENSITY]``, AU tokens (``12C``,
         ``L14A``, ``25:0.4``), ``morph`` as ``(A, B, t)`` with ``A`` and ``B`` expression tokens.
+
+        Names are not checked against ``recipes`` here; :func:`resolve` does that.
+
+        Parameters
+        ----------
+        expression : str, optional
+            An expression token, ``NAME``, ``NAME:0.8`` or ``NAME:C``.
+        recipes : str
+            Recipe set name (``alkawaz2015`` or ``emfacs``).
+        aus : iterable of str
+            Extra AU tokens (:func:`~stimuli.facs.notation.parse_au`).
+        map_point : (float, float), optional
+            A point of the domain control map, each coordinate in [-1, 1] (checked by :func:`resolve`).
+        poles : iterable of str
+            Four expression names, E1 (+y), E2 (-y), E3 (+x), E4 (-x).
+        morph : (str, str, float), optional
+            Two expression tokens and the position ``t`` in [0, 1] between them.
+
+        Returns
+        -------
+        FaceSpec
 
         Raises
         ------
@@ -215,7 +254,31 @@ class ResolvedFace:
 def domain_map(rig, recipes: str = "alkawaz2015", poles=DEFAULT_POLES, mapping: AUMapping | None = None, *,
                calibration: "Calibration | None" = None) -> DomainMap:
     """The domain control map over ``rig``'s shape weights, its poles the full-intensity recipes (their AU
-    weights scaled by ``calibration``'s factors when given)."""
+    weights scaled by ``calibration``'s factors when given).
+
+    Parameters
+    ----------
+    rig : FaceRig
+    recipes : str
+        Recipe set the poles come from (``alkawaz2015`` or ``emfacs``).
+    poles : sequence of 4 str
+        Expression names of E1 (+y), E2 (-y), E3 (+x), E4 (-x) (default happiness, anger, sadness, fear).
+    mapping : AUMapping, optional
+        The rig's AU mapping (default :meth:`AUMapping.for_rig`).
+    calibration : stimuli.identity.calibration.Calibration, optional
+        An identity's intensity calibration: every AU weight of the poles is multiplied by its factor.
+
+    Returns
+    -------
+    DomainMap
+        ``pole_weights`` ``(4, K) float32`` over ``rig.target_names``.
+
+    Raises
+    ------
+    stimuli.errors.FACSError
+        (or a subclass) for an unknown recipe set or pole expression, or an AU of a pole's recipe the rig
+        cannot show.
+    """
     mapping = mapping or AUMapping.for_rig(rig)
     factors = None if calibration is None else calibration.factors
     rows = [_shape_weights(mapping, recipe_activations(recipes, pole, 1.0), rig, factors)[0] for pole in poles]

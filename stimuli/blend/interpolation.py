@@ -19,7 +19,25 @@ __all__ = ["interpolate", "blend", "blend_batch", "vertex_normals"]
 
 
 def interpolate(value1: np.ndarray, value2: np.ndarray, a: float) -> np.ndarray:
-    """Eq. 1: ``a * value1 + (1 - a) * value2`` for two same-shaped arrays (a in [0, 1])."""
+    """Eq. 1: ``a * value1 + (1 - a) * value2`` for two same-shaped arrays (a in [0, 1]).
+
+    Parameters
+    ----------
+    value1, value2 : array_like
+        Two arrays of the same shape (for vertices ``(n, 3)``, decimetres), cast to float32.
+    a : float
+        The weight of ``value1``, in [0, 1].
+
+    Returns
+    -------
+    numpy.ndarray
+        float32, the shape of the inputs.
+
+    Raises
+    ------
+    ValueError
+        ``a`` outside [0, 1], or the two shapes differ.
+    """
     if not 0.0 <= a <= 1.0:
         raise ValueError(f"interpolation weight a must lie in [0, 1], got {a}")
     v1, v2 = np.asarray(value1, np.float32), np.asarray(value2, np.float32)
@@ -42,6 +60,25 @@ def _weights(rig, weights, batch: bool) -> np.ndarray:
 def blend(rig, weights) -> np.ndarray:
     """Blended vertices ``(n, 3) float32`` for one weight vector ``(K,)`` over ``rig.target_names``.
 
+    Parameters
+    ----------
+    rig : FaceRig
+        The face: neutral vertices and the K target deltas.
+    weights : array_like
+        ``(K,)`` shape weights in the order of ``rig.target_names``, cast to float32; 0..1 from rest to full
+        strength (other finite values extrapolate).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 3) float32`` vertices in rig units (decimetres), ``N + sum_k w_k (T_k - N)``; a copy of
+        ``rig.neutral`` when every weight is zero.
+
+    Raises
+    ------
+    ValueError
+        ``weights`` is not of shape ``(K,)`` for the rig's K, or holds NaN or infinite values.
+
     >>> from stimuli import FaceRig
     >>> rig = FaceRig.default()
     >>> v = blend(rig, np.zeros(rig.n_targets))
@@ -59,7 +96,26 @@ def blend(rig, weights) -> np.ndarray:
 
 
 def blend_batch(rig, weights) -> np.ndarray:
-    """Blended vertices ``(B, n, 3) float32`` for a batch of weight vectors ``(B, K)``."""
+    """Blended vertices ``(B, n, 3) float32`` for a batch of weight vectors ``(B, K)``.
+
+    Parameters
+    ----------
+    rig : FaceRig
+        The face: neutral vertices and the K target deltas.
+    weights : array_like
+        ``(B, K)`` shape weights, one row per face, columns in the order of ``rig.target_names``, cast to
+        float32.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(B, n, 3) float32`` vertices in rig units (decimetres), row b the :func:`blend` of ``weights[b]``.
+
+    Raises
+    ------
+    ValueError
+        ``weights`` is not of shape ``(B, K)`` for the rig's K, or holds NaN or infinite values.
+    """
     w = _weights(rig, weights, batch=True)
     out = w @ rig.deltas_flat
     out += rig.neutral.reshape(1, -1)
@@ -69,8 +125,19 @@ def blend_batch(rig, weights) -> np.ndarray:
 def vertex_normals(vertices: np.ndarray, triangles: np.ndarray) -> np.ndarray:
     """Area-weighted unit vertex normals ``(n, 3) float32`` of a triangle mesh (recomputed per face).
 
-    ``vertices`` (n, 3) float, ``triangles`` (m, 3) int, counter-clockwise from outside. A vertex with no
-    area around it gets the normal (0, 0, 1).
+    A vertex with no area around it gets the normal (0, 0, 1).
+
+    Parameters
+    ----------
+    vertices : array_like
+        ``(n, 3)`` float vertex positions (any unit; cast to float32).
+    triangles : array_like
+        ``(m, 3)`` int vertex indices, counter-clockwise seen from outside.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(n, 3) float32`` unit normals, pointing outward.
     """
     v = np.asarray(vertices, np.float32)
     t = np.asarray(triangles)

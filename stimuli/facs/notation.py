@@ -313,6 +313,12 @@ def parse_au(token: str, *, scale: IntensityScale | None = None) -> AUSpec:
     scale : IntensityScale, optional
         Letter -> weight mapping; :data:`DEFAULT_SCALE` when omitted.
 
+    Returns
+    -------
+    AUSpec
+        The code, the side (``'L'``, ``'R'`` or ``None``) and the weight: the explicit one, the letter's in
+        ``scale``, or 1.0 when the token gives neither.
+
     Raises
     ------
     UnknownNameError

@@ -105,7 +105,28 @@ _CACHE: dict = {}
 
 def calibration_factors(base_rig, identity) -> Calibration:
     """The factors ``f = r_base / r_identity`` per AU for ``identity`` (name or :class:`Identity`) on
-    ``base_rig`` (cached); :func:`stimuli.face.resolve` takes the result as ``calibration``."""
+    ``base_rig`` (cached); :func:`stimuli.face.resolve` takes the result as ``calibration``.
+
+    Parameters
+    ----------
+    base_rig : FaceRig
+        The base rig the identity is built on (:func:`~stimuli.identity.identity_rig`).
+    identity : str or Identity
+        A shipped identity's name (case-insensitive) or an :class:`Identity`.
+
+    Returns
+    -------
+    Calibration
+        ``factors`` maps AU code to ``f``, clipped to :data:`FACTOR_RANGE`, for every AU that moves the
+        identity's face; 1 for every AU of the base identity.
+
+    Raises
+    ------
+    stimuli.errors.UnknownNameError
+        An identity name that is not shipped.
+    stimuli.errors.RigError
+        A rig the identity asset was not built for.
+    """
     ident = get_identity(identity)
     key = (base_rig.version, ident.name, repr(ident.record()))
     if key not in _CACHE:

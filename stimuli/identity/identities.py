@@ -273,8 +273,23 @@ def identity_rig(rig: FaceRig, identity: "str | Identity") -> FaceRig:
     gives ``rig`` itself. Intensity calibration is separate
     (:func:`stimuli.identity.calibration.calibration_factors`).
 
+    Parameters
+    ----------
+    rig : FaceRig
+        The base rig (the packaged head, or a rig with the same vertices and ``source_index``).
+    identity : str or Identity
+        A shipped identity's name (case-insensitive, e.g. ``m-old-c``) or an :class:`Identity`.
+
+    Returns
+    -------
+    FaceRig
+        The identity's rig, the same targets and topology as ``rig``, vertices in mesh units (decimetres);
+        ``rig`` itself for the base identity. Shared through the cache: do not change its arrays.
+
     Raises
     ------
+    stimuli.errors.UnknownNameError
+        An identity name that is not shipped (the message lists the valid ones).
     stimuli.errors.RigError
         A rig the identity asset was not built for.
     """

@@ -90,7 +90,33 @@ def render_pixels(face: ResolvedFace, options: RenderOptions, renderer: FaceRend
     """The picture of a resolved face as ``render_image`` makes it, before encoding: ``(img, look)`` with
     ``img`` the ``(size, size, 4)`` float32 linear RGBA frame (masked when ``options.mask``) and ``look`` the
     resolved skin and tints. The designer draws its frames with this too, so what it shows is what
-    ``facsim render`` writes."""
+    ``facsim render`` writes.
+
+    Parameters
+    ----------
+    face : ResolvedFace
+    options : RenderOptions
+        The view, light, mask, skin and tints are read from it (size, samples and background are the
+        renderer's).
+    renderer : FaceRenderer
+        Draws the frame; its appearance, tints and wrinkles are set to the face's look.
+    measure : bool
+        Also measure the colour per region into ``renderer.last_measurement``.
+
+    Returns
+    -------
+    img : numpy.ndarray
+        ``(size, size, 4) float32`` linear RGBA, top row first.
+    look : stimuli.picture.look.Look
+        The resolved skin and tints (with their record and warnings).
+
+    Raises
+    ------
+    stimuli.errors.ColourError, stimuli.picture.look.CalibrationError
+        A skin or tint that cannot be read or reached.
+    stimuli.errors.RenderError
+        The renderer has been closed, or GL reported an error.
+    """
     look = _apply_look(face, options, renderer)
     img = renderer.render(face.shape_weights, view=options.view, light=options.light, pose=face.head_pose,
                           measure=measure)
@@ -126,7 +152,29 @@ def picture_record(face: ResolvedFace, r: FaceRenderer, options: RenderOptions) 
 
 def export_face_mesh(face: "FaceSpec | ResolvedFace", output: "str | Path", *, rig: FaceRig | None = None) -> dict:
     """Write the blended mesh of a face (a request or resolved already) as .obj, .ply or .glb with its
-    parameter record; returns the record."""
+    parameter record; returns the record.
+
+    Parameters
+    ----------
+    face : FaceSpec or ResolvedFace
+        A request (resolved here, on ``rig``) or a face resolved already.
+    output : path
+        The mesh file; its suffix (``.obj``, ``.ply``, ``.glb``) picks the format.
+    rig : FaceRig, optional
+        The rig to blend (default the packaged head).
+
+    Returns
+    -------
+    dict
+        The parameter record written with the mesh (software versions, the resolved face, the rig version).
+
+    Raises
+    ------
+    stimuli.errors.OutputError
+        An output path that cannot be written or has an unknown suffix (checked before anything else).
+    stimuli.errors.FACSError
+        A request that cannot be resolved on ``rig``.
+    """
     path = check_mesh_path(output)
     rig = rig or FaceRig.default()
     if isinstance(face, FaceSpec):

@@ -79,6 +79,8 @@ _DEFAULT_RECIPES = FaceSpec().recipes
 class StimulusRequest:
     """One stimulus to make.
 
+    Attributes
+    ----------
     factors : dict
         Factor name -> level (JSON-able), the keys of :data:`FACTOR_KEYS`, e.g. ``{"block": "block1",
         "design": "factorial", "recipes": "emfacs", "expression": "fear", "intensity": 0.5, ..., "view":
@@ -313,7 +315,21 @@ _DESIGNS = {FactorialBlock: _factorial, ListBlock: _list, DomainMapBlock: _domai
 
 
 def protocol_model(protocol: "Protocol | ProtocolModel") -> ProtocolModel:
-    """The validated model of a loaded :class:`~stimuli.protocol.Protocol`, or the model itself."""
+    """The validated model of a loaded :class:`~stimuli.protocol.Protocol`, or the model itself.
+
+    Parameters
+    ----------
+    protocol : Protocol or ProtocolModel
+
+    Returns
+    -------
+    ProtocolModel
+
+    Raises
+    ------
+    TypeError
+        ``protocol`` is neither (for instance a path: load it with :func:`~stimuli.protocol.load_protocol`).
+    """
     if isinstance(protocol, Protocol):
         return protocol.model
     if not isinstance(protocol, ProtocolModel):

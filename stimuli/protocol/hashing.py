@@ -65,7 +65,26 @@ def canonical_value(value: Any) -> Any:
 
 
 def canonical_json(value: Any) -> str:
-    """The canonical JSON text of ``value`` (a JSON-able structure of dicts, lists, str, numbers, bool, None)."""
+    """The canonical JSON text of ``value`` (a JSON-able structure of dicts, lists, str, numbers, bool, None).
+
+    Parameters
+    ----------
+    value : object
+        Dicts (string keys), lists, tuples, str, int, float, bool and None, nested.
+
+    Returns
+    -------
+    str
+        Keys sorted, no spaces, strings NFC-normalised, non-ASCII kept, whole floats written as integers
+        (the module docstring gives the rules).
+
+    Raises
+    ------
+    TypeError
+        A value of another type.
+    ValueError
+        A NaN or infinite float.
+    """
     return json.dumps(canonical_value(value), sort_keys=True, separators=(",", ":"), ensure_ascii=False,
                       allow_nan=False)
 

@@ -15,7 +15,18 @@ __all__ = ["Problem", "ProtocolError", "Protocol"]
 @dataclass(frozen=True)
 class Problem:
     """One problem of a protocol file: ``file``, ``key`` (a key path, ``""`` for the whole file), ``line``
-    (1-based, ``None`` where no line can be named) and ``message``. ``str()`` gives ``FILE:LINE: key: message``."""
+    (1-based, ``None`` where no line can be named) and ``message``. ``str()`` gives ``FILE:LINE: key: message``.
+
+    Attributes
+    ----------
+    file : str
+        The protocol file, as given.
+    key : str
+        The dotted key path (``stimuli.blocks[0].aus``), ``""`` for the whole file.
+    line : int or None
+        1-based line of the key.
+    message : str
+    """
 
     file: str
     key: str
@@ -28,7 +39,13 @@ class Problem:
 
 
 class ProtocolError(FacsimError):
-    """A protocol file is invalid; ``problems`` lists every :class:`Problem` found."""
+    """A protocol file is invalid; ``problems`` lists every :class:`Problem` found.
+
+    Parameters
+    ----------
+    problems : list of Problem
+        Kept as ``problems``; the message is a head line (count and files) and one line per problem.
+    """
 
     def __init__(self, problems: list[Problem]):
         self.problems = list(problems)
@@ -41,7 +58,17 @@ class ProtocolError(FacsimError):
 class Protocol:
     """A validated protocol: where it came from (``path``), the validated ``model``
     (:class:`~stimuli.protocol.schema.ProtocolModel`), its canonical ``hash`` (sha256 hex) and its checked
-    stimulus ``requests`` (:class:`~stimuli.protocol.design.StimulusRequest`, each with its resolved face)."""
+    stimulus ``requests`` (:class:`~stimuli.protocol.design.StimulusRequest`, each with its resolved face).
+
+    Attributes
+    ----------
+    path : pathlib.Path
+    model : ProtocolModel
+    hash : str
+        sha256 (64 hex digits) of the model's canonical JSON.
+    requests : tuple of StimulusRequest
+        Not compared: two protocols are equal when path, model and hash are.
+    """
 
     path: Path
     model: ProtocolModel

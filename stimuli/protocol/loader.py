@@ -432,7 +432,25 @@ def check_text(text: str, file: str = "<protocol>", *, path: "str | Path | None"
 
 
 def check_file(path: "str | Path", *, rig=None) -> tuple[Protocol | None, list[Problem], list]:
-    """Validate the protocol file at ``path``: ``(protocol or None, problems, requests)``."""
+    """Validate the protocol file at ``path``: ``(protocol or None, problems, requests)``.
+
+    Parameters
+    ----------
+    path : path
+        A protocol TOML file (UTF-8).
+    rig : FaceRig, optional
+        The rig the AUs and resolved faces are checked on (default the packaged head).
+
+    Returns
+    -------
+    protocol : Protocol or None
+        The validated protocol, or ``None`` when there are problems.
+    problems : list of Problem
+        Every problem found (an unreadable or non-UTF-8 file, TOML syntax, schema, names, the rig's AUs,
+        resolved faces, duplicates), in line order; ``[]`` for a valid file.
+    requests : list of StimulusRequest
+        The checked requests with their resolved faces (``[]`` when there are problems).
+    """
     file = str(path)
     try:
         raw = Path(path).read_bytes()
@@ -448,12 +466,44 @@ def check_file(path: "str | Path", *, rig=None) -> tuple[Protocol | None, list[P
 
 def validate_file(path: "str | Path", *, rig=None) -> list[Problem]:
     """Every problem of the protocol file at ``path`` (``[]`` if it is valid): schema, names, the rig's AUs,
-    resolved faces and duplicates."""
+    resolved faces and duplicates.
+
+    Parameters
+    ----------
+    path : path
+        A protocol TOML file (UTF-8).
+    rig : FaceRig, optional
+        The rig the AUs and resolved faces are checked on (default the packaged head).
+
+    Returns
+    -------
+    list of Problem
+        In line order; an unreadable file is one problem, not an exception.
+    """
     return check_file(path, rig=rig)[1]
 
 
 def load_protocol(path: "str | Path", *, rig=None) -> Protocol:
-    """The validated protocol at ``path``; raises :class:`ProtocolError` listing every problem."""
+    """The validated protocol at ``path``; raises :class:`ProtocolError` listing every problem.
+
+    Parameters
+    ----------
+    path : path
+        A protocol TOML file (UTF-8).
+    rig : FaceRig, optional
+        The rig the AUs and resolved faces are checked on (default the packaged head).
+
+    Returns
+    -------
+    Protocol
+        With its canonical hash and the checked requests (each with its resolved face).
+
+    Raises
+    ------
+    ProtocolError
+        The file cannot be read or is invalid; ``problems`` lists every :class:`Problem` (file, key path,
+        line, message).
+    """
     protocol, problems, _ = check_file(path, rig=rig)
     if problems:
         raise ProtocolError(problems)

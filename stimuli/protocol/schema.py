@@ -592,7 +592,20 @@ class StudySection(_Model):
 
 
 class ProtocolModel(_Model):
-    """A whole protocol file (schema version :data:`SCHEMA_VERSION`)."""
+    """A whole protocol file (schema version :data:`SCHEMA_VERSION`).
+
+    Attributes
+    ----------
+    facsim_protocol : int
+        The schema version, :data:`SCHEMA_VERSION`.
+    study : StudySection
+        ``[study]``.
+    stimuli : StimuliSection
+        ``[stimuli]``: the design's defaults and blocks.
+    presentation, responses, recruitment, analysis : section models
+        ``[presentation]``, ``[responses]``, ``[recruitment]`` and ``[analysis]`` (:class:`PresentationSection`
+        and its siblings), each defaulted when absent.
+    """
 
     facsim_protocol: Literal[SCHEMA_VERSION]
     study: StudySection

@@ -91,6 +91,18 @@ class FaceRenderer:
     ctx : moderngl.Context, optional
         Borrow a context (it is not released on close); by default the renderer creates its own on EGL.
 
+    Raises
+    ------
+    ValueError
+        ``size`` not a whole number in :data:`~stimuli.render.frame.SIZE_RANGE`, or a ``background`` that is
+        not 3 or 4 numbers in 0..1 with alpha 0 or 1.
+    stimuli.errors.UnknownNameError
+        An unknown ``view`` or ``light`` (the message lists the valid ones).
+    stimuli.errors.EGLUnavailableError
+        No usable EGL/OpenGL (the message names the packages to install).
+    stimuli.errors.RenderError
+        The GL objects could not be built.
+
     Examples
     --------
     >>> from stimuli import FaceRig
@@ -333,6 +345,36 @@ class FaceRenderer:
         Returns ``(size, size, 4)``: float32 linear RGBA (``dtype='float'``), or sRGB ``uint8``/``uint16``.
         With ``measure=True`` the frame's colour per region (and what the tints changed) is measured too and
         left in :attr:`last_measurement` (a :class:`~stimuli.render.measure.Measurement`).
+
+        Parameters
+        ----------
+        weights : array_like
+            ``(K,)`` shape weights over ``rig.target_names`` (:func:`~stimuli.blend.blend`).
+        view : str, optional
+            A view of :data:`~stimuli.render.camera.VIEWS` for this frame (default the renderer's).
+        light : str or Light, optional
+            A light preset of :data:`~stimuli.render.lights.LIGHTS` for this frame only (default the renderer's).
+        pose : dict, optional
+            Head pose: ``yaw_deg``, ``pitch_deg``, ``roll_deg`` (degrees) and ``forward`` (mesh units,
+            decimetres, along +z), each optional (a resolved face's ``head_pose`` has this form).
+        dtype : {'float', 'uint8', 'uint16'}
+            ``'float'`` for linear light, the others for sRGB-encoded integers.
+        measure : bool
+            Also measure the colour per region into :attr:`last_measurement`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(size, size, 4)`` RGBA, top row first: float32 linear light, or sRGB uint8 / uint16.
+
+        Raises
+        ------
+        ValueError
+            ``weights`` of the wrong shape or not finite, or an unknown ``dtype``.
+        stimuli.errors.UnknownNameError
+            An unknown ``view`` or ``light``.
+        stimuli.errors.RenderError
+            The renderer has been closed, or GL reported an error.
         """
         vertices = blend(self.rig, weights)
         return self.render_vertices(vertices, view=view, light=light, pose=pose, dtype=dtype, measure=measure)
@@ -342,7 +384,33 @@ class FaceRenderer:
         """A quick look at ``weights``: ``(size, size, 4)`` sRGB ``uint8``, drawn without multisampling and
         encoded to sRGB by GL (within one code value of :meth:`render`'s encoding). The same shading,
         geometry and colours as :meth:`render`, in about half the time on llvmpipe; edges are aliased. For
-        interactive use (the designer while its cursor moves), never for stimuli."""
+        interactive use (the designer while its cursor moves), never for stimuli.
+
+        Parameters
+        ----------
+        weights : array_like
+            ``(K,)`` shape weights over ``rig.target_names``.
+        view : str, optional
+            A view of :data:`~stimuli.render.camera.VIEWS` for this frame (default the renderer's).
+        light : str or Light, optional
+            A light preset for this frame only (default the renderer's).
+        pose : dict, optional
+            Head pose, as for :meth:`render`.
+
+        Returns
+        -------
+        numpy.ndarray
+            ``(size, size, 4) uint8`` sRGB RGBA, top row first.
+
+        Raises
+        ------
+        ValueError
+            ``weights`` of the wrong shape or not finite.
+        stimuli.errors.UnknownNameError
+            An unknown ``view`` or ``light``.
+        stimuli.errors.RenderError
+            The renderer has been closed, or GL reported an error.
+        """
         v = np.asarray(blend(self.rig, weights), np.float32)
         if self.ctx is None:
             raise RenderError("this renderer has been closed")

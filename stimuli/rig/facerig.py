@@ -60,6 +60,8 @@ class FaceRig:
         Texture coordinates per triangle corner (the source mesh's UV layout; seams are kept).
     triangle_material, vertex_material : (m,) and (n,) uint8
         Index into ``material_names`` (``skin, eye, teeth, tongue, mouth`` for the default rig).
+    material_names : tuple of str
+        The materials' names, in index order.
     target_names : tuple of K str
         Shape-target names (ARKit names, ``mh/...`` for MakeHuman expression units).
     deltas : (K, n, 3) float32
@@ -71,6 +73,13 @@ class FaceRig:
     provenance : dict
         Where the rig came from (source wheels and their sha256, build script version, licence; for an
         imported rig the source file's sha256 and the importer version).
+    source : str
+        The file the rig was loaded from (``"<arrays>"`` or ``"?"`` when it was built in memory).
+    cc0_notice : str
+        The licence notice the source assets carry (``""`` when there is none).
+    source_index : (n,) int or None
+        For each vertex, its index in the source mesh (-1 for vertices the source mesh does not have, see
+        ``derived``); ``None`` for rigs without one (identities need it).
     derived : (vertices (d,) int, sources (d, k) int, weights (d, k) float32) or None
         Vertices the source mesh does not have (``source_index`` -1: the default head's finer eyeballs), each
         an affine combination of source-mesh vertices (``sources`` index the source mesh, as ``source_index``
@@ -113,7 +122,21 @@ class FaceRig:
     # ------------------------------------------------------------------ loading
     @classmethod
     def default(cls) -> "FaceRig":
-        """The packaged default head (CC0 MakeHuman hm08 head, 52 ARKit + 34 MakeHuman targets)."""
+        """The packaged default head (CC0 MakeHuman hm08 head, 52 ARKit + 34 MakeHuman targets).
+
+        Loaded once per process and shared: its ``neutral``, ``triangles``, ``deltas`` and ``region_weights``
+        arrays are read-only (copy before changing them).
+
+        Returns
+        -------
+        FaceRig
+            Vertices in mesh units (decimetres; +y up, +z out of the face, +x the subject's left).
+
+        Raises
+        ------
+        stimuli.errors.RigError
+            The packaged rig file is missing or corrupt (the message names the file or array).
+        """
         return _load_cached(str(DEFAULT_RIG_PATH))
 
     @classmethod

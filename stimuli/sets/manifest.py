@@ -332,7 +332,24 @@ def normalise(frame: pd.DataFrame) -> pd.DataFrame:
 
 
 def make_frame(rows: Iterable[Mapping]) -> pd.DataFrame:
-    """A manifest :class:`~pandas.DataFrame` from rows made by :func:`make_row` (any order), normalised."""
+    """A manifest :class:`~pandas.DataFrame` from rows made by :func:`make_row` (any order), normalised.
+
+    Parameters
+    ----------
+    rows : iterable of mapping
+        Manifest rows (:func:`make_row`), each with an ``index``.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per stimulus, sorted by ``index``, columns in schema order (:func:`normalise`); no rows gives
+        the fixed columns, empty and typed.
+
+    Raises
+    ------
+    ManifestError
+        A row lacks a fixed column or has an unknown one, or two rows share an id.
+    """
     import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 
     rows = sorted(rows, key=lambda r: r["index"])  # first-seen column order = design order
@@ -353,7 +370,27 @@ def _atomic_write(path: Path, write) -> None:
 def write_manifest(frame: pd.DataFrame, folder: "str | os.PathLike") -> tuple[Path, Path]:
     """Write ``frame`` (normalised first) as ``manifest.csv`` and ``manifest.parquet`` in ``folder``, each
     atomically. Returns the two paths. Raises :class:`~stimuli.errors.OutputError` when the folder cannot
-    be written (a full disk included); the files already there are then unchanged."""
+    be written (a full disk included); the files already there are then unchanged.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        A manifest (:func:`make_frame`, :func:`read_manifest`, :func:`merge`).
+    folder : path
+        The set folder; it must exist.
+
+    Returns
+    -------
+    csv, parquet : pathlib.Path
+        ``folder/manifest.csv`` and ``folder/manifest.parquet``.
+
+    Raises
+    ------
+    ManifestError
+        ``frame`` is not a valid manifest (unknown or missing columns, empty fixed cells, duplicate ids).
+    stimuli.errors.OutputError
+        A file cannot be written; the files already there are unchanged.
+    """
     return _write(normalise(frame), Path(folder))
 
 
@@ -371,6 +408,21 @@ def read_manifest(path: "str | os.PathLike") -> pd.DataFrame:
 
     Returns it normalised (:func:`normalise`). Raises :class:`ManifestError` when there is none or it
     cannot be read.
+
+    Parameters
+    ----------
+    path : path
+        A set folder, or a manifest file (``.parquet``; any other suffix is read as CSV).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per stimulus, sorted by ``index``, with the schema's columns and dtypes.
+
+    Raises
+    ------
+    ManifestError
+        No manifest at ``path``, a file that cannot be read, or one that is not a valid manifest.
     """
     import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 
@@ -400,6 +452,22 @@ def merge(parts: Sequence[pd.DataFrame]) -> pd.DataFrame:
     The parts must come from the same protocol (one ``protocol_hash``). An id may appear in more than one
     part only with the same index and image hash (it is then listed once); two different stimuli may not
     claim the same ``index``. Raises :class:`ManifestError` naming the conflict.
+
+    Parameters
+    ----------
+    parts : sequence of pandas.DataFrame
+        The shards' manifests (:func:`read_manifest`), at least one.
+
+    Returns
+    -------
+    pandas.DataFrame
+        The merged manifest, normalised, each stimulus once.
+
+    Raises
+    ------
+    ManifestError
+        No parts, parts of different protocols, an id with two images or positions, a position claimed by
+        two stimuli, or a part that is not a valid manifest.
     """
     import pandas as pd  # heavy: loaded when a manifest is read or written, not when the schema is imported
 

@@ -37,6 +37,23 @@ class Progress:
     ``stream`` defaults to stderr; ``tty`` (default: ``stream.isatty()``) picks in-place redraws or periodic
     lines (one every ``every`` seconds); ``clock`` is :func:`time.monotonic` (injectable for tests).
     The rate counts only the images rendered in this run.
+
+    Parameters
+    ----------
+    total : int
+        Images in the run's part of the design.
+    done : int
+        Of those, complete before the run started.
+    label : str
+        What the bar counts (shown before the numbers).
+    stream : text stream, optional
+        Where the bar goes (default ``sys.stderr``).
+    tty : bool, optional
+        Redraw in place (``True``) or print periodic lines (``False``); default ``stream.isatty()``.
+    every : float
+        Seconds between lines when not a terminal.
+    clock : callable
+        Returns seconds (default :func:`time.monotonic`).
     """
 
     def __init__(self, total: int, *, done: int = 0, label: str = "stimuli", stream: TextIO | None = None,

@@ -82,7 +82,23 @@ class StimulusSetError(FacsimError):
 
 
 def parse_shard(text: "str | tuple[int, int] | None") -> tuple[int, int]:
-    """``'i/n'`` (0 <= i < n) -> ``(i, n)``; ``None`` -> ``(0, 1)`` (the whole design)."""
+    """``'i/n'`` (0 <= i < n) -> ``(i, n)``; ``None`` -> ``(0, 1)`` (the whole design).
+
+    Parameters
+    ----------
+    text : str or (int, int) or None
+        ``'I/N'`` (spaces allowed around the numbers), a tuple ``(i, n)`` (checked the same way), or ``None``.
+
+    Returns
+    -------
+    (int, int)
+        ``(i, n)``: this shard takes the design positions ``i, i+n, i+2n, ...``.
+
+    Raises
+    ------
+    StimulusSetError
+        Text not of the form ``I/N``, or not ``0 <= i < n``.
+    """
     if text is None:
         return (0, 1)
     if isinstance(text, tuple):
@@ -114,7 +130,30 @@ class Task:
 @dataclass
 class SetPlan:
     """What a run will do: ``todo`` to render, ``kept`` manifest rows of complete images, ``n_design`` (the
-    whole design), ``n_planned`` (this shard), ``stale`` ids listed before but no longer in the design."""
+    whole design), ``n_planned`` (this shard), ``stale`` ids listed before but no longer in the design.
+
+    Attributes
+    ----------
+    folder : pathlib.Path
+    todo : list of Task
+        The images to render, each with its request (face resolved).
+    kept : list of dict
+        Manifest rows of the complete images, refreshed to the current design (position, factors, seed,
+        protocol hash).
+    n_design, n_planned : int
+        Stimuli in the whole design, and in this shard.
+    shard : (int, int)
+        ``(i, n)`` (:func:`parse_shard`).
+    protocol_hash : str
+    stale : list of str
+        Ids the manifest there listed that are no longer in this shard's design.
+    rewrite_sidecars : list of dict
+        Kept rows the refresh changed, so their sidecars are rewritten.
+    had_manifest : bool
+        A manifest was in the folder (readable or not).
+    up_to_date : bool
+        That manifest lists exactly the kept rows, unchanged.
+    """
 
     folder: Path
     todo: list[Task]
@@ -131,7 +170,24 @@ class SetPlan:
 
 @dataclass
 class SetResult:
-    """The outcome of :func:`render_set`."""
+    """The outcome of :func:`render_set`.
+
+    Attributes
+    ----------
+    folder : pathlib.Path
+    n_design, n_planned : int
+        Stimuli in the whole design, and in this shard.
+    n_kept, n_rendered : int
+        Images complete before the run (kept), and rendered by it; ``n_complete`` is their sum.
+    seconds : float
+        Wall-clock time of the run.
+    interrupted : bool
+        The run was stopped by a signal (Ctrl-C, or one of ``stop_signals``); the manifest lists what is
+        complete.
+    stale : list of str
+        Ids the previous manifest listed that are not in this shard's part of the design (their files are left
+        on disk).
+    """
 
     folder: Path
     n_design: int
@@ -213,6 +269,29 @@ def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: 
 
     Checks every request first and resolves its face (:class:`StimulusSetError` listing all problems) and
     reads the folder's manifest if there is one; creates nothing.
+
+    Parameters
+    ----------
+    requests : sequence of StimulusRequest
+        The whole design, in order (:func:`stimuli.protocol.expand`).
+    folder : path
+        The set folder (it need not exist).
+    protocol_hash : str
+        The protocol's hash, written into the kept rows.
+    shard : str or (int, int) or None
+        ``'i/n'`` (:func:`parse_shard`); ``None`` for the whole design.
+    rig : FaceRig, optional
+        The base rig the ids and faces are made on (default the packaged head).
+
+    Returns
+    -------
+    SetPlan
+
+    Raises
+    ------
+    StimulusSetError
+        A bad shard, two requests that are the same picture, or requests that cannot be made (every problem
+        listed).
     """
     folder = Path(folder)
     shard = parse_shard(shard)
@@ -579,6 +658,41 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
     Raises :class:`StimulusSetError` for bad requests (all listed, nothing written) or a failed worker, and
     :class:`~stimuli.errors.OutputError` for an unwritable folder or a full disk; the manifest then lists
     exactly the complete images.
+
+    Parameters
+    ----------
+    requests : sequence of StimulusRequest
+        The whole design, in order (:func:`stimuli.protocol.expand`).
+    folder : path
+        The set folder; created (with ``images/`` and ``sidecars/``) if missing.
+    protocol_hash : str
+        The protocol's hash, recorded in every manifest row.
+    jobs : int
+        Worker processes, 1 or more (1 renders in this process).
+    shard : str or (int, int) or None
+        ``'i/n'`` (:func:`parse_shard`); ``None`` for the whole design.
+    progress : Progress or bool or None
+        ``True`` for a bar on stderr, ``False`` or ``None`` for none, or a :class:`Progress`.
+    manifest_every : float
+        Seconds between manifest rewrites while rendering.
+    rig : FaceRig, optional
+        The base rig (default the packaged head); with ``jobs > 1`` it must have been loaded from a file.
+    on_plan : callable, optional
+        Called with the :class:`SetPlan` before anything is written; it may raise to stop.
+    stop_signals : sequence of int
+        Signals that stop the run gracefully (``interrupted`` then true).
+
+    Returns
+    -------
+    SetResult
+
+    Raises
+    ------
+    StimulusSetError
+        ``jobs`` below 1, a bad shard, bad requests (all listed, nothing written), another run writing the
+        folder, or a failed worker.
+    stimuli.errors.OutputError
+        The folder cannot be created or written, or the disk is full.
     """
     folder = Path(folder)
     jobs = int(jobs)
