@@ -34,7 +34,7 @@ PART_NAMES = ("background", "skin", "eye", "teeth", "tongue", "mouth", "lash", "
 OPENING_SAMPLES = 24
 OPENING_RANGE = (-1.2, 1.2)
 # which draw each material's triangles go to (others: the skin's)
-_DRAWN_AS = {"skin": "skin", "eye": "parts", "teeth": "parts", "tongue": "parts", "mouth": "parts", "lash": "lashes"}
+_DRAWN_AS = {"skin": "skin", "eye": "eyes", "teeth": "mouth", "tongue": "mouth", "mouth": "mouth", "lash": "lashes"}
 # skin within this distance of an eyeball's surface may bound its opening; in a frame, skin deeper inside the
 # ball than _INSIDE is the lids' inside, skin farther out than _OUTSIDE is off the eyeball (it shades it little);
 # skin above _LID_SPLIT's rest elevation (radians) belongs to the upper lid
@@ -70,8 +70,10 @@ class DrawOrder:
     triangles at its edge blend the two), each in a vertex-cache-friendly order, then the lashes, which
     :meth:`lashes_sorted` orders farthest first for a frame (blending needs it).
 
-    ``triangles`` ``(m, 3) uint32`` in that order; ``skin``, ``parts``, ``lashes``: ``(first, count)`` ranges
-    of it, in triangles. Built from the rig's own triangles, or from ``triangles`` (the same triangles in the same
+    ``triangles`` ``(m, 3) uint32`` in that order; ``skin``, ``eyes``, ``mouth`` (teeth, tongue and the cavity),
+    ``lashes``: ``(first, count)`` ranges of it, in triangles, and ``parts`` the eyes' and the mouth's together
+    (the renderer shades each range with a program of its own: llvmpipe pays for every branch a block of
+    fragments takes). Built from the rig's own triangles, or from ``triangles`` (the same triangles in the same
     order over other vertex indices: the renderer's, split at UV seams).
     """
 
@@ -80,13 +82,14 @@ class DrawOrder:
         kind = np.array([_DRAWN_AS.get(n, "skin") for n in names])[rig.triangle_material]
         # ``triangles``: the rig's triangles over other vertices (the renderer's, split at UV seams), same order
         tris = rig.triangles if triangles is None else np.asarray(triangles)
-        groups = [tris[kind == k] for k in ("skin", "parts", "lashes")]
-        for k in (0, 1):
+        groups = [tris[kind == k] for k in ("skin", "eyes", "mouth", "lashes")]
+        for k in (0, 1, 2):
             if len(groups[k]):
                 groups[k] = groups[k][cache_friendly_order(groups[k])]
         self.triangles = np.ascontiguousarray(np.concatenate(groups), np.uint32)
         starts = np.cumsum([0] + [len(g) for g in groups])
-        self.skin, self.parts, self.lashes = ((int(starts[k]), len(groups[k])) for k in range(3))
+        self.skin, self.eyes, self.mouth, self.lashes = ((int(starts[k]), len(groups[k])) for k in range(4))
+        self.parts = (self.eyes[0], self.eyes[1] + self.mouth[1])
 
     def lashes_sorted(self, vertices: np.ndarray, view_model: np.ndarray) -> np.ndarray:
         """The lash triangles ``(k, 3) uint32`` by the depth of their centres through ``view @ model`` (4x4),

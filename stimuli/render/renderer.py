@@ -145,7 +145,7 @@ class FaceRenderer:
     def _build(self) -> None:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
-        self.prog_parts = None
+        self.part_progs: dict = {}
         self.region_prog = self.region_lean = None  # built on the first measured frame
         self._parts = None  # the part pass, built on its first use
         # one render vertex per distinct (rig vertex, UV): per-rig-vertex arrays are gathered onto them
@@ -177,9 +177,13 @@ class FaceRenderer:
         # (each compile reads only some of the attributes; the compiler drops the others)
         self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
                                                skip_errors=True))
-        self.prog_parts = self._keep(_program(ctx, "face.frag.glsl", defines=("PARTS",)))
-        self.vao_parts = self._keep(ctx.vertex_array(self.prog_parts, self._layout, index_buffer=self.ibo,
-                                                     index_element_size=4, skip_errors=True))
+        # the parts' programs, one per range of the draw order (each shades only its own parts)
+        self.part_progs, self.part_vaos = {}, {}
+        for part in ("eyes", "mouth", "lashes"):
+            prog = self._keep(_program(ctx, "face.frag.glsl", defines=("PARTS", part.upper())))
+            self.part_progs[part] = prog
+            self.part_vaos[part] = self._keep(ctx.vertex_array(prog, self._layout, index_buffer=self.ibo,
+                                                               index_element_size=4, skip_errors=True))
         self._build_wrinkle_map()
         s = self.size
         self.color_rb = self._keep(ctx.renderbuffer((s, s), components=4, dtype="f4", samples=self.samples))
@@ -258,7 +262,8 @@ class FaceRenderer:
 
     def _programs(self):
         parts = (self._parts[0],) if self._parts is not None else ()
-        return [p for p in (self.prog, self.prog_parts, self.region_prog, self.region_lean) + parts if p is not None]
+        progs = (self.prog, *self.part_progs.values(), self.region_prog, self.region_lean) + parts
+        return [p for p in progs if p is not None]
 
     def _uniform(self, name: str, value=None, data: bytes | None = None) -> None:
         """Set a uniform on every program that uses it (the GLSL compiler drops unused ones)."""
@@ -528,7 +533,8 @@ class FaceRenderer:
     def _draw_face(self, fbo) -> None:
         """The skin, the other opaque parts, then the lashes blended over them (both sides, no depth writes)."""
         self._draw_range(self.vao, "skin")
-        self._draw_range(self.vao_parts, "parts")
+        self._draw_range(self.part_vaos["eyes"], "eyes")
+        self._draw_range(self.part_vaos["mouth"], "mouth")
         if not self.order.lashes[1]:
             return
         ctx = self.ctx
@@ -536,7 +542,7 @@ class FaceRenderer:
         # colour over what is there; the alpha channel gains the lash's cover (for transparent backgrounds)
         ctx.blend_func = (moderngl.SRC_ALPHA, moderngl.ONE_MINUS_SRC_ALPHA, moderngl.ONE, moderngl.ONE_MINUS_SRC_ALPHA)
         fbo.depth_mask = False
-        self._draw_range(self.vao_parts, "lashes", cull=False)
+        self._draw_range(self.part_vaos["lashes"], "lashes", cull=False)
         fbo.depth_mask = True
         ctx.disable(moderngl.BLEND)
 

@@ -1,5 +1,5 @@
 // Colour pass (multisampled): the face in linear light. surface.glsl, skin.glsl and parts.glsl are prepended.
-// Compiled twice: for the skin, and with PARTS for the eyes, teeth, tongue and lashes. Alpha is the lashes'
+// Compiled for the skin, and with PARTS and one of EYES, MOUTH (teeth, tongue, cavity) or LASHES for the parts. Alpha is the lashes'
 // cover (they are drawn last, blended); everything else is opaque.
 
 in vec3 v_world;
@@ -24,7 +24,9 @@ void main() {
     if (dot(n, v) < 0.0) n = -n;
     bool keep;
     Part p = part_at(mat, v_rest, v_world, v_card, keep);
-    if (!keep) discard;
+#ifdef MOUTH
+    if (!keep) discard;  // only the teeth leave gaps (the other parts' programs never discard)
+#endif
     n = surface_normal(p.s, n, u_model_rotation);
     f_color = vec4(shade(p.s, n, v) + part_sheen(p.sheen, n, v), part_alpha(p.alpha, n, v));
 #else

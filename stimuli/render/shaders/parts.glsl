@@ -73,13 +73,21 @@ Part eye_part(vec3 rest, vec3 world) {
     float below_upper = lids.x - el, above_lower = el - lids.y, height = max(lids.x - lids.y, 0.0);
 
     // sclera: white, greyer and a little pink toward the corners and the hidden parts, with faint vessels
+    // (the noise of the vessels and of the iris only where it shows: a branch that skips them leaves every
+    // other fragment exactly as the full expression would, and llvmpipe skips a branch no fragment of a block
+    // takes)
     float corner = 1.0 - smoothstep(0.6, 1.0, abs(az));
-    float veins = smoothstep(0.62, 0.9, value_noise(vec2(atan(q.y, side * q.x) * 14.0, ang * 9.0)))
-                  * smoothstep(0.9, 1.3, ang);
+    float veins = 0.0;
+    if (ang > 0.9)
+        veins = smoothstep(0.62, 0.9, value_noise(vec2(atan(q.y, side * q.x) * 14.0, ang * 9.0)))
+                * smoothstep(0.9, 1.3, ang);
     vec3 sclera = u_sclera * mix(vec3(1.0), vec3(1.0, 0.86, 0.82), 0.4 * (1.0 - corner) + 0.3 * veins);
     sclera *= mix(1.0, 0.85, smoothstep(0.9, 1.5, ang));
-    vec3 col = mix(iris_colour(d, ang, iris_r, pupil_r), sclera, smoothstep(iris_r - 0.015, iris_r + 0.025, ang));
-    col = mix(vec3(0.006), col, smoothstep(pupil_r - 0.015, pupil_r + 0.01, ang));
+    vec3 col = sclera;
+    if (ang < iris_r + 0.025) {
+        col = mix(iris_colour(d, ang, iris_r, pupil_r), sclera, smoothstep(iris_r - 0.015, iris_r + 0.025, ang));
+        col = mix(vec3(0.006), col, smoothstep(pupil_r - 0.015, pupil_r + 0.01, ang));
+    }
 
     // the caruncle and the plica at the inner corner: pink, moist tissue in the opening's medial end
     float inner = u_inner_corner[k];
@@ -239,13 +247,25 @@ Part cavity_part(vec3 rest) {
 
 // The surface of a part at a rest-pose point (world: its position in this frame; card: lash card or tooth
 // coordinates). keep = false: nothing of the part is here (the gaps between the crowns' rounded corners).
+// The colour pass compiles it three times, for the ranges the renderer draws apart (stimuli.render.parts.
+// DrawOrder): with EYES, with LASHES, and with MOUTH (teeth, tongue, cavity): llvmpipe pays for every branch
+// that any fragment of a block takes, so one program for all would make each part pay for the others' shading.
+// Without any of them (the part pass) it serves every part.
 Part part_at(int mat, vec3 rest, vec3 world, vec2 card, out bool keep) {
     keep = true;
+#if defined(EYES)
+    return eye_part(rest, world);
+#elif defined(LASHES)
+    return lash_part(rest, card);
+#else
+#ifndef MOUTH
     if (mat == EYE) return eye_part(rest, world);
     if (mat == LASH) return lash_part(rest, card);
+#endif
     if (mat == TEETH) return teeth_part(card, keep);
     if (mat == TONGUE) return tongue_part(rest);
     return cavity_part(rest);  // drawn with the parts, the cavity's triangles are skin with the cavity's weight
+#endif
 }
 
 // A lash card seen at a grazing angle shows its strands through a longer path: their cover adds up (a layer's
