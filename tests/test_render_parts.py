@@ -104,7 +104,8 @@ def test_lashes_are_sorted_farthest_first(rig):
     tri = order.lashes_sorted(rig.neutral, view)
     depth = rig.neutral[tri].mean(axis=1)[:, 2]
     assert len(tri) == order.lashes[1] > 0 and (np.diff(depth) >= 0).all()  # -z is far: ascending z first
-    assert order.skin[0] == 0 and order.parts[0] == order.skin[1] and order.lashes[0] == sum(order.parts)
+    assert order.skin[0] == 0 and order.parts[0] == order.eyes[0] == order.skin[1]
+    assert order.mouth[0] == sum(order.eyes) and order.lashes[0] == sum(order.mouth) == sum(order.parts)
 
 
 def test_lashes_leave_the_skin_regions_measured_colour(parts, rig):

@@ -64,8 +64,8 @@ def test_orders_are_remembered_but_never_shared_mutably():
 
 
 def test_renderer_draws_the_reordered_triangles_and_the_pixels_do_not_depend_on_order(make_renderer, rig):
-    """The renderer's index buffer holds the skin's and the other opaque parts' triangles (over its render
-    vertices, split at the UV seams), each in the cache-friendly order, then the lashes' (re-sorted farthest
+    """The renderer's index buffer holds the skin's, the eyes' and the mouth's (teeth, tongue, cavity) triangles
+    (over its render vertices, split at the UV seams), each in the cache-friendly order, then the lashes' (re-sorted farthest
     first every frame); a rig whose triangles come in another order (here, reversed) renders the same picture
     to the bit."""
     from stimuli.rig.uv_vertices import split_at_uv_seams
@@ -77,7 +77,9 @@ def test_renderer_draws_the_reordered_triangles_and_the_pixels_do_not_depend_on_
     names = rig.material_names
     skin = rig.triangle_material == names.index("skin")
     lash = rig.triangle_material == names.index("lash")
-    for part, mask in (("skin", skin), ("parts", ~skin & ~lash)):
+    eyes = rig.triangle_material == names.index("eye")
+    assert r.order.parts == (r.order.eyes[0], r.order.eyes[1] + r.order.mouth[1]) and eyes.any()
+    for part, mask in (("skin", skin), ("eyes", eyes), ("mouth", ~skin & ~lash & ~eyes)):
         first, count = getattr(r.order, part)
         tris = render_triangles[mask]
         order = cache_friendly_order(tris)
