@@ -52,6 +52,7 @@ from urllib.parse import urlencode
 from analysis.simulate.observer_file import ObserverFile, load_observer
 from analysis.simulate.respond import Answer, Respondent, plan_seed
 from stimuli.errors import FacsimError
+from stimuli.output.files import check_parent
 from stimuli.protocol import load_protocol
 from stimuli.protocol.presentation import PLATFORM_PARAMETERS
 from study.catalogue import Catalogue
@@ -490,8 +491,13 @@ def simulate_study(protocol, stimuli, participants: int, out, *, observer=None, 
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     parent = out.resolve().parent
-    parent.mkdir(parents=True, exist_ok=True)
-    workdir = Path(tempfile.mkdtemp(prefix=".facsim-simulate-", dir=parent))
+    check_parent(out, SimulateError, "cannot write the export")
+    try:  # the scratch folder (its database, the server's log) stays private: mkdtemp's 0700 is meant here
+        parent.mkdir(parents=True, exist_ok=True)
+        workdir = Path(tempfile.mkdtemp(prefix=".facsim-simulate-", dir=parent))
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename else ""
+        raise SimulateError(f"cannot write the export to {str(out)!r}: {exc.strerror or exc}{where}") from exc
     ok = False
     try:
         setup = SimulationSetup.make(protocol, stimuli, participants, observer=observer, seed=seed,

@@ -62,7 +62,7 @@ def register(subparsers) -> None:
                     "(every column documented), data/ (the tidy table, one row per face shown) and raw_data/ "
                     "(every record and session as JSON lines).")
     p.add_argument("--db", default=os.environ.get("FACSIM_DB", DEFAULT_DB), metavar="URL",
-                   help=f"the study database (default $FACSIM_DB or {DEFAULT_DB})")
+                   help=f"the study database, which must exist (default $FACSIM_DB or {DEFAULT_DB})")
     p.add_argument("-o", "--output", required=True, type=Path, metavar="DIR")
     p.add_argument("--study", metavar="NAME", help="only this study (default: every study in the database)")
     p.set_defaults(func=_cmd_export)
@@ -164,7 +164,7 @@ def _cmd_export(args) -> int:
     from .export import write_dataset  # pandas and the store: only when the command runs
     from .store import Store
 
-    with Store(args.db) as store:
+    with Store(args.db, create=False) as store:  # a mistyped URL must not export a new, empty database
         folder = write_dataset(store, args.output, study=args.study)
     print(folder)
     return 0

@@ -6,6 +6,8 @@ neutral, 30 participants, default settings), and bad input: one line, exit statu
 from __future__ import annotations
 
 import json
+import os
+import stat
 import subprocess
 import sys
 from pathlib import Path
@@ -51,9 +53,9 @@ CLIENT = {"user_agent": "Mozilla/5.0", "screen_width": 1920, "screen_height": 10
           "window_height": 700, "device_pixel_ratio": 1, "language": "en", "timezone": "UTC"}
 
 
-def run_cli(*args, timeout=300) -> subprocess.CompletedProcess:
+def run_cli(*args, timeout=300, umask=-1) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "facsim", "analyse", *map(str, args)], cwd=REPO,
-                          capture_output=True, text=True, timeout=timeout)
+                          capture_output=True, text=True, timeout=timeout, umask=umask)
 
 
 def one_line_error(result) -> str:
@@ -345,6 +347,34 @@ def test_bad_input_is_one_line_and_nothing_is_written(stored, bad, tmp_path, cap
     for name in ("r1", "r2", "r3", "r4", "r5", "r6"):
         assert not (tmp_path / name).exists(), name
     assert sorted(p.name for p in busy.iterdir()) == ["keep.txt"]
+
+
+def test_a_report_folder_that_cannot_be_made_is_one_line(stored, tmp_path):
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+    text = one_line_error(run_cli(stored["protocol"], "--data", stored["export"], "--stimuli", stored["stimuli"],
+                                  "-o", blocker / "report"))
+    assert f"cannot write the report to '{blocker / 'report'}'" in text and f"'{blocker}' is not a folder" in text
+    if os.geteuid() != 0:  # root writes into a read-only folder
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        locked.chmod(0o555)
+        try:
+            text = one_line_error(run_cli(stored["protocol"], "--data", stored["export"], "--stimuli",
+                                          stored["stimuli"], "-o", locked / "report"))
+        finally:
+            locked.chmod(0o755)
+        assert "Permission denied" in text and not list(locked.iterdir())
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file.txt"] + (["locked"] if os.geteuid() else [])
+
+
+def test_the_report_folders_follow_the_umask(stored, tmp_path):
+    out = tmp_path / "report"
+    result = run_cli(stored["protocol"], "--data", stored["export"], "--stimuli", stored["stimuli"], "-o", out,
+                     umask=0o027)
+    assert result.returncode == 0, result.stderr
+    for folder in (out, out / "tables", out / "figures"):
+        assert stat.S_IMODE(folder.stat().st_mode) == 0o750, folder
 
 
 def test_the_command_is_listed_with_its_options():

@@ -11,7 +11,12 @@ the observer's known unbiased hit rates and psychometric thresholds.
 from __future__ import annotations
 
 import json
+import os
+import stat
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -22,6 +27,8 @@ from analysis.simulate import Observer, Psychometric, factorial_trials
 from analysis.simulate.observer_file import DEFAULT_OBSERVER, ObserverFileError, load_observer, parse_observer
 from analysis.simulate.respond import Respondent, trial_frame
 from facsim.simulation import SimulationSetup, simulate_study
+
+REPO = Path(__file__).resolve().parents[1]
 
 SIX = ["anger", "disgust", "fear", "happiness", "sadness", "surprise"]
 
@@ -304,6 +311,37 @@ def test_command_line_direct_and_its_errors(small, tmp_path, capsys):
     assert "already has a session of participant sim-0001" in capsys.readouterr().err
     assert not any((tmp_path / name).exists() for name in ("x", "y", "z2"))
     assert not list(tmp_path.glob(".facsim-simulate-*"))  # no working folder left behind
+
+
+def test_command_line_output_folder_faults_and_the_umask(small, tmp_path):
+    protocol, stimuli = small
+    blocker = tmp_path / "file.txt"
+    blocker.write_text("x")
+
+    def simulate(out, umask=-1):
+        return subprocess.run([sys.executable, "-m", "facsim", "simulate", str(protocol), "--stimuli", str(stimuli),
+                               "-n", "1", "--via", "direct", "-q", "-o", str(out)], capture_output=True, text=True,
+                              timeout=300, umask=umask, cwd=REPO)
+
+    result = simulate(blocker / "export")
+    err = result.stderr.strip()
+    assert result.returncode == 2 and "\n" not in err and err.startswith("facsim: error: "), err
+    assert f"cannot write the export to '{blocker / 'export'}'" in err and f"'{blocker}' is not a folder" in err
+    if os.geteuid() != 0:  # root writes into a read-only folder
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        locked.chmod(0o555)
+        try:
+            result = simulate(locked / "export")
+        finally:
+            locked.chmod(0o755)
+        assert result.returncode == 2 and "Permission denied" in result.stderr, result.stderr
+        assert "Traceback" not in result.stderr and not list(locked.iterdir())
+    out = tmp_path / "export"
+    result = simulate(out, umask=0o022)
+    assert result.returncode == 0, result.stderr
+    for folder in (out, out / "data", out / "raw_data"):
+        assert stat.S_IMODE(folder.stat().st_mode) == 0o755, folder
 
 
 @pytest.mark.slow

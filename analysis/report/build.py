@@ -24,11 +24,10 @@ import datetime as _dt
 import json
 import platform
 import shutil
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 
-from stimuli.output.files import check_replaceable, replace_folder
+from stimuli.output.files import check_replaceable, partial_folder, replace_folder
 from stimuli.versions import facsim_version, package_version
 from stimuli.protocol import Protocol, load_protocol
 from study.plan.conditions import blocks_shown
@@ -214,8 +213,7 @@ def write_report(results: AnalysisResults, study: StudyData, out_dir) -> Path:
     tables = report_tables(results, study)
     report = Page(results, study, tables)
     body = page_body(report)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
+    tmp = partial_folder(out, ReportError, "cannot write the report")
     try:
         (tmp / "tables").mkdir()
         (tmp / "figures").mkdir()

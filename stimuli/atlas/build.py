@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import json
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ from ..errors import FACSError, OutputError
 from ..face import FaceSpec, resolve
 from ..facs.mapping import AUMapping
 from ..output.colour_encoding import encode
-from ..output.files import check_replaceable, replace_folder, write_atomically
+from ..output.files import check_replaceable, partial_folder, replace_folder, write_atomically
 from ..output.images import write_image
 from ..picture.image import render_pixels
 from ..picture.options import RenderOptions
@@ -63,14 +62,7 @@ def _check_target(out: Path) -> None:
 def _start(out: Path) -> Path:
     """The hidden folder the atlas is built in, beside ``out`` (which is checked first)."""
     _check_target(out)
-    present = next(p for p in (out.parent, *out.parent.parents) if p.exists() or p.is_symlink())
-    if not present.is_dir():
-        raise OutputError(f"cannot write the atlas to {str(out)!r}: {str(present)!r} is not a folder")
-    try:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        return Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
-    except OSError as exc:
-        raise OutputError(f"cannot write the atlas to {str(out)!r}: {exc.strerror or exc}") from exc
+    return partial_folder(out, OutputError, "cannot write the atlas")
 
 
 def _composited(image: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -11,7 +11,8 @@ from typing import Callable, Iterable
 
 from ..errors import OutputError
 
-__all__ = ["file_sha256", "write_atomically", "check_replaceable", "replace_folder", "fsync_dir"]
+__all__ = ["file_sha256", "write_atomically", "check_replaceable", "check_parent", "partial_folder", "replace_folder",
+           "fsync_dir"]
 
 
 def file_sha256(path: "str | Path") -> str:
@@ -62,6 +63,37 @@ def check_replaceable(out: Path, entries: Iterable[str], error: Callable[[str], 
     if others:
         raise error(f"{what} to {out}: it holds files that are not an earlier {kind}'s "
                     f"({', '.join(others[:5])}{', ...' if len(others) > 5 else ''}); choose an empty or new folder")
+
+
+def check_parent(out: Path, error: Callable[[str], Exception], what: str) -> None:
+    """Raise ``error("{what} to '{out}': '{p}' is not a folder")`` when the nearest existing folder above
+    ``out`` is a file (``mkdir`` would only say "File exists")."""
+    out = Path(out)
+    present = next(p for p in (out.parent, *out.parent.parents) if p.exists() or p.is_symlink())
+    if not present.is_dir():
+        raise error(f"{what} to {str(out)!r}: {str(present)!r} is not a folder")
+
+
+def partial_folder(out: Path, error: Callable[[str], Exception], what: str) -> Path:
+    """A new, empty hidden folder beside ``out`` (``.NAME.<random>.partial``) to build ``out`` in, making
+    ``out``'s parent folders first. Its mode is what ``mkdir`` gives under the umask, as for any folder a tool
+    makes (``tempfile.mkdtemp`` would give 0700, and the renamed folder would keep it). An ``OSError`` (an
+    unwritable folder, a parent that is a file) raises ``error("{what} to '{out}': {reason}")``."""
+    out = Path(out)
+    check_parent(out, error, what)
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        for _ in range(100):
+            tmp = out.parent / f".{out.name}.{os.urandom(8).hex()}.partial"
+            try:
+                os.mkdir(tmp)
+            except FileExistsError:
+                continue
+            return tmp
+        raise FileExistsError(f"no free temporary name beside {str(out)!r}")
+    except OSError as exc:
+        where = f" ({exc.filename})" if exc.filename and str(exc.filename) != str(out) else ""
+        raise error(f"{what} to {str(out)!r}: {exc.strerror or exc}{where}") from exc
 
 
 def replace_folder(tmp: Path, out: Path, check: Callable[[Path], None]) -> None:

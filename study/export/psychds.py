@@ -29,10 +29,9 @@ import json
 import os
 import re
 import shutil
-import tempfile
 from pathlib import Path
 
-from stimuli.output.files import check_replaceable, fsync_dir, replace_folder
+from stimuli.output.files import check_replaceable, fsync_dir, partial_folder, replace_folder
 
 from stimuli.errors import FacsimError
 from stimuli.versions import facsim_version
@@ -88,8 +87,7 @@ def write_dataset(store, out_dir, study: str | None = None, *, clock: Clock = SY
                           f"its studies: {', '.join(present) or 'none'}")
     studies = present if study is None else [study]
     _check_target(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".partial", dir=out.parent))
+    tmp = partial_folder(out, ExportError, "cannot export")
     try:
         _build(store, tmp, studies, clock.now())
         _move_into_place(tmp, out)

@@ -46,11 +46,12 @@ import hmac
 import json
 import re
 import secrets
+import sqlite3
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Sequence
 
-from sqlalchemy import and_, bindparam, case, create_engine, event, func, select, update
+from sqlalchemy import and_, bindparam, case, create_engine, event, func, inspect, select, update
 from sqlalchemy.dialects import postgresql as pg_dialect
 from sqlalchemy.dialects import sqlite as sqlite_dialect
 from sqlalchemy.engine import URL, Connection, Engine, make_url
@@ -174,12 +175,14 @@ class Store:
     folder is made if missing. ``commit``: ``group`` (default) or ``each`` (:data:`COMMIT_MODES`).
     ``max_batch``: most writes in one group commit (default 1024). ``clock``: where the times it writes come
     from (:data:`study.clock.SYSTEM`; :mod:`study.clock`). Tables are created on open; a store
-    written by another layout version is refused. Close it (or use it as a context manager) to stop the
+    written by another layout version is refused. ``create=False`` opens only a store that exists (for
+    readers such as ``facsim export``): a missing SQLite file or a database without facsim's tables is a
+    :class:`StoreError` naming it, and nothing is created. Close it (or use it as a context manager) to stop the
     writer after it has run every write already queued.
     """
 
     def __init__(self, url: str = "sqlite:///facsim-study.db", *, commit: Literal["group", "each"] = "group",
-                 max_batch: int = 1024, clock: Clock = SYSTEM) -> None:
+                 max_batch: int = 1024, clock: Clock = SYSTEM, create: bool = True) -> None:
         self._raw_url = str(url) if "://" in str(url) else "sqlite:///" + str(url)  # a bare path: a SQLite file
         self._url = _mask(self._raw_url)
         self._writer: Writer | None = None  # set once the store is open (close() is safe before that)
@@ -189,6 +192,7 @@ class Store:
             raise StoreError(f"max_batch must be an int >= 1, got {max_batch!r}")
         self.commit, self.max_batch = commit, max_batch
         self.clock = clock
+        self._create = create
         sa_url = self._parse(self._raw_url)
         self.backend = sa_url.get_backend_name()
         self._password = sa_url.password
@@ -241,11 +245,31 @@ class Store:
         if url.database in (None, "", ":memory:") or url.query.get("mode") == "memory":
             raise StoreError(f"cannot open the study store {self._url}: an in-memory SQLite database is not "
                              "shared between the writer and the readers; give a file, e.g. sqlite:///study.db")
+        if not self._create:
+            self._check_sqlite_store(Path(url.database))
+            return url
         try:
             Path(url.database).parent.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise StoreError(f"cannot open the study store {self._url}: {exc}") from exc
         return url
+
+    def _check_sqlite_store(self, path: Path) -> None:
+        """Refuse a SQLite file that is missing or holds no facsim tables, read-only: the engine's pragmas
+        (WAL) would change even a file that is then refused."""
+        if not path.is_file():
+            raise StoreError(f"no study store at {self._url}: the file {str(path)!r} does not exist")
+        try:
+            conn = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro", uri=True)
+            try:
+                found = conn.execute("SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = ?",
+                                     (meta.name,)).fetchone()
+            finally:
+                conn.close()
+        except sqlite3.Error as exc:
+            raise StoreError(f"cannot open the study store {self._url}: {exc}") from exc
+        if found is None:
+            raise StoreError(f"no study store at {self._url}: the database holds no facsim tables")
 
     def _make_engine(self, url: URL) -> Engine:
         if self.backend == "sqlite":
@@ -283,6 +307,8 @@ class Store:
         with self._write_connection() as conn, conn.begin():
             if self.backend == "postgresql":  # two processes opening a new database at once
                 conn.execute(select(func.pg_advisory_xact_lock(_SETUP_LOCK)))
+            if not self._create and not inspect(conn).has_table(meta.name):
+                raise StoreError(f"no study store at {self._url}: the database holds no facsim tables")
             metadata.create_all(conn)
             conn.execute(self._insert_meta.values(key="store_version", value=str(STORE_VERSION)))
             found = conn.execute(select(meta.c.value).where(meta.c.key == "store_version")).scalar_one()
