@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -143,3 +144,65 @@ def test_missing_egl_names_the_debian_packages(tmp_path):
     assert p.returncode == 2
     assert "libegl1 libgl1 libgl1-mesa-dri" in p.stderr and "Traceback" not in p.stderr
     assert not out.exists()
+
+
+def imported_by(*args) -> set[str]:
+    """Every module in ``sys.modules`` once ``python -m facsim ARGS`` has run (in a fresh interpreter)."""
+    code = ("import io, json, runpy, sys\n"
+            f"sys.argv = ['facsim', *{[str(a) for a in args]!r}]\n"
+            "out, sys.stdout = sys.stdout, io.StringIO()\n"
+            "try:\n    runpy.run_module('facsim', run_name='__main__')\nexcept SystemExit as exc:\n    status = exc.code\n"
+            "sys.stdout = out\nprint(json.dumps([status, sorted(sys.modules)]))\n")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    status, modules = json.loads(p.stdout)
+    assert status == 0, p.stderr[-2000:]
+    return set(modules)
+
+
+HEAVY = ("numpy", "pydantic", "pandas", "scipy", "statsmodels", "matplotlib", "moderngl", "OpenImageIO",
+         "sqlalchemy", "starlette")
+
+
+def test_version_is_printed_and_in_the_help():
+    import tomllib
+
+    from stimuli.versions import facsim_version
+
+    expected = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]["version"]
+    assert facsim_version() == expected
+    p = run("--version")
+    assert p.returncode == 0 and p.stdout.strip() == f"facsim {expected}", (p.stdout, p.stderr)
+    p = run("--help")
+    assert p.returncode == 0 and f"facsim {expected}:" in p.stdout and "--version" in p.stdout
+
+
+def test_help_lists_every_command_and_imports_no_heavy_library():
+    p = run("--help")
+    from facsim.cli import COMMANDS
+
+    for command in COMMANDS:
+        assert f"    {command.name}" in p.stdout, command.name
+    modules = imported_by("--help")
+    assert not {m.split(".")[0] for m in modules} & set(HEAVY), sorted(modules)
+    assert not {m for m in modules if m.startswith(("stimuli", "study", "analysis"))}, sorted(modules)
+
+
+def test_a_command_imports_only_its_own_module():
+    modules = imported_by("expressions", "list")
+    assert "stimuli.commands" in modules
+    assert not {"study.commands", "analysis.commands", "facsim.commands", "stimuli.sets.commands"} & modules
+    assert not {m.split(".")[0] for m in modules} & {"pandas", "scipy", "statsmodels", "moderngl", "sqlalchemy"}
+    assert "analysis.commands" in imported_by("analyse", "--help")
+
+
+def test_the_command_table_matches_what_the_modules_register():
+    import argparse
+
+    from facsim.cli import ALL, COMMANDS, build_parser
+
+    sub = next(a for a in build_parser(ALL)._actions if isinstance(a, argparse._SubParsersAction))
+    assert [(a.dest, a.help) for a in sub._choices_actions] == [(c.name, c.help) for c in COMMANDS]
+    for command in COMMANDS:
+        lazy = next(a for a in build_parser(command.name)._actions if isinstance(a, argparse._SubParsersAction))
+        assert sorted(lazy.choices) == sorted(c.name for c in COMMANDS)
+        assert lazy.choices[command.name].format_help() == sub.choices[command.name].format_help()
