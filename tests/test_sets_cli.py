@@ -270,6 +270,39 @@ def test_on_a_terminal_a_large_design_asks(tmp_path, answer, code):
     assert (tmp_path / "out" / "manifest.csv").exists() == (code == 0)
 
 
+def test_another_protocols_set_is_refused_unless_replaced(tmp_path):
+    first = protocol(tmp_path)  # 9 images
+    other = protocol(tmp_path, SMALL.replace('name = "sets-cli"', 'name = "other"')
+                     .replace('["neutral", "anger", "fear", "happiness", "sadness"]', '["neutral", "happiness"]')
+                     .replace("[0.5, 1.0]", "[0.75]"), "other.toml")  # neutral (also in the first) + 1 new
+    out, fresh = tmp_path / "set", tmp_path / "fresh"
+    assert facsim("stimuli", first, "-o", out).returncode == 0
+    before = set_files(out)
+    p = facsim("stimuli", other, "-o", out)
+    assert p.returncode == 2, p.stderr
+    err = p.stderr.strip()
+    assert "\n" not in err and err.startswith("facsim: error: "), err
+    assert f"{out} holds the stimulus set of another protocol" in err and "8 of whose images" in err
+    assert "--replace" in err and "nothing was written" in err
+    assert set_files(out) == before  # the first set is whole: manifest, images, sidecars
+    p = facsim("stimuli", other, "-o", out, "--replace")
+    assert p.returncode == 0, p.stderr
+    assert "1 rendered, 1 already complete" in p.stdout and "8 image(s) of the earlier set were removed" in p.stderr
+    assert facsim("stimuli", other, "-o", fresh).returncode == 0
+    assert_same_files(out, fresh)  # exactly the other protocol's set: no orphaned image or sidecar
+    assert assert_consistent(out) == 2
+
+
+def test_a_grown_design_of_the_same_folder_needs_no_replace(tmp_path):
+    first = protocol(tmp_path)
+    grown = protocol(tmp_path, SMALL.replace("[0.5, 1.0]", "[0.5, 0.75, 1.0]"), "grown.toml")
+    out = tmp_path / "set"
+    assert facsim("stimuli", first, "-o", out).returncode == 0
+    p = facsim("stimuli", grown, "-o", out)
+    assert p.returncode == 0, p.stderr
+    assert "4 rendered, 9 already complete" in p.stdout and "earlier" not in p.stderr
+
+
 def test_a_bad_shard_is_refused(tmp_path):
     p = facsim("stimuli", protocol(tmp_path), "-o", tmp_path / "out", "--shard", "2/2")
     assert p.returncode == 2 and "I/N" in p.stderr and not (tmp_path / "out").exists()

@@ -236,6 +236,34 @@ def test_a_stimulus_set_of_another_protocol_is_refused(study, study_app, tmp_pat
         study_app(study, protocol=other)
 
 
+def test_the_refusal_suggests_a_new_folder_and_following_it_serves(study, study_app, tmp_path):
+    import re
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tests.fixtures.studies import Study
+
+    served = tmp_path / "set"
+    shutil.copytree(study.stimuli, served)
+    before = {p.relative_to(served): p.read_bytes() for p in served.rglob("*") if p.is_file()}
+    other = tmp_path / "other.toml"
+    other.write_text(study.protocol.read_text().replace('title = "Study test"', 'title = "Another"'))
+    with pytest.raises(ServerSetupError) as info:
+        study_app(Study(study.protocol, served), protocol=other)
+    command = re.search(r"`facsim stimuli (\S+) -o (\S+)`", str(info.value))
+    assert command and Path(command[1]) == other, str(info.value)
+    suggested = Path(command[2])
+    assert suggested.parent == tmp_path and suggested != served and not suggested.exists()
+    p = subprocess.run([sys.executable, "-m", "facsim", "stimuli", command[1], "-o", command[2]], capture_output=True,
+                       text=True, timeout=300, stdin=subprocess.DEVNULL)
+    assert p.returncode == 0, p.stderr
+    with study_app(Study(study.protocol, suggested), protocol=other) as c:
+        assert c.open_session("p-1")["session"]
+    assert {p.relative_to(served): p.read_bytes() for p in served.rglob("*") if p.is_file()} == before
+
+
 def test_a_whole_session_on_postgresql_is_stored_and_exported(study, study_app, pg_db):
     """The same app on a real PostgreSQL server: a participant answers every node, completes, and the export
     decodes each choice from the plan's button order."""

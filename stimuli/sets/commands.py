@@ -1,8 +1,10 @@
 """``facsim stimuli PROTOCOL -o DIR`` and ``facsim manifest merge PART_DIR... -o DIR``.
 
 ``facsim stimuli`` validates the protocol (every problem is reported and nothing is written when there is
-one), expands its design, asks for ``--yes`` when the design is larger than ``--max-images`` (a prompt on a
-terminal, a refusal elsewhere), and renders what the folder lacks (:func:`stimuli.sets.render_set.render_set`).
+one), expands its design, refuses a folder that holds another protocol's set unless ``--replace`` says to
+replace it (then the images the design still has are kept and the others' files removed), asks for ``--yes``
+when the design is larger than ``--max-images`` (a prompt on a terminal, a refusal elsewhere), and renders
+what the folder lacks (:func:`stimuli.sets.render_set.render_set`).
 Ctrl-C or SIGTERM stops it cleanly after the images in progress (exit status 130; a second Ctrl-C stops at
 once); running it again resumes.
 
@@ -43,6 +45,9 @@ def register(subparsers) -> None:
                         "'facsim manifest merge'")
     p.add_argument("--rig", type=Path, metavar="PATH",
                    help="a rig .npz file (from 'facsim rig import'; default: the packaged CC0 head)")
+    p.add_argument("--replace", action="store_true",
+                   help="DIR holds another protocol's set (or images no longer in this design): replace it, "
+                        "keeping the images this design still has and removing the others' files")
     p.add_argument("--yes", action="store_true", help="render a design larger than --max-images without asking")
     p.add_argument("--max-images", type=int, default=DEFAULT_MAX_IMAGES, metavar="N",
                    help=f"ask for --yes above this many images (default {DEFAULT_MAX_IMAGES})")
@@ -73,6 +78,22 @@ def _print_problems(exc) -> None:
         print(problem, file=sys.stderr)
     print(f"facsim: error: the protocol has {len(problems)} problem{'s' if len(problems) != 1 else ''}; "
           "nothing was rendered", file=sys.stderr)
+
+
+def _refuse_another_set(plan, replace: bool) -> None:
+    """Stop before anything is written when the folder holds images of another protocol's set that this design
+    does not have, unless ``--replace``: rendering would drop them from the manifest and leave their files
+    behind, unlisted. (A grown design of the same study keeps every earlier image and is not refused.)"""
+    from .render_set import StimulusSetError
+
+    others = plan.other_protocols
+    if replace or not others or not plan.stale:
+        return
+    n = len(plan.stale)
+    raise StimulusSetError(
+        f"{plan.folder} holds the stimulus set of another protocol (protocol_hash "
+        f"{', '.join(h[:12] for h in others)}), {n} of whose images this design does not have; choose a new "
+        f"folder, or pass --replace to replace that set (those {n} images are removed); nothing was written")
 
 
 def _confirm(plan, limit: int, yes: bool) -> None:
@@ -117,16 +138,20 @@ def _cmd_stimuli(args) -> int:
     try:
         # SIGTERM (a batch scheduler's stop) is handled like Ctrl-C: finish the images in progress, stop
         result = render_set(requests, args.output, protocol_hash=proto.hash, jobs=jobs, shard=shard,
-                            on_plan=lambda plan: _confirm(plan, args.max_images, args.yes),
-                            manifest_every=args.manifest_every, rig=rig,
+                            on_plan=lambda plan: (_refuse_another_set(plan, args.replace),
+                                                  _confirm(plan, args.max_images, args.yes)),
+                            manifest_every=args.manifest_every, rig=rig, remove_stale=args.replace,
                             stop_signals=(signal.SIGINT, signal.SIGTERM))
     except KeyboardInterrupt:  # before rendering began (planning, the question), or a second Ctrl-C
         print("facsim stimuli: interrupted; the manifest lists only complete images", file=sys.stderr)
         return 130
     manifest = args.output / "manifest.csv"
-    if result.stale:
+    if result.stale and args.replace:
+        print(f"facsim stimuli: {len(result.stale)} image(s) of the earlier set were removed with their "
+              "sidecars", file=sys.stderr)
+    elif result.stale:
         print(f"facsim stimuli: {len(result.stale)} image(s) of an earlier design are no longer in the manifest "
-              f"(their files are left in {args.output / 'images'})", file=sys.stderr)
+              f"(their files are left in {args.output / 'images'}; --replace removes them)", file=sys.stderr)
     if result.interrupted:
         print(f"facsim stimuli: interrupted; {result.n_complete} of {result.n_planned} images are complete and "
               f"listed in {manifest}; run the same command again to render the rest", file=sys.stderr)

@@ -127,6 +127,16 @@ class SetPlan:
     rewrite_sidecars: list[dict] = field(default_factory=list)
     had_manifest: bool = False  # a manifest was there (readable or not)
     up_to_date: bool = False    # ... and it lists exactly the kept rows, unchanged
+    #: the protocol hashes the folder's manifest lists (empty for a new folder): another protocol's set
+    #: when one differs from ``protocol_hash``
+    listed_hashes: frozenset = frozenset()
+    #: the image and sidecar files of the ``stale`` rows, relative to the folder
+    stale_files: list[str] = field(default_factory=list)
+
+    @property
+    def other_protocols(self) -> list[str]:
+        """The protocol hashes of the folder's earlier set that are not this one's."""
+        return sorted(self.listed_hashes - {self.protocol_hash})
 
 
 @dataclass
@@ -262,7 +272,10 @@ def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: 
     stale = sorted(set(old) - wanted)
     kept_ids = {r["id"] for r in kept}
     up_to_date = all(ids == kept_ids for ids in listed) and not rewrite
-    return SetPlan(folder, todo, kept, len(order), len(mine), shard, protocol_hash, stale, rewrite, had, up_to_date)
+    hashes = frozenset(str(r["protocol_hash"]) for r in old.values())
+    stale_files = [name for sid in stale for name in (old[sid]["file"], _mf.sidecar_file(old[sid]["file"]))]
+    return SetPlan(folder, todo, kept, len(order), len(mine), shard, protocol_hash, stale, rewrite, had, up_to_date,
+                   hashes, stale_files)
 
 
 def _clean(row: dict) -> dict:
@@ -566,7 +579,7 @@ class _StopRequest:
 def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: str, jobs: int = 1,
                shard=None, progress: "Progress | bool | None" = True, manifest_every: float = 5.0,
                rig=None, on_plan: Callable[[SetPlan], None] | None = None,
-               stop_signals: Sequence[int] = (signal.SIGINT,)) -> SetResult:
+               stop_signals: Sequence[int] = (signal.SIGINT,), remove_stale: bool = False) -> SetResult:
     """Render the stimuli of ``requests`` (this ``shard``'s part) into ``folder`` that are not complete there.
 
     ``jobs`` worker processes (1 = this process). ``manifest_every``: seconds between manifest rewrites
@@ -575,6 +588,9 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
     command uses it to ask for ``--yes``; it may raise to stop). Returns a :class:`SetResult`;
     ``interrupted`` is true after Ctrl-C, or any of ``stop_signals`` (the command adds SIGTERM): the images in
     progress are finished, the manifest lists what is complete. A second signal stops at once.
+    ``remove_stale``: delete the files of the rows the manifest drops (``SetResult.stale``: images of an
+    earlier design, another protocol's set) once the manifest no longer lists them; by default they are
+    left on disk.
 
     Raises :class:`StimulusSetError` for bad requests (all listed, nothing written) or a failed worker, and
     :class:`~stimuli.errors.OutputError` for an unwritable folder or a full disk; the manifest then lists
@@ -603,6 +619,15 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
                 book.write()  # the manifest now lists exactly the complete images of this design
             except _Stop as exc:
                 raise _failure(exc.kind, exc.message, book) from None
+        if remove_stale:  # the manifest no longer lists them: nothing that reads the set can miss them
+            for name in plan.stale_files:
+                try:
+                    os.unlink(folder / name)
+                except FileNotFoundError:
+                    pass
+                except OSError as exc:
+                    raise OutputError(f"cannot remove {str(folder / name)!r} of the earlier set: "
+                                      f"{exc.strerror or exc}") from exc
         if progress is True:
             progress = Progress(plan.n_planned, done=len(plan.kept))
         bar = progress or None

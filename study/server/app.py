@@ -36,7 +36,7 @@ from .files import WEB_DIR, WebFiles, stimulus_file
 from .participant import PROLIFIC_REDIRECT, ParticipantAPI, fill_redirect, new_session_seed
 from ..security import SecurityMiddleware, new_token, token_hash
 
-__all__ = ["StudyState", "create_app", "ServerSetupError", "MAX_BODY", "TOKEN_ENV", "resolve_token"]
+__all__ = ["StudyState", "create_app", "fresh_folder", "ServerSetupError", "MAX_BODY", "TOKEN_ENV", "resolve_token"]
 
 log = logging.getLogger("facsim.study")
 
@@ -121,6 +121,13 @@ def resolve_token(store, *, env: Optional[dict] = None, new: bool = False) -> tu
     return token_hash(token), token
 
 
+def fresh_folder(stimuli_dir: Path, protocol_hash: str) -> Path:
+    """The folder ``facsim serve`` suggests rendering the protocol ``protocol_hash``'s set into when
+    ``stimuli_dir`` holds another protocol's: ``DIR-<first 8 hex digits>`` beside it, named for the protocol, so
+    it is new, or holds this protocol's set already (``facsim stimuli`` then completes it)."""
+    return stimuli_dir.parent / f"{stimuli_dir.name}-{protocol_hash[:8]}"
+
+
 def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-study.db", cache_dir=None,
                store=None, token_hash_value: Optional[str] = None, web_dir: Path = WEB_DIR,
                commit: str = "group", clock: Clock = SYSTEM) -> Starlette:
@@ -136,7 +143,8 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     if catalogue.protocol_hash != protocol.hash:
         raise ServerSetupError(
             f"the stimulus set in {stimuli_dir} was made from protocol {catalogue.protocol_hash[:12]}, not from "
-            f"{protocol_path} ({protocol.hash[:12]}): run `facsim stimuli {protocol_path} -o {stimuli_dir}` first")
+            f"{protocol_path} ({protocol.hash[:12]}): render this protocol's set into a new folder, "
+            f"`facsim stimuli {protocol_path} -o {fresh_folder(stimuli_dir, protocol.hash)}`, and serve that")
     web = WebFiles(web_dir)
     own_store = store is None
     if store is None:
