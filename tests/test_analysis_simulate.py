@@ -34,7 +34,7 @@ SIX = ["anger", "disgust", "fear", "happiness", "sadness", "surprise"]
 
 #: The columns that may differ between --via browser and --via direct: ids and clocks, and what the browser
 #: says about itself (the browser check's measurements).
-MAY_DIFFER = {"session", "client_time", "server_time", "browser", "browser_version", "os", "mobile",
+MAY_DIFFER = {"session", "client_time_us", "server_time_us", "browser", "browser_version", "os", "mobile",
               "screen_width", "screen_height", "window_width", "window_height"}
 
 #: The recovery study: neutral + four expressions at five intensities, each face shown twice.

@@ -6,6 +6,7 @@ import io
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import pandas as pd
 import pandas.testing as pdt
@@ -91,6 +92,20 @@ def test_csv_and_parquet_round_trip(tmp_path):
     pdt.assert_frame_equal(mf.read_manifest(parquet), frame)
     pdt.assert_frame_equal(mf.read_manifest(csv), frame)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temporary left
+
+
+def test_csv_keeps_every_float_in_full_after_colour_is_imported(tmp_path):
+    """colour-science sets numpy's legacy printing on import, under which pandas wrote 12 significant digits."""
+    code = ("import colour, numpy as np, sys\n"
+            "sys.path.insert(0, 'tests')\n"
+            "from test_sets_manifest import row, mf\n"
+            "assert np.get_printoptions()['legacy'] is not False\n"
+            "frame = mf.make_frame([row(0, aus={'12': 0.12345678901234567}, shapes={'jawOpen': 1 / 3})])\n"
+            f"mf.write_manifest(frame, {str(tmp_path)!r})\n")
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=Path(__file__).resolve().parents[1])
+    back = mf.read_manifest(tmp_path / "manifest.csv")
+    assert back.loc[0, "au.12"] == 0.12345678901234567 and back.loc[0, "shape.jawOpen"] == 1 / 3
+    pdt.assert_frame_equal(back, mf.read_manifest(tmp_path / "manifest.parquet"))
 
 
 def test_csv_keeps_text_levels_as_text(tmp_path):

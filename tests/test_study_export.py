@@ -195,7 +195,7 @@ def test_factor_rating_timing_and_session_columns(store):
     assert test1["rating.valence"] == 2 and pd.isna(test1["rating.valence.start"])
     assert test1["rt_ms"] == 812.5 and test1["onset_ms"] == 1000.0 and test1["offset_ms"] == 1500.25
     assert test1["duration_ms"] == 500.25 and test1["frame_interval_ms"] == 16.7 and test1["stimulus_ms"] == 500
-    assert test1["client_time"] == 1.7e12 + 200 and test1["server_time"] > 1.6e9
+    assert test1["client_time_us"] == (1.7e12 + 200) * 1000 and test1["server_time_us"] > 1.6e15
     # rows without ratings asked have them missing; map rows have no intensity factor
     assert t["rating.intensity"].isna().sum() == 3
     map_row = t[t["node_index"] == 6].iloc[0]
@@ -228,7 +228,7 @@ def test_demographics_are_on_every_row_of_their_session(store):
     assert theirs["demographic.age"].isna().all() and theirs["demographic.gender"].isna().all()
     # no browser check recorded: the window comes from what the browser said when the session opened
     assert set(theirs["window_width"]) == {1200} and theirs["browser"].isna().all()
-    assert pd.isna(theirs.iloc[0]["client_time"])
+    assert pd.isna(theirs.iloc[0]["client_time_us"])
 
 
 def test_column_order_and_dtypes(store):
@@ -250,11 +250,12 @@ def test_column_order_and_dtypes(store):
                      "rating.valence", "rating.valence.start", "rating.valence.moved", "rating.valence.rt_ms",
                      "free_text", "attention_passed", "browser", "browser_version", "os", "mobile", "screen_width",
                      "screen_height", "window_width", "window_height", "fullscreen_exits", "fullscreen_exits_total",
-                     "simulated", "client_time", "server_time", "demographic.age", "demographic.gender"]
+                     "simulated", "client_time_us", "server_time_us", "demographic.age", "demographic.gender"]
     dtypes = {c: str(t[c].dtype) for c in cols}
     assert dtypes["seed"] == dtypes["node_index"] == dtypes["button_position"] == dtypes["n_buttons"] == "Int64"
     assert dtypes["correct"] == dtypes["attention_passed"] == dtypes["simulated"] == dtypes["mobile"] == "boolean"
-    assert dtypes["rt_ms"] == dtypes["rating.intensity"] == dtypes["client_time"] == "Float64"
+    assert dtypes["rt_ms"] == dtypes["rating.intensity"] == "Float64"
+    assert dtypes["client_time_us"] == dtypes["server_time_us"] == "Int64"
     assert dtypes["response_label"] == dtypes["study"] == dtypes["factor.expression"] == "string"
     assert dtypes["factor.intensity"] == "Float64" and dtypes["factor.map_x"] == "Float64"
     # every column is documented, with the type the table has for the fixed ones
@@ -377,6 +378,36 @@ def test_psychds_folder(store, tmp_path, clock):
     assert [s["participant"] for s in sessions] == ["p1", "p2"]
     readme = (out / "README.md").read_text()
     assert "data/study-pilot_data.csv" in readme and "raw_data/study-pilot_records.jsonl" in readme
+
+
+def test_times_and_every_number_are_written_without_loss_even_after_colour_is_imported(store, tmp_path):
+    import colour  # noqa: F401  (it sets numpy's legacy printing, under which pandas wrote 12 digits)
+    import numpy as np
+
+    assert np.get_printoptions()["legacy"] is not False
+    plan = make_plan()
+    row = open_session(store, "p1", plan=plan)
+    node = next(n for n in plan if n["kind"] == "trial")
+    payload = trial_payload(0)
+    payload.update(rt=812.1234567891234, onset=123456.78912345678, offset=123957.03312345678)
+    store.clock.advance(97_889_688.3551234)  # the server's clock to 2026-12-22, as in the report of the fault
+    submit(store, row, [(node["index"], "trial", node["phase"], payload, 1797889688355.0)])
+    out = write_dataset(store, tmp_path / "ds")
+    text = (out / "data/study-pilot_data.csv").read_text()
+    table = pd.read_csv(out / "data/study-pilot_data.csv", dtype={"client_time_us": "Int64", "server_time_us": "Int64"})
+    stored = next(raw_records(store))
+    assert stored["server_time"] > 1.7978e9 and stored["server_time"] % 0.01 > 1e-6  # finer than 10 ms
+    assert table.loc[0, "client_time_us"] == 1797889688355000
+    assert table.loc[0, "server_time_us"] == round(stored["server_time"] * 1e6)
+    assert table.loc[0, "rt_ms"] == 812.1234567891234 and table.loc[0, "onset_ms"] == 123456.78912345678
+    assert "e+" not in text
+    frame = tidy_table(store)
+    for column in frame.columns:  # every numeric column of the CSV reads back as the table holds it
+        if str(frame[column].dtype) in ("Float64", "Int64"):
+            assert table[column].astype(frame[column].dtype).equals(frame[column]), column
+    desc = json.loads((out / "dataset_description.json").read_text())
+    units = {v["name"]: v.get("unitText") for v in desc["variableMeasured"]}
+    assert units["client_time_us"] == units["server_time_us"] == "microseconds since 1970-01-01T00:00:00Z"
 
 
 def test_one_study_and_an_unknown_study(store, tmp_path):

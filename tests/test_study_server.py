@@ -166,6 +166,25 @@ def test_the_experimenter_pages_need_the_token(client):
     assert page.status_code == 200 and "study-test" in page.text and "trials.csv" in page.text
 
 
+def test_the_dashboards_trials_csv_writes_times_in_full(client):
+    import io
+
+    import colour  # noqa: F401  (the designer's renderer imports it in the server: numpy's legacy printing)
+
+    s = client.open_session("p-times")
+    client.post_records(s, [client.record(n) for n in client.recording(s)])
+    auth = {"Authorization": f"Bearer {client.token}"}
+    table = pd.read_csv(io.StringIO(client.get("/experimenter/export/trials.csv", headers=auth).text))
+    records = [json.loads(line) for line in client.get("/experimenter/export/records.jsonl", headers=auth).text.splitlines()]
+    stored = {r["node_index"]: r for r in records}
+    assert len(table) and "e+" not in table.to_csv()
+    for _, row in table.iterrows():
+        rec = stored[row["node_index"]]
+        assert row["server_time_us"] == round(rec["server_time"] * 1e6)
+        assert pd.isna(row["client_time_us"]) if rec["client_time"] is None else (
+            row["client_time_us"] == round(rec["client_time"] * 1e3))
+
+
 def test_stimuli_are_served_without_metadata_and_without_traversal(client):
     s = client.open_session()
     url = next(n["image"] for n in s["nodes"] if n["kind"] == "trial")

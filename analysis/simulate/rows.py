@@ -115,7 +115,8 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
         "screen_width": np.full(N, 1920), "screen_height": np.full(N, 1080), "window_width": np.full(N, 1920),
         "window_height": np.full(N, 1000), "fullscreen_exits": np.zeros(N, dtype=np.int64),
         "fullscreen_exits_total": np.zeros(N, dtype=np.int64), "simulated": np.ones(N, dtype=bool),
-        "client_time": 1.7e12 + onset, "server_time": 1.7e9 + onset / 1000.0,
+        "client_time_us": np.round((1.7e12 + onset) * 1e3).astype(np.int64),
+        "server_time_us": np.round((1.7e9 + onset / 1000.0) * 1e6).astype(np.int64),
     })
     typed = {**{c: DTYPES[kind] for c, (kind, _) in {**LEADING, **RESPONSE, **TRAILING}.items()}}
     for name in drawn.ratings:

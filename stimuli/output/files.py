@@ -12,7 +12,7 @@ from typing import Callable, Iterable
 from ..errors import OutputError
 
 __all__ = ["file_sha256", "write_atomically", "check_replaceable", "check_parent", "partial_folder", "replace_folder",
-           "fsync_dir"]
+           "fsync_dir", "csv_text"]
 
 
 def file_sha256(path: "str | Path") -> str:
@@ -128,3 +128,14 @@ def fsync_dir(path: Path) -> None:
         pass
     finally:
         os.close(fd)
+
+
+def csv_text(frame, path=None, **options):
+    """``frame.to_csv(path, index=False, lineterminator="\\n", **options)`` with every float written in full
+    (the shortest text that reads back as the same float). colour-science sets numpy's ``legacy="1.13"``
+    printing when it is imported, and under it pandas writes floats to 12 significant digits (an epoch time
+    in ms to 10 ms), so the writing runs under numpy's own printing options whatever was imported before."""
+    import numpy as np
+
+    with np.printoptions(legacy=False):
+        return frame.to_csv(path, index=False, lineterminator="\n", **options)

@@ -82,7 +82,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..errors import FacsimError
-from ..output.files import write_atomically
+from ..output.files import csv_text, write_atomically
 from ..output.images import jsonable
 
 if TYPE_CHECKING:
@@ -361,7 +361,7 @@ def _write(frame: pd.DataFrame, folder: Path) -> tuple[Path, Path]:
     """:func:`write_manifest` of a frame already normalised."""
     csv, parquet = folder / CSV_NAME, folder / PARQUET_NAME
     # CSV first, then Parquet: readers prefer Parquet, and either file alone lists only complete images
-    _atomic_write(csv, lambda p: frame.to_csv(p, index=False, lineterminator="\n"))
+    _atomic_write(csv, lambda p: csv_text(frame, p))
     _atomic_write(parquet, lambda p: frame.to_parquet(p, index=False, engine="pyarrow"))
     return csv, parquet
 

@@ -12,7 +12,7 @@ question a study has (:func:`describe_column` resolves a concrete name such as `
 The table's columns, in order::
 
     SESSION + TRIAL columns, factor.<name>..., RESPONSE columns, rating.<name>... (four per rating),
-    free_text ... server_time (AFTER), demographic.<name>...
+    free_text ... server_time_us (AFTER), demographic.<name>...
 
 The type of a ``factor.`` or ``demographic.`` column follows its values: all booleans ``Boolean``, all
 integers ``Integer``, all numbers ``Number``, anything else ``Text`` (a list or table as compact JSON).
@@ -113,9 +113,10 @@ TRAILING: dict[str, tuple[str, str]] = {
                                           "over its trials)."),
     "simulated": ("Boolean", "True when the record was made by a simulated participant (jsPsych.simulate), "
                              "not a person: exclude these rows from any analysis of people."),
-    "client_time": ("Number", "The participant's clock when the browser made the record: epoch milliseconds "
-                              "(Date.now)."),
-    "server_time": ("Number", "The server's clock when the record was stored durably: epoch seconds."),
+    "client_time_us": ("Integer", "The participant's clock when the browser made the record (Date.now, epoch "
+                                  "milliseconds), in whole microseconds since the epoch."),
+    "server_time_us": ("Integer", "The server's clock when the record was stored durably, in whole "
+                                  "microseconds since the epoch."),
 }
 
 #: Families of columns named after a factor, rating or question: template -> (type, description).
@@ -145,8 +146,8 @@ DTYPES: dict[str, str] = {"Text": "string", "Integer": "Int64", "Number": "Float
 UNITS: dict[str, str] = {
     "rt_ms": "ms", "onset_ms": "ms", "offset_ms": "ms", "duration_ms": "ms", "frame_interval_ms": "ms",
     "stimulus_ms": "ms", "screen_width": "px", "screen_height": "px", "window_width": "px",
-    "window_height": "px", "client_time": "ms since 1970-01-01T00:00:00Z", "server_time":
-    "s since 1970-01-01T00:00:00Z", "rating.<name>.rt_ms": "ms",
+    "window_height": "px", "client_time_us": "microseconds since 1970-01-01T00:00:00Z",
+    "server_time_us": "microseconds since 1970-01-01T00:00:00Z", "rating.<name>.rt_ms": "ms",
 }
 
 #: What some factors of :data:`stimuli.protocol.design.FACTOR_KEYS` mean (the rest get the family text).

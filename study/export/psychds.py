@@ -31,7 +31,7 @@ import re
 import shutil
 from pathlib import Path
 
-from stimuli.output.files import check_replaceable, fsync_dir, partial_folder, replace_folder
+from stimuli.output.files import check_replaceable, csv_text, fsync_dir, partial_folder, replace_folder
 
 from stimuli.errors import FacsimError
 from stimuli.versions import facsim_version
@@ -132,7 +132,7 @@ def _build(store, folder: Path, studies: list[str], created: _dt.datetime) -> No
         frame = table.frame()
         for column in frame.columns:
             columns.setdefault(column, set()).add(type_word(frame[column].dtype))
-        _write_text(folder / data_name, frame.to_csv(index=False, lineterminator="\n"))
+        _write_text(folder / data_name, csv_text(frame))
         files += [
             {"@type": "DataDownload", "name": name, "contentUrl": data_name, "encodingFormat": "text/csv",
              "description": f"The tidy table of study {name}: one row per face shown "

@@ -82,7 +82,7 @@ def tidy_table(store, study: str | None = None) -> pd.DataFrame:
         n_buttons button_order rt_ms onset_ms offset_ms duration_ms frame_interval_ms stimulus_ms
         rating.<name> rating.<name>.start rating.<name>.moved rating.<name>.rt_ms ...  free_text
         attention_passed browser browser_version os mobile screen_width screen_height window_width
-        window_height fullscreen_exits fullscreen_exits_total simulated client_time server_time
+        window_height fullscreen_exits fullscreen_exits_total simulated client_time_us server_time_us
         demographic.<name>...
 
     ``factor.``, ``rating.`` and ``demographic.`` columns are the union over the rows, in order of first
@@ -205,11 +205,21 @@ def _trial_row(session, rec: dict, payload: dict, node: Mapping, session_part: d
         **session_part,
         "fullscreen_exits": _int(payload.get("fullscreen_exits")) or 0,
         "simulated": bool(payload.get("simulated", False)),
-        "client_time": rec.get("client_time"), "server_time": rec.get("server_time"),
+        "client_time_us": _microseconds(rec.get("client_time"), 1e3),
+        "server_time_us": _microseconds(rec.get("server_time"), 1e6),
     })
     for name, value in demographics.items():
         row[f"demographic.{name}"] = value
     return row
+
+
+def _microseconds(value: Any, per_unit: float) -> int | None:
+    """A stored time (``per_unit`` microseconds a unit: 1e3 for the client's epoch ms, 1e6 for the server's
+    epoch s) as whole epoch microseconds: an integer, which no CSV writer rounds (the stored float's own
+    resolution at today's epoch is about 0.24 µs, so nothing it holds is lost)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != value:
+        return None
+    return round(value * per_unit)
 
 
 def _int(value: Any) -> int | None:

@@ -9,13 +9,14 @@ from __future__ import annotations
 
 import asyncio
 import html
-import io
 import json
 import time
 from urllib.parse import parse_qs
 
 from starlette.requests import Request
 from starlette.responses import HTMLResponse, RedirectResponse, Response, StreamingResponse
+
+from stimuli.output.files import csv_text
 
 from ..security import token_matches
 
@@ -126,9 +127,7 @@ class ExperimenterPages:
         store = self.state.store
         if name == "trials.csv":
             frame = await asyncio.to_thread(export.tidy_table, store)
-            buf = io.StringIO()
-            frame.to_csv(buf, index=False)
-            return Response(buf.getvalue(), media_type="text/csv; charset=utf-8", headers=_download(name))
+            return Response(csv_text(frame), media_type="text/csv; charset=utf-8", headers=_download(name))
         if name in ("records.jsonl", "sessions.jsonl"):
             lines = await asyncio.to_thread(
                 lambda: [json.dumps(r, sort_keys=True) + "\n" for r in
