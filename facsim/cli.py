@@ -37,6 +37,8 @@ COMMANDS = (
     Command("stimuli", "stimuli.sets.commands",
             "render a protocol's stimulus set into a folder with its manifest (resumable)"),
     Command("manifest", "stimuli.sets.commands", "stimulus-set manifests"),
+    Command("preview", "stimuli.sets.commands",
+            "a contact sheet of a stimulus set (PNG or HTML), grouped by factors, with the ids"),
     Command("validate", "stimuli.protocol.commands", "check protocol files: every problem with its file, line and key"),
     Command("identities", "stimuli.identity.commands", "the face identities (MakeHuman sex, age, build, ethnic mix)"),
     Command("serve", "study.commands",

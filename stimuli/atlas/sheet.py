@@ -10,7 +10,8 @@ that faint face.
 footer (notes, the codes the rig cannot show): a label column (the FACS code and name, the side, the rig
 shapes, approximation flags and the measured change), then per view the tiles of :data:`COLUMNS`. Tiles are
 the pictures reduced by an integer factor to at most :data:`SHEET_TILE_MAX` pixels (averaged in linear
-light); the full-size pictures are the atlas's ``images/``. Text is drawn by OpenImageIO's text renderer.
+light); the full-size pictures are the atlas's ``images/``. Text is drawn by OpenImageIO's text renderer
+(:mod:`stimuli.output.text`).
 
 All arrays here are ``(H, W, 4)`` float32 linear-light RGBA, top row first, as
 :func:`~stimuli.output.images.write_image` takes them.
@@ -24,7 +25,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..output.colour_encoding import srgb_to_linear
+from ..output.text import INK as _INK
+from ..output.text import PAPER as _PAPER
+from ..output.text import Line, code_to_linear, oiio_module, text_block, wrap_text
+from ..output.text import opaque as _opaque
+from ..output.text import srgb_block as _linear
+from ..output.text import text_width as _text_width
 
 __all__ = ["HEAT_SCALE", "CONTEXT", "SHEET_TILE_MAX", "COLUMNS", "SheetLayout", "ContactSheet", "heat_tile",
            "legend", "sheet_tile_size"]
@@ -38,8 +44,6 @@ SHEET_TILE_MAX = 128
 #: The tiles of each view, left to right: the neutral face, the AU at C and at E, and their difference maps.
 COLUMNS = ("neutral", "C", "E", "|C-N|", "|E-N|")
 
-_PAPER = (1.0, 1.0, 1.0)
-_INK = (0.0, 0.0, 0.0)
 _GREY_INK = (0.36, 0.36, 0.36)
 _FLAG_INK = (0.62, 0.06, 0.0)
 _NOTE_INK = (0.55, 0.3, 0.0)
@@ -51,19 +55,6 @@ def _heat_colours() -> np.ndarray:
     import matplotlib  # only the colour-map table: no figure, no backend
 
     return np.asarray(matplotlib.colormaps["inferno"](np.linspace(0.0, 1.0, 256))[:, :3], np.float64)
-
-
-@functools.lru_cache(maxsize=1)
-def _code_to_linear() -> np.ndarray:
-    """(256,) float32: the linear value of each 8-bit sRGB code."""
-    return np.asarray(srgb_to_linear(np.arange(256) / 255.0), np.float32)
-
-
-def _linear(srgb: np.ndarray) -> np.ndarray:
-    """sRGB values 0..1 ``(H, W, 3)`` as opaque linear RGBA, through their 8-bit codes (the sheet and the tiles
-    are stored as 8-bit sRGB, so nothing is lost, and a table look-up is many times faster than the curve)."""
-    codes = np.rint(np.clip(srgb, 0.0, 1.0) * 255.0).astype(np.uint8)
-    return _opaque(_code_to_linear()[codes])
 
 
 def heat_tile(diff: np.ndarray, neutral: np.ndarray) -> np.ndarray:
@@ -87,12 +78,6 @@ def heat_tile(diff: np.ndarray, neutral: np.ndarray) -> np.ndarray:
     return _linear(colour + grey[..., None])
 
 
-def _opaque(rgb: np.ndarray) -> np.ndarray:
-    out = np.ones(rgb.shape[:2] + (4,), np.float32)
-    out[..., :3] = rgb
-    return out
-
-
 def sheet_tile_size(size: int) -> int:
     """The side of a sheet tile for pictures of ``size`` px: ``size`` reduced by the smallest integer factor
     that brings it to :data:`SHEET_TILE_MAX` or less."""
@@ -112,54 +97,6 @@ def _reduce(image: np.ndarray, tile: int) -> np.ndarray:
     return total / np.float32(f * f)
 
 
-# ------------------------------------------------------------------------------------------------ text
-def _oiio():
-    import OpenImageIO as oiio
-
-    return oiio
-
-
-def _text_width(text: str, size: int) -> int:
-    return _oiio().ImageBufAlgo.text_size(text, size, "").width
-
-
-def _wrap(text: str, size: int, width: int) -> list[str]:
-    """Greedy word wrap of ``text`` to lines no wider than ``width`` px (a single long word overruns)."""
-    lines: list[str] = []
-    line = ""
-    for word in text.split():
-        candidate = f"{line} {word}".strip()
-        if line and _text_width(candidate, size) > width:
-            lines.append(line)
-            line = word
-        else:
-            line = candidate
-    return lines + ([line] if line else [])
-
-
-@dataclass(frozen=True)
-class Line:
-    """One line of text: the text, its font size (px) and colour (sRGB 0..1)."""
-
-    text: str
-    size: int
-    colour: tuple = _INK
-
-
-def _text_block(width: int, height: int, lines: list[Line], background=_PAPER, pad: int = 4) -> np.ndarray:
-    """``lines`` drawn top-down on a ``width`` x ``height`` block (lines that do not fit are dropped)."""
-    oiio = _oiio()
-    buf = oiio.ImageBuf(oiio.ImageSpec(width, height, 3, oiio.FLOAT))
-    oiio.ImageBufAlgo.fill(buf, tuple(background))
-    y = pad
-    for line in lines:
-        if y + line.size + line.size // 5 > height:  # the baseline and the descenders must fit
-            break
-        oiio.ImageBufAlgo.render_text(buf, pad, y + line.size, line.text, line.size, "", tuple(line.colour))
-        y += round(line.size * 1.25)
-    return _linear(np.asarray(buf.get_pixels(oiio.FLOAT), np.float32).reshape(height, width, 3))
-
-
 def legend(width: int, font: int) -> np.ndarray:
     """The heat scale as a colour bar with its ticks in code values, ``width`` px wide."""
     pad = 4
@@ -167,9 +104,9 @@ def legend(width: int, font: int) -> np.ndarray:
     height = pad + bar_h + round(font * 1.6)
     t = np.clip((np.arange(width) - pad) / max(width - 2 * pad - 1, 1), 0.0, 1.0)
     colours = _heat_colours()[np.rint(t * 255).astype(np.intp)]
-    block = _text_block(width, height, [])
+    block = text_block(width, height, [])
     block[pad:pad + bar_h, pad:width - pad] = _linear(colours[None, pad:width - pad])
-    oiio = _oiio()
+    oiio = oiio_module()
     buf = oiio.ImageBuf(oiio.ImageSpec(width, height - pad - bar_h, 3, oiio.FLOAT))
     oiio.ImageBufAlgo.fill(buf, _PAPER)
     for value in (0, HEAT_SCALE / 2, HEAT_SCALE):
@@ -246,7 +183,7 @@ class ContactSheet:
         label_width = round(2.4 * tile)
         width = label_width + len(COLUMNS) * len(self.views) * tile
         self._footer = [Line(text, self.small, _GREY_INK) for para in footer
-                        for text in _wrap(para, self.small, width - 8)]
+                        for text in wrap_text(para, self.small, width - 8)]
         self._legend = legend(label_width - 8, self.small)
         big, small = round(self.big * 1.25), round(self.small * 1.25)
         header = max(big + small + self._legend.shape[0], 2 * big + small) + 8
@@ -256,22 +193,22 @@ class ContactSheet:
         self.pixels = _opaque(np.ones((lay.height, lay.width, 3), np.float32))
         self._header(title, big, small)
         if self._footer:
-            self.pixels[lay.height - footer_h:] = _text_block(lay.width, footer_h, self._footer)
+            self.pixels[lay.height - footer_h:] = text_block(lay.width, footer_h, self._footer)
 
     def _header(self, title: str, big: int, small: int) -> None:
         lay = self.layout
-        self.pixels[:lay.header] = _text_block(lay.width, lay.header, [
+        self.pixels[:lay.header] = text_block(lay.width, lay.header, [
             Line(title, self.big), Line("|AU - neutral|, sRGB code values (mean of R, G, B):", self.small)])
         y = lay.header - self._legend.shape[0] - 4
         self.pixels[y:y + self._legend.shape[0], 4:4 + self._legend.shape[1]] = self._legend
         group = len(COLUMNS) * lay.tile
         for v, view in enumerate(self.views):
             x = lay.label_width + v * group
-            self.pixels[lay.header - big - small - 4:lay.header - small - 4, x:x + group] = _text_block(
+            self.pixels[lay.header - big - small - 4:lay.header - small - 4, x:x + group] = text_block(
                 group, big, [Line(view, self.big)], pad=0)
             for c, name in enumerate(COLUMNS):
                 cx = x + c * lay.tile
-                self.pixels[lay.header - small - 4:lay.header, cx:cx + lay.tile] = _text_block(
+                self.pixels[lay.header - small - 4:lay.header, cx:cx + lay.tile] = text_block(
                     lay.tile, small + 4, [Line(name, self.small)], pad=2)
 
     def _cell(self, row: int, column: int) -> tuple[slice, slice]:
@@ -296,17 +233,17 @@ class ContactSheet:
         label column; kind ``'flag'`` (a warning), ``'note'`` (approximation) or ``'plain'``."""
         lay = self.layout
         ink = {"flag": _FLAG_INK, "note": _NOTE_INK, "plain": _GREY_INK}
-        out = [Line(t, self.big) for t in _wrap(title, self.big, lay.label_width - 8)]
+        out = [Line(t, self.big) for t in wrap_text(title, self.big, lay.label_width - 8)]
         for kind, text in lines:
-            out += [Line(t, self.small, ink[kind]) for t in _wrap(text, self.small, lay.label_width - 8)]
+            out += [Line(t, self.small, ink[kind]) for t in wrap_text(text, self.small, lay.label_width - 8)]
         y = lay.header + row * lay.tile
-        self.pixels[y:y + lay.tile, :lay.label_width] = _text_block(lay.label_width, lay.tile, out)
-        self.pixels[y:y + 1, :, :3] = _code_to_linear()[204]  # a light grey hairline between rows
+        self.pixels[y:y + lay.tile, :lay.label_width] = text_block(lay.label_width, lay.tile, out)
+        self.pixels[y:y + 1, :, :3] = code_to_linear()[204]  # a light grey hairline between rows
 
 
 def _caption(tile: np.ndarray, text: str, font: int) -> np.ndarray:
     """``text`` in white at the top left of a tile (above the head, where little changes)."""
-    oiio = _oiio()
+    oiio = oiio_module()
     h, w = tile.shape[:2]
     buf = oiio.ImageBuf(oiio.ImageSpec(w, h, 4, oiio.FLOAT))
     buf.set_pixels(oiio.ROI(0, w, 0, h, 0, 1, 0, 4), np.ascontiguousarray(tile))

@@ -5,7 +5,8 @@
 * :mod:`stimuli.sets.render_set` — planning (what is complete, what to render), worker processes,
   crash-safe writing, resume and shards;
 * :mod:`stimuli.sets.progress` — the progress bar;
-* :mod:`stimuli.sets.commands` — ``facsim stimuli`` and ``facsim manifest merge``.
+* :mod:`stimuli.sets.preview` — a set drawn as a contact sheet or a page, grouped by factors;
+* :mod:`stimuli.sets.commands` — ``facsim stimuli``, ``facsim manifest merge`` and ``facsim preview``.
 
 The names below are imported on first use, so ``import stimuli.sets`` pulls in neither pandas nor OpenGL.
 """

@@ -1,4 +1,5 @@
-"""``facsim stimuli PROTOCOL -o DIR`` and ``facsim manifest merge PART_DIR... -o DIR``.
+"""``facsim stimuli PROTOCOL -o DIR``, ``facsim manifest merge PART_DIR... -o DIR`` and ``facsim preview SET -o
+SHEET``.
 
 ``facsim stimuli`` validates the protocol (every problem is reported and nothing is written when there is
 one), expands its design, refuses a folder that holds another protocol's set unless ``--replace`` says to
@@ -11,6 +12,9 @@ once); running it again resumes.
 ``facsim manifest merge`` checks that each part's images are complete (file present, SHA-256 as listed),
 joins the parts' manifests (:func:`stimuli.sets.manifest.merge`) and gathers their images and sidecars into
 one folder (hard links where possible, else copies, each moved into place atomically).
+
+``facsim preview`` draws a set as a contact sheet or an HTML page, grouped by factors
+(:mod:`stimuli.sets.preview`).
 """
 
 from __future__ import annotations
@@ -30,7 +34,7 @@ DEFAULT_MAX_IMAGES = 2000
 
 
 def register(subparsers) -> None:
-    """Add ``stimuli`` and ``manifest`` to the ``facsim`` command line."""
+    """Add ``stimuli``, ``manifest`` and ``preview`` to the ``facsim`` command line."""
     p = subparsers.add_parser(
         "stimuli", help="render a protocol's stimulus set into a folder with its manifest (resumable)",
         description="Render the stimulus set of PROTOCOL into DIR: images named by opaque id, a manifest "
@@ -64,6 +68,21 @@ def register(subparsers) -> None:
     q.add_argument("parts", nargs="+", type=Path, metavar="PART_DIR")
     q.add_argument("-o", "--output", required=True, type=Path, metavar="DIR")
     q.set_defaults(func=_cmd_merge)
+
+    p = subparsers.add_parser(
+        "preview", help="a contact sheet of a stimulus set (PNG or HTML), grouped by factors, with the ids",
+        description="Draw every image of the stimulus set in SET as a tile with its id and the levels of the "
+                    "factors that vary, in sections grouped by the factors of --by, into a PNG (or TIFF) sheet or "
+                    "an HTML page that shows the set's own files: for checking a set before a study runs it.")
+    p.add_argument("set", type=Path, metavar="SET", help="the stimulus-set folder (made by 'facsim stimuli')")
+    p.add_argument("-o", "--output", required=True, type=Path, metavar="SHEET",
+                   help="sheet.png (or .tif) for one image, sheet.html for a page beside the set")
+    p.add_argument("--by", type=_factor_list, default=None, metavar="FACTOR,...",
+                   help="group by these factors, e.g. expression or view,intensity (default: expression when the "
+                        "set has it; '' for one section)")
+    p.add_argument("--tile", type=int, default=128, metavar="PX", help="tile side in pixels (default 128)")
+    p.add_argument("--columns", type=int, default=8, metavar="N", help="tiles per line on the sheet (default 8)")
+    p.set_defaults(func=_cmd_preview)
 
 
 # ------------------------------------------------------------------------------------------------ stimuli
@@ -158,6 +177,26 @@ def _cmd_stimuli(args) -> int:
         return 130
     print(f"{result.n_complete} images in {args.output} ({result.n_rendered} rendered, {result.n_kept} already "
           f"complete); manifest {manifest}")
+    return 0
+
+
+# ------------------------------------------------------------------------------------------------ preview
+
+
+def _factor_list(text: str) -> tuple[str, ...]:
+    return tuple(name.strip().removeprefix("factor.") for name in text.split(",") if name.strip())
+
+
+def _cmd_preview(args) -> int:
+    from . import manifest as mf  # pandas and OpenImageIO: only for this command
+    from .preview import make_preview
+
+    by = args.by
+    if by is None:
+        columns = mf.read_manifest(args.set).columns
+        by = ("expression",) if "factor.expression" in columns else ()
+    out, n = make_preview(args.set, args.output, by=by, tile=args.tile, columns=args.columns)
+    print(f"{out}: {n} images of {args.set}" + (f" by {', '.join(by)}" if by else ""))
     return 0
 
 
