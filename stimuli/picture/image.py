@@ -21,7 +21,8 @@ from ..render.renderer import FaceRenderer
 from ..rig.facerig import FaceRig
 from ..versions import software_versions
 from .look import Look, resolve_look
-from .options import RenderOptions, apply_mask
+from .mask import apply_mask, face_oval
+from .options import RenderOptions
 from .wrinkles import face_wrinkles, rig_age_years
 
 __all__ = ["render_image", "render_pixels", "render_preview_pixels", "picture_record", "export_face_mesh"]
@@ -95,7 +96,8 @@ def render_pixels(face: ResolvedFace, options: RenderOptions, renderer: FaceRend
     img = renderer.render(face.shape_weights, view=options.view, light=options.light, pose=face.head_pose,
                           measure=measure)
     if options.mask:
-        img = apply_mask(img, renderer.background)
+        model = renderer.model_matrix(options.view, face.head_pose)
+        img = apply_mask(img, renderer.background, face_oval(renderer.rig, renderer.camera, model))
     return img, look
 
 
@@ -117,6 +119,8 @@ def picture_record(face: ResolvedFace, r: FaceRenderer, options: RenderOptions) 
         "versions": software_versions(),
         "face": face.record(rig.target_names),
         "render": {**render, "view": options.view, "light": options.light, "mask": options.mask,
+                   **({"mask_oval": face_oval(rig, r.camera, r.model_matrix(options.view, face.head_pose)).as_dict()}
+                      if options.mask else {}),
                    "dtype": options.dtype, "skin": options.skin, "tints": list(options.tints),
                    "model_matrix": r.model_matrix(options.view, face.head_pose).tolist()},
         "rig": {"version": rig.version, "source": Path(rig.source).name,

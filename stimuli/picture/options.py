@@ -1,5 +1,5 @@
 """How to picture a face: :class:`RenderOptions` (size, samples, view, light, background, mask, sample type,
-skin and tints), the background's text form, and the oval mask.
+skin and tints) and the background's text form (the oval mask itself: :mod:`stimuli.picture.mask`).
 
 Light: nothing here imports the renderer, so a protocol can be expanded into requests without OpenGL.
 """
@@ -18,7 +18,7 @@ from ..render.camera import view_yaw
 from ..render.frame import MAX_TINTS, check_size
 from ..render.lights import get_light
 
-__all__ = ["RenderOptions", "parse_background", "oval_mask", "apply_mask"]
+__all__ = ["RenderOptions", "parse_background"]
 
 
 @dataclass(frozen=True)
@@ -36,7 +36,7 @@ class RenderOptions:
     background : (4,) floats
         Linear RGBA; alpha 0 = transparent.
     mask : bool
-        An oval mask around the face.
+        An oval mask around the face, hairline to below the chin (:func:`stimuli.picture.mask.face_oval`).
     dtype : str
         The stored sample type: ``uint8``, ``uint16`` (sRGB) or ``float`` (linear).
     skin : str or None
@@ -99,19 +99,3 @@ def parse_background(text: str) -> tuple[float, float, float, float]:
                           f"got {text!r}") from None
     lin = [float(c) for c in srgb_to_linear(rgb)]
     return (lin[0], lin[1], lin[2], 1.0)
-
-
-def oval_mask(size: int, width: float = 0.62, height: float = 0.86, centre_y: float = 0.47) -> np.ndarray:
-    """``(size, size) float32`` coverage of an upright ellipse (fractions of the frame), antialiased over ~1 px."""
-    c = (np.arange(size, dtype=np.float32) + 0.5) / size
-    yy, xx = np.meshgrid(c, c, indexing="ij")
-    r = np.sqrt(((xx - 0.5) / (width / 2)) ** 2 + ((yy - centre_y) / (height / 2)) ** 2)
-    px = 1.0 / (size * min(width, height) / 2)
-    return np.clip((1.0 - r) / px + 0.5, 0.0, 1.0).astype(np.float32)
-
-
-def apply_mask(rgba: np.ndarray, background) -> np.ndarray:
-    """Composite a linear float RGBA image over ``background`` outside the oval mask."""
-    m = oval_mask(rgba.shape[0])[..., None]
-    bg = np.asarray(background, np.float32).reshape(1, 1, 4)
-    return (rgba * m + bg * (1.0 - m)).astype(np.float32)
