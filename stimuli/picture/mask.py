@@ -2,14 +2,12 @@
 
 Published stimulus sets crop faces to an upright oval that holds the face from the hairline to below the chin
 and from cheek to cheek, leaving out the hair, the ears and the neck. :func:`face_oval` finds that oval for a
-rig seen through a camera: it projects the vertices of the rig's ``face`` region (the skin from the top of the
-forehead to under the chin; the ears are not in it) with the view's model matrix, twice, on the neutral face
-and with the jaw fully open (``jawOpen`` at 1, where the rig has it): the oval runs from their top to their
-bottom, and is as wide as the face between the brows and the mouth needs, widened by :data:`MARGIN`. It
-depends on the rig, the
-view and the head pose only, never on the expression, so every picture of one view of a set has the same
-oval, and a jaw drop stays inside it. A rig without a ``face`` region gets the frame-fixed
-:data:`FALLBACK_OVAL`.
+rig seen through a camera: it projects :func:`oval_points` (the face's midline from the top of the forehead
+to under the chin, also with the jaw dropped by :data:`JAW_DROP`, and the face between the brows and the
+mouth) with the view's model matrix, and takes the least-area upright ellipse around them, widened by
+:data:`MARGIN`. It depends on the rig, the view and the head pose only, never on the expression, so every
+picture of one view of a set has the same oval. A rig that names none of the face's regions gets the
+frame-fixed :data:`FALLBACK_OVAL`.
 
 Ovals are in fractions of the frame: ``centre_x`` from the left, ``centre_y`` from the top, ``width`` and
 ``height`` the full axes.
