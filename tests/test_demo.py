@@ -4,6 +4,7 @@ participants through the real server and headless Chromium, the export, the anal
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -40,3 +41,24 @@ def test_the_demo_runs_the_whole_pipeline(chromium, web_client, tmp_path):
     hits = pd.read_csv(out / "report" / "tables" / "hit_rates.csv")
     assert {"anger", "fear", "happiness", "sadness", "neutral"} <= set(hits["emotion"])
     assert "headless Chromium" in p.stderr
+
+
+def test_every_step_says_when_it_starts_and_the_long_ones_have_a_progress_bar(tmp_path, capsys):
+    from facsim.demo import run_demo
+
+    html = run_demo(tmp_path / "demo", participants=3, via="direct", protocol=REPO / "tests" / "studies" / "basic.toml")
+    assert html.is_file()
+    err = capsys.readouterr().err.splitlines()
+    expected = [r"facsim demo: 1/4 stimuli: rendering the 5 images of basic\.toml",
+                r"stimuli 5/5  [\d.]+ img/s  5 rendered in \d+:\d\d$",  # facsim stimuli's bar
+                r"facsim demo: 1/4 stimuli: 5 images",
+                r"facsim demo: 2/4 participants: 3 simulated participants straight into the store$",
+                r"facsim demo: 2/4 participants 3/3  [\d.]+ participants/s  3 finished in \d+:\d\d$",
+                r"facsim demo: 2/4 participants: 3 simulated participants answered",
+                r"facsim demo: 3/4 export:",
+                r"facsim demo: 4/4 analysis: scoring the export",
+                r"facsim demo: 4/4 analysis: report",
+                r"facsim demo: done in"]
+    found = iter(err)
+    for pattern in expected:  # in this order, each on a line of its own
+        assert any(re.match(pattern, line) for line in found), (pattern, err)

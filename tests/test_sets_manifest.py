@@ -194,3 +194,16 @@ def test_progress_on_a_terminal_redraws_in_place():
     assert text.count("\r") == 3 and text.endswith("\n") and text.count("\n") == 1
     assert "[" in text and "ETA" in text
     assert progress.format_duration(3725) == "1:02:05" and progress.format_duration(float("nan")) == "--:--"
+
+
+def test_progress_of_other_work_names_its_unit():
+    clock = iter([0.0, 6.0, 20.0, 20.0]).__next__
+    out = io.StringIO()
+    bar = progress.Progress(4, label="facsim demo: 2/4 participants", unit="participants", verb="finished",
+                            stream=out, every=5.0, clock=clock)
+    bar.advance()        # t = 6: a line
+    bar.advance(3)       # t = 20: a line
+    bar.finish()
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("facsim demo: 2/4 participants 1/4  25%  0.2 participants/s  ETA 0:18"), lines[0]
+    assert lines[-1] == "facsim demo: 2/4 participants 4/4  0.2 participants/s  4 finished in 0:20"

@@ -1,4 +1,4 @@
-"""A small text progress bar on stderr: count/total, images per second and the time left.
+"""A small text progress bar on stderr: count/total, items (images by default) per second and the time left.
 
 On a terminal the bar is redrawn in place (at most ten times a second). Elsewhere (a log file, a batch job,
 CI) it is quiet except for one line every ``every`` seconds and a final line, so logs stay short.
@@ -36,13 +36,16 @@ class Progress:
 
     ``stream`` defaults to stderr; ``tty`` (default: ``stream.isatty()``) picks in-place redraws or periodic
     lines (one every ``every`` seconds); ``clock`` is :func:`time.monotonic` (injectable for tests).
-    The rate counts only the images rendered in this run.
+    The rate counts only the images rendered in this run. ``unit`` (the rate's, ``img``) and ``verb`` (what
+    this run did to them, ``rendered``) let other work use the bar: ``Progress(30, label="participants",
+    unit="participants", verb="finished")``.
     """
 
     def __init__(self, total: int, *, done: int = 0, label: str = "stimuli", stream: TextIO | None = None,
-                 tty: bool | None = None, every: float = 30.0, clock: Callable[[], float] = time.monotonic):
+                 tty: bool | None = None, every: float = 30.0, clock: Callable[[], float] = time.monotonic,
+                 unit: str = "img", verb: str = "rendered"):
         self.total, self.done, self.start_done = int(total), int(done), int(done)
-        self.label = label
+        self.label, self.unit, self.verb = label, unit, verb
         self.stream = stream if stream is not None else sys.stderr
         self.tty = bool(tty if tty is not None else getattr(self.stream, "isatty", lambda: False)())
         self.every, self.clock = float(every), clock
@@ -67,7 +70,8 @@ class Progress:
         if self.start_done:
             head += f" ({self.start_done} already done)"
         if final:
-            return f"{head}  {rate:.1f} img/s  {self.rendered} rendered in {format_duration(now - self.t0)}"
+            return (f"{head}  {rate:.1f} {self.unit}/s  {self.rendered} {self.verb} in "
+                    f"{format_duration(now - self.t0)}")
         pct = 100.0 * self.done / self.total if self.total else 100.0
         eta = (self.total - self.done) / rate if rate else float("nan")
         bar = ""
@@ -75,7 +79,7 @@ class Progress:
             n = 24
             filled = int(n * self.done / self.total) if self.total else n
             bar = "[" + "#" * filled + "." * (n - filled) + "] "
-        return f"{bar}{head} {pct:3.0f}%  {rate:.1f} img/s  ETA {format_duration(eta)}"
+        return f"{bar}{head} {pct:3.0f}%  {rate:.1f} {self.unit}/s  ETA {format_duration(eta)}"
 
     def _write(self, text: str, *, newline: bool) -> None:
         if self.tty:
