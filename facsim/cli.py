@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from typing import NamedTuple
 
@@ -104,10 +105,15 @@ def main(argv: list[str] | None = None) -> int:
     from stimuli.errors import FacsimError  # after parsing: the stimuli package imports numpy
 
     try:
-        return args.func(args)
+        status = args.func(args)
+        sys.stdout.flush()  # here, not at exit, so that a reader that went away is seen below
+        return status
     except (FacsimError, ValueError) as exc:  # ValueError: option values checked by the library (size, view...)
         print(f"facsim: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of the output went away (facsim au list | head): stop quietly
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing left to flush at exit
+        return 141  # 128 + SIGPIPE, as a shell reports a command stopped by a closed pipe
 
 
 if __name__ == "__main__":

@@ -206,3 +206,11 @@ def test_the_command_table_matches_what_the_modules_register():
         lazy = next(a for a in build_parser(command.name)._actions if isinstance(a, argparse._SubParsersAction))
         assert sorted(lazy.choices) == sorted(c.name for c in COMMANDS)
         assert lazy.choices[command.name].format_help() == sub.choices[command.name].format_help()
+
+
+def test_a_reader_that_stops_early_gets_no_traceback():
+    with subprocess.Popen(FACSIM + ["au", "list"], stdout=subprocess.PIPE, stderr=subprocess.PIPE) as p:
+        p.stdout.close()  # as `facsim au list | head -1` does once it has its line
+        err = p.stderr.read().decode()
+        status = p.wait(timeout=120)
+    assert status == 141 and "Traceback" not in err and "BrokenPipeError" not in err, (status, err)
