@@ -81,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"python {platform.python_version()}, {os.cpu_count()} CPUs, {args.repeats} runs per tree and command "
           f"(median), load average {load_start[0]:.2f} at the start, {load_end[0]:.2f} at the end")
     print(f"base {trees['base']}\nthis {trees['this']}\n")
-    print(f"{'command':<28} {'base wall':>9} {'base CPU':>9} {'this wall':>9} {'this CPU':>9} {'wall x':>7} {'CPU x':>7}")
+    print(f"{'command':<28} {'base wall':>9} {'base CPU':>9} {'this wall':>9} {'this CPU':>9} "
+          f"{'wall x':>7} {'CPU x':>7}")
     for row in rows:
         def cell(part, field):
             return f"{row[part][field]:9.3f}" if row[part] else f"{'-':>9}"

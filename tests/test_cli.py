@@ -151,7 +151,8 @@ def imported_by(*args) -> set[str]:
     code = ("import io, json, runpy, sys\n"
             f"sys.argv = ['facsim', *{[str(a) for a in args]!r}]\n"
             "out, sys.stdout = sys.stdout, io.StringIO()\n"
-            "try:\n    runpy.run_module('facsim', run_name='__main__')\nexcept SystemExit as exc:\n    status = exc.code\n"
+            "try:\n    runpy.run_module('facsim', run_name='__main__')\n"
+            "except SystemExit as exc:\n    status = exc.code\n"
             "sys.stdout = out\nprint(json.dumps([status, sorted(sys.modules)]))\n")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     status, modules = json.loads(p.stdout)

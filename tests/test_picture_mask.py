@@ -87,4 +87,5 @@ def test_a_masked_render_shows_the_face_inside_and_the_background_outside(tmp_pa
             assert (np.abs(pixels[coverage == 0.0][:, :3].astype(int) - [124, 149, 170]) <= 1).all()  # outside
     for view in ("frontal", "profile"):  # the oval follows the view, never the expression
         assert records["surprise", view]["render"]["mask_oval"] == records["happiness", view]["render"]["mask_oval"]
-    assert records["surprise", "frontal"]["render"]["mask_oval"] != records["surprise", "profile"]["render"]["mask_oval"]
+    ovals = {view: records["surprise", view]["render"]["mask_oval"] for view in ("frontal", "profile")}
+    assert ovals["frontal"] != ovals["profile"]

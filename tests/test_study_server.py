@@ -175,7 +175,8 @@ def test_the_dashboards_trials_csv_writes_times_in_full(client):
     client.post_records(s, [client.record(n) for n in client.recording(s)])
     auth = {"Authorization": f"Bearer {client.token}"}
     table = pd.read_csv(io.StringIO(client.get("/experimenter/export/trials.csv", headers=auth).text))
-    records = [json.loads(line) for line in client.get("/experimenter/export/records.jsonl", headers=auth).text.splitlines()]
+    raw = client.get("/experimenter/export/records.jsonl", headers=auth).text
+    records = [json.loads(line) for line in raw.splitlines()]
     stored = {r["node_index"]: r for r in records}
     assert len(table) and "e+" not in table.to_csv()
     for _, row in table.iterrows():
