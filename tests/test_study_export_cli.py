@@ -84,3 +84,17 @@ def test_the_export_folders_follow_the_umask(db, tmp_path, umask, mode):
     assert result.returncode == 0, result.stderr
     for folder in (out, out / "data", out / "raw_data"):
         assert stat.S_IMODE(folder.stat().st_mode) == mode, folder
+
+
+def test_a_postgresql_database_without_facsim_tables_is_refused_and_left_empty(pg_db, tmp_path):
+    from sqlalchemy import create_engine, inspect
+
+    text = one_line_error(export("--db", pg_db, "-o", tmp_path / "out"))
+    assert "holds no facsim tables" in text and "Traceback" not in text
+    engine = create_engine(pg_db.replace("postgresql://", "postgresql+psycopg://", 1))
+    try:
+        with engine.connect() as conn:
+            assert inspect(conn).get_table_names() == []
+    finally:
+        engine.dispose()
+    assert list(tmp_path.iterdir()) == []
