@@ -166,6 +166,26 @@ def test_the_experimenter_pages_need_the_token(client):
     assert page.status_code == 200 and "study-test" in page.text and "trials.csv" in page.text
 
 
+def test_the_dashboards_trials_csv_writes_times_in_full(client):
+    import io
+
+    import colour  # noqa: F401  (the designer's renderer imports it in the server: numpy's legacy printing)
+
+    s = client.open_session("p-times")
+    client.post_records(s, [client.record(n) for n in client.recording(s)])
+    auth = {"Authorization": f"Bearer {client.token}"}
+    table = pd.read_csv(io.StringIO(client.get("/experimenter/export/trials.csv", headers=auth).text))
+    raw = client.get("/experimenter/export/records.jsonl", headers=auth).text
+    records = [json.loads(line) for line in raw.splitlines()]
+    stored = {r["node_index"]: r for r in records}
+    assert len(table) and "e+" not in table.to_csv()
+    for _, row in table.iterrows():
+        rec = stored[row["node_index"]]
+        assert row["server_time_us"] == round(rec["server_time"] * 1e6)
+        assert pd.isna(row["client_time_us"]) if rec["client_time"] is None else (
+            row["client_time_us"] == round(rec["client_time"] * 1e3))
+
+
 def test_stimuli_are_served_without_metadata_and_without_traversal(client):
     s = client.open_session()
     url = next(n["image"] for n in s["nodes"] if n["kind"] == "trial")
@@ -234,6 +254,34 @@ def test_a_stimulus_set_of_another_protocol_is_refused(study, study_app, tmp_pat
     other.write_text(study.protocol.read_text().replace('title = "Study test"', 'title = "Another"'))
     with pytest.raises(ServerSetupError, match="made from protocol"):
         study_app(study, protocol=other)
+
+
+def test_the_refusal_suggests_a_new_folder_and_following_it_serves(study, study_app, tmp_path):
+    import re
+    import shutil
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from tests.fixtures.studies import Study
+
+    served = tmp_path / "set"
+    shutil.copytree(study.stimuli, served)
+    before = {p.relative_to(served): p.read_bytes() for p in served.rglob("*") if p.is_file()}
+    other = tmp_path / "other.toml"
+    other.write_text(study.protocol.read_text().replace('title = "Study test"', 'title = "Another"'))
+    with pytest.raises(ServerSetupError) as info:
+        study_app(Study(study.protocol, served), protocol=other)
+    command = re.search(r"`facsim stimuli (\S+) -o (\S+)`", str(info.value))
+    assert command and Path(command[1]) == other, str(info.value)
+    suggested = Path(command[2])
+    assert suggested.parent == tmp_path and suggested != served and not suggested.exists()
+    p = subprocess.run([sys.executable, "-m", "facsim", "stimuli", command[1], "-o", command[2]], capture_output=True,
+                       text=True, timeout=300, stdin=subprocess.DEVNULL)
+    assert p.returncode == 0, p.stderr
+    with study_app(Study(study.protocol, suggested), protocol=other) as c:
+        assert c.open_session("p-1")["session"]
+    assert {p.relative_to(served): p.read_bytes() for p in served.rglob("*") if p.is_file()} == before
 
 
 def test_a_whole_session_on_postgresql_is_stored_and_exported(study, study_app, pg_db):
