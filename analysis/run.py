@@ -31,6 +31,7 @@ from .errors import AnalysisError
 from .models.effects import METHODS as EFFECT_METHODS
 from .models.effects import factor_effects
 from .models.functions import FUNCTIONS
+from .models.psychometric import METHODS as PSYCHOMETRIC_METHODS
 from .models.psychometric import psychometric_fits, psychometric_points
 from .results import from_jsonable, not_estimable, to_jsonable
 from .scores.agreement import cohen_kappa, cohen_kappa_participants, fleiss_kappa
@@ -49,7 +50,8 @@ __all__ = ["AnalysisConfig", "AnalysisResults", "Table", "TABLES", "analyse"]
 class AnalysisConfig:
     """Every setting of an analysis, checked on creation (:class:`~analysis.errors.AnalysisError` names the
     bad one). Defaults: 95 % intervals, 2,000 participant resamples from seed 0, screening at recognition
-    0.5, a logistic psychometric function with a free lapse rate up to 0.1, GEE factor effects."""
+    0.5, a logistic psychometric function fitted the Bayesian way (psignifit 4's priors) with a free lapse
+    rate up to 0.1, GEE factor effects."""
 
     alpha: float = 0.05
     n_boot: int = 2000
@@ -61,6 +63,7 @@ class AnalysisConfig:
     test: str = "t"
     alternative: str = "greater"
     psychometric_function: str = "logistic"
+    psychometric_method: str = "bayes"
     lapse: "str | float" = "free"
     max_lapse: float = 0.1
     effects_method: str = "gee"
@@ -84,6 +87,8 @@ class AnalysisConfig:
         set_(self, "alternative", choose("alternative", self.alternative, ("greater", "two-sided", "less")))
         set_(self, "psychometric_function", choose("psychometric_function", self.psychometric_function,
                                                    tuple(FUNCTIONS)))
+        set_(self, "psychometric_method", choose("psychometric_method", self.psychometric_method,
+                                                 tuple(PSYCHOMETRIC_METHODS)))
         set_(self, "effects_method", choose("effects_method", self.effects_method, tuple(EFFECT_METHODS)))
         if self.lapse != "free" and not (isinstance(self.lapse, (int, float)) and 0 <= self.lapse < 1):
             raise AnalysisError(f"lapse must be 'free' or a rate in 0..1, got {self.lapse!r}")
@@ -192,7 +197,8 @@ TABLES: dict[str, Table] = {
     "stimuli": Table(lambda t, c: stimulus_table(t, criterion=c.criterion, measure=c.criterion_measure,
                                                  require_above_chance=c.require_above_chance, alpha=c.alpha),
                      _always, "per-stimulus recognition, Hu, ratings, flags"),
-    "psychometric_fits": Table(lambda t, c: psychometric_fits(t, function=c.psychometric_function, lapse=c.lapse,
+    "psychometric_fits": Table(lambda t, c: psychometric_fits(t, method=c.psychometric_method,
+                                                              function=c.psychometric_function, lapse=c.lapse,
                                                               max_lapse=c.max_lapse, alpha=c.alpha,
                                                               n_boot=c.n_boot, seed=c.seed),
                                _several_levels, "psychometric functions, threshold and slope"),

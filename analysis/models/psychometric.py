@@ -1,25 +1,24 @@
-"""Psychometric functions of recognition against expression intensity, per emotion: maximum-likelihood fits
-with participant-bootstrap intervals.
+"""Psychometric functions of recognition against expression intensity, per emotion: the fits' table, the
+observed points and the fitted curves.
 
-Model (Wichmann & Hill 2001a): the probability that a face of emotion e at intensity x (``factor.intensity``,
+Model (Wichmann & Hill 2001): the probability that a face of emotion e at intensity x (``factor.intensity``,
 the recipe's blend weight) gets the label e is ``psi(x) = guess + (1 - guess - lapse) F(x; threshold,
-slope)`` (:mod:`analysis.models.functions`): ``guess`` = 1/k is fixed (k labels offered), ``lapse`` is free in
-``0..max_lapse`` (or fixed, ``lapse=0.02``), ``threshold`` is the intensity where F = 0.5 and ``slope`` is
-dF/dx there. The answers at each intensity are binomial; the parameters maximise the likelihood
-(``scipy.optimize.minimize``, L-BFGS-B within bounds, from a grid of starting points).
+slope)`` (:mod:`analysis.models.functions`): ``guess`` = 1/k is fixed (k labels offered), ``lapse`` is
+estimated in ``0..max_lapse`` (or fixed), ``threshold`` is the intensity where F = 0.5 and ``slope`` is dF/dx
+there. Two methods (:data:`METHODS`):
 
-Intervals: percentile bootstrap over participants (Wichmann & Hill 2001b use a parametric bootstrap; we
-resample participants, which also carries their differences). The resampled counts are sums of per-participant
-counts, and all ``n_boot`` resamples are refitted at once by a batched Fisher-scoring (Levenberg-Marquardt)
-iteration within the same bounds, started from the estimate: no Python loop over resamples.
+``bayes`` (the default)
+    The field's reference method, psignifit 4's: a posterior on a grid with priors set from the tested
+    intensities, marginal medians and central credible intervals (:mod:`analysis.models.schutt2016`).
+``ml-bootstrap``
+    Maximum likelihood with percentile intervals from refits of participant resamples
+    (:mod:`analysis.models.wichmann2001`); the interval then carries participants' differences.
 
-Bounds (so that every resample has a maximum): threshold within the tested intensities widened by their span
-on each side (Weibull: above 0), slope within 0.05/span .. 50/span, lapse within 0..``max_lapse``. A
-replicate that ends on a bound is kept (the interval then reaches the bound, and the note counts them).
-
-Wichmann, F. A., & Hill, N. J. (2001a). The psychometric function: I. Fitting, sampling, and goodness of fit.
-*Perception & Psychophysics*, 63(8), 1293-1313. (2001b) II. Bootstrap-based confidence intervals and sampling,
-1314-1329.
+Either way a threshold or slope that the data do not identify is not reported as a point estimate: the row is
+not estimable, ``identified`` says ``upper bound``, ``lower bound`` or ``no``, ``bound`` holds a one-sided
+bound where there is one (``"<= 0.2266"``), and the note says why (an interval that runs past the tested intensities, a rise
+steeper than the levels' spacing resolves, an estimate outside its own interval...). The ``fitted`` column
+holds the parameters of the curve drawn, which describe the data inside the tested range even then.
 """
 
 from __future__ import annotations
@@ -28,131 +27,31 @@ from collections.abc import Sequence
 
 import numpy as np
 import pandas as pd
-from scipy.optimize import minimize
 
-from .._stats import divide, participant_weights, percentile_interval, rng_for, wilson
+from .._stats import choose, divide, participant_weights, percentile_interval, rng_for, wilson
 from ..errors import AnalysisError
 from ..results import join_notes, not_estimable
 from ..trials import Trials, numeric_column, prepare_trials
-from .functions import core_gradient, psi, validate_function
+from .functions import psi, validate_function
+from .schutt2016 import identification, posterior_fit
+from .wichmann2001 import fit_batch, fit_psychometric
 
-__all__ = ["psychometric_fits", "psychometric_points", "psychometric_curve", "fit_psychometric", "PARAMETERS"]
+__all__ = ["psychometric_fits", "psychometric_points", "psychometric_curve", "fit_psychometric", "PARAMETERS",
+           "METHODS", "COLUMNS"]
 
 #: The rows of each emotion in :func:`psychometric_fits`, in order.
 PARAMETERS = ("threshold", "slope", "lapse", "guess")
 
-_EPS = 1e-12
+#: The fitting methods, by name.
+METHODS = {
+    "bayes": "Bayesian posterior on a grid with psignifit 4's priors from the tested range (Schütt et al. 2016)",
+    "ml-bootstrap": "maximum likelihood, percentile bootstrap over participants (Wichmann & Hill 2001)",
+}
 
-
-def _bounds(x: np.ndarray, function: str, max_lapse: float):
-    lo_x, hi_x = float(x.min()), float(x.max())
-    span = max(hi_x - lo_x, 1e-6)
-    t_lo = lo_x - span if function == "logistic" else max(lo_x - span, 0.02 * max(hi_x, 1e-6))
-    lower = np.array([t_lo, np.log(0.05 / span), 0.0])
-    upper = np.array([hi_x + span, np.log(50.0 / span), max_lapse])
-    return lower, upper
-
-
-def _psi_jac(theta: np.ndarray, x: np.ndarray, guess: float, function: str):
-    """psi (B, L) and d psi / d(threshold, log slope, lapse) (B, L, 3) for parameters (B, 3)."""
-    t, u, lam = theta[:, 0:1], theta[:, 1:2], theta[:, 2:3]
-    f, dt, du = core_gradient(x[None, :], t, u, function)
-    scale = 1.0 - guess - lam
-    p = guess + scale * f
-    jac = np.stack([scale * dt, scale * du, -f * np.ones_like(scale)], axis=-1)
-    return p, jac
-
-
-def _nll(theta: np.ndarray, k: np.ndarray, n: np.ndarray, x: np.ndarray, guess: float, function: str):
-    t, u, lam = theta[:, 0:1], theta[:, 1:2], theta[:, 2:3]
-    p = np.clip(psi(x[None, :], t, np.exp(u), lam, guess, function), _EPS, 1 - _EPS)
-    return -(k * np.log(p) + (n - k) * np.log1p(-p)).sum(1)
-
-
-def _fit_batch(k, n, x, theta0, lower, upper, free, guess, function, max_iter: int = 200):
-    """Maximum-likelihood fits of many count sets at once: k, n (B, L), started from ``theta0`` (3,) or
-    (B, 3); returns (theta (B, 3), nll (B,))."""
-    B = k.shape[0]
-    theta0 = np.asarray(theta0, float)
-    th = np.tile(theta0, (B, 1)) if theta0.ndim == 1 else theta0.copy()
-    nll = _nll(th, k, n, x, guess, function)
-    mu = np.full(B, 1e-3)
-    live = np.ones(B, dtype=bool)
-    eye = np.eye(3)
-    for _ in range(max_iter):
-        idx = np.flatnonzero(live)
-        if not len(idx):
-            break
-        th_l, k_l, n_l = th[idx], k[idx], n[idx]
-        p, jac = _psi_jac(th_l, x, guess, function)
-        p = np.clip(p, _EPS, 1 - _EPS)
-        v = p * (1 - p)
-        score = (((k_l - n_l * p) / v)[..., None] * jac).sum(1)
-        info = np.einsum("bl,bli,blj->bij", n_l / v, jac, jac)
-        # active set: a parameter on a bound whose score points outward, and fixed parameters, do not move
-        at_lo = (th_l <= lower + 1e-12) & (score < 0)
-        at_hi = (th_l >= upper - 1e-12) & (score > 0)
-        hold = at_lo | at_hi | ~free[None, :]
-        score = np.where(hold, 0.0, score)
-        info = np.where(hold[:, :, None] | hold[:, None, :], 0.0, info) + hold[:, :, None] * eye
-        diag = np.einsum("bii->bi", info)
-        a = info + (mu[idx, None] * np.maximum(diag, 1e-9))[:, :, None] * eye
-        step = np.linalg.solve(a, score[..., None])[..., 0]
-        cand = np.clip(th_l + step, lower, upper)
-        nll_c = _nll(cand, k_l, n_l, x, guess, function)
-        better = nll_c <= nll[idx]
-        gain = nll[idx] - nll_c
-        th[idx[better]] = cand[better]
-        nll[idx[better]] = nll_c[better]
-        mu[idx] = np.where(better, np.maximum(mu[idx] / 10, 1e-10), mu[idx] * 10)
-        done = (better & (gain < 1e-10 * (1 + np.abs(nll_c)))) | (mu[idx] > 1e10) | \
-            (np.abs(step).max(1) < 1e-10)
-        live[idx[done]] = False
-    return th, nll
-
-
-def fit_psychometric(k, n, x, *, guess: float, function: str = "logistic", lapse="free",
-                     max_lapse: float = 0.1) -> dict:
-    """Maximum-likelihood fit of one set of binomial counts: ``k`` correct of ``n`` at intensities ``x``.
-
-    Returns ``{"threshold", "slope", "lapse", "nll", "deviance", "theta", "lower", "upper", "free"}``
-    (``theta`` = threshold, log slope, lapse). ``lapse``: ``"free"`` (within 0..``max_lapse``) or a fixed
-    value."""
-    function = validate_function(function)
-    k, n, x = (np.asarray(v, dtype=float) for v in (k, n, x))
-    lower, upper = _bounds(x, function, max_lapse if lapse == "free" else 1.0)
-    free = np.array([True, True, lapse == "free"])
-    lam0 = min(0.02, max_lapse) if lapse == "free" else float(lapse)
-    if lapse != "free":
-        lower[2] = upper[2] = lam0
-
-    def fun(th):
-        th = th[None, :]
-        val = _nll(th, k[None], n[None], x, guess, function)[0]
-        p, jac = _psi_jac(th, x, guess, function)
-        p = np.clip(p, _EPS, 1 - _EPS)
-        grad = -(((k - n * p[0]) / (p[0] * (1 - p[0])))[:, None] * jac[0]).sum(0)
-        return val, np.where(free, grad, 0.0)
-
-    # a grid of starts, all refined at once; then scipy from the best of them (and the better of the two kept)
-    span = max(float(x.max() - x.min()), 1e-6)
-    starts = np.array([[t0, np.log(s0), lam0] for t0 in np.linspace(x.min(), x.max(), 5)
-                       for s0 in (1.0 / span, 4.0 / span)])
-    starts = np.clip(starts, lower, upper)
-    many = len(starts)
-    th, nll = _fit_batch(np.repeat(k[None], many, 0), np.repeat(n[None], many, 0), x, starts, lower, upper, free,
-                         guess, function)
-    theta = th[int(np.argmin(nll))]
-    res = minimize(fun, theta, jac=True, method="L-BFGS-B", bounds=list(zip(lower, upper)))
-    if res.fun < nll.min():
-        theta = np.clip(res.x, lower, upper)
-    nll_v = float(_nll(theta[None], k[None], n[None], x, guess, function)[0])
-    p = np.clip(psi(x, theta[0], np.exp(theta[1]), theta[2], guess, function), _EPS, 1 - _EPS)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        dev = 2 * np.nansum(np.where(k > 0, k * np.log(k / (n * p)), 0.0)
-                            + np.where(n - k > 0, (n - k) * np.log((n - k) / (n * (1 - p))), 0.0))
-    return {"threshold": float(theta[0]), "slope": float(np.exp(theta[1])), "lapse": float(theta[2]),
-            "nll": nll_v, "deviance": float(dev), "theta": theta, "lower": lower, "upper": upper, "free": free}
+#: The columns of :func:`psychometric_fits`, in order.
+COLUMNS = ("emotion", "parameter", "estimate", "ci_low", "ci_high", "identified", "bound", "fitted", "function",
+           "n", "n_levels", "x_min", "x_max", "n_participants", "k", "deviance", "n_boot", "ci_method", "method",
+           "estimable", "note")
 
 
 def _emotion_counts(t: Trials, intensity: np.ndarray, e: int):
@@ -166,20 +65,146 @@ def _emotion_counts(t: Trials, intensity: np.ndarray, e: int):
     return levels, k, n
 
 
-def psychometric_fits(trials: "pd.DataFrame | Trials", *, function: str = "logistic", lapse="free",
-                      max_lapse: float = 0.1, labels: "Sequence[str] | None" = None, alpha: float = 0.05,
-                      n_boot: int = 2000, seed: "int | None" = 0) -> pd.DataFrame:
-    """Psychometric function of recognition against ``factor.intensity`` per emotion, with participant-
-    bootstrap intervals of every free parameter.
+def _g(v: float) -> str:
+    return f"{v:.3f}" if abs(v) < 10 else f"{v:.1f}"
+
+
+def _cell(par: str, est, lo, hi, fitted, side: str, why: Sequence[str], what: str) -> dict:
+    """One parameter's cells from its estimate, interval, and which of the interval's ends the data set
+    (``side``: both, upper, lower, none)."""
+    reason = "; ".join(why)
+    if side == "both":
+        return {"estimate": est, "ci_low": lo, "ci_high": hi, "identified": "yes", "bound": "",
+                "fitted": fitted, "estimable": True, "note": ""}
+    base = {"estimate": np.nan, "ci_low": np.nan, "ci_high": np.nan, "fitted": fitted, "estimable": False}
+    if side == "upper":
+        return {**base, "identified": "upper bound", "bound": f"<= {hi:.4g}",
+                "note": not_estimable(f"only an upper bound: {par} <= {_g(hi)} (the {what} interval's upper end); "
+                                      f"{reason}")}
+    if side == "lower":
+        return {**base, "identified": "lower bound", "bound": f">= {lo:.4g}",
+                "note": not_estimable(f"only a lower bound: {par} >= {_g(lo)} (the {what} interval's lower end); "
+                                      f"{reason}")}
+    return {**base, "identified": "no", "bound": "",
+            "note": not_estimable(f"the data do not identify the {par} ({what} interval "
+                                  f"[{_g(lo)}, {_g(hi)}]): {reason}")}
+
+
+def _lapse_cell(est, lo, hi, fitted, max_lapse: float, what: str) -> dict:
+    if hi >= max_lapse * (1 - 1e-3):
+        # a lower bound of 0 says nothing: the interval then spans the whole range the lapse rate may take
+        return _cell("lapse", est, lo, hi, fitted, "lower" if lo > 1e-3 * max_lapse else "none",
+                     [f"the interval reaches max_lapse ({max_lapse:g}), the end of the range the lapse rate is "
+                      "fitted in: the data allow a higher lapse rate"], what)
+    return _cell("lapse", est, lo, hi, fitted, "both", [], what)
+
+
+def _bayes(kk, nn, levels, guess, function, lapse, max_lapse, alpha, level_text):
+    fit = posterior_fit(kk, nn, levels, guess=guess, function=function, lapse=lapse, max_lapse=max_lapse,
+                        alpha=alpha)
+    ident = identification(fit)
+    cells = {}
+    for par in ("threshold", "slope"):
+        f = fit[par]
+        cells[par] = _cell(par, f["estimate"], f["ci_low"], f["ci_high"], f["estimate"], ident[par],
+                           ident["why"][par], level_text)
+    f = fit["lapse"]
+    cells["lapse"] = (_lapse_cell(f["estimate"], f["ci_low"], f["ci_high"], f["estimate"], max_lapse, level_text)
+                      if lapse == "free" else None)
+    return cells, fit["deviance"]
+
+
+def _ml(kk, nn, k_p, n_p, levels, guess, function, lapse, max_lapse, alpha, n_boot, rng, n_participants):
+    fit = fit_psychometric(kk, nn, levels, guess=guess, function=function, lapse=lapse, max_lapse=max_lapse)
+    lo = hi = np.full(3, np.nan)
+    boot_note = ""
+    P_e = int((n_p.sum(1) > 0).sum())
+    if P_e >= 2 and n_boot > 0:
+        boot = np.empty((n_boot, 3))
+        row = 0
+        kn = np.concatenate([k_p, n_p], axis=1)
+        L = len(levels)
+        for w in participant_weights(n_participants, n_boot, rng):
+            sums = w @ kn
+            th, _ = fit_batch(sums[:, :L], sums[:, L:], levels, fit["theta"], fit["lower"], fit["upper"],
+                              fit["free"], guess, function)
+            boot[row:row + len(th)] = th
+            row += len(th)
+        boot[:, 1] = np.exp(boot[:, 1])
+        lo, hi, _ = percentile_interval(boot, alpha)
+        lower, upper = fit["lower"], fit["upper"]
+        at_bound = (np.isclose(boot[:, 0], lower[0]) | np.isclose(boot[:, 0], upper[0]) |
+                    np.isclose(boot[:, 1], np.exp(lower[1])) | np.isclose(boot[:, 1], np.exp(upper[1])))
+        if at_bound.any():
+            boot_note = f"{int(at_bound.sum())} of {n_boot} bootstrap fits ended on a threshold or slope bound"
+    elif P_e < 2:
+        boot_note = f"interval not estimable: the participant bootstrap needs at least 2 participants, has {P_e}"
+    else:
+        boot_note = "interval not estimable: n_boot = 0"
+    x_min, x_max = float(levels.min()), float(levels.max())
+    values = {"threshold": fit["threshold"], "slope": fit["slope"], "lapse": fit["lapse"]}
+    bounds = {"threshold": (fit["lower"][0], fit["upper"][0]),
+              "slope": (np.exp(fit["lower"][1]), np.exp(fit["upper"][1])), "lapse": (0.0, max_lapse)}
+    cells = {}
+    for j, par in enumerate(("threshold", "slope", "lapse")):
+        if par == "lapse" and lapse != "free":
+            cells[par] = None
+            continue
+        est, l, h = values[par], float(lo[j]), float(hi[j])
+        b_lo, b_hi = bounds[par]
+        low_ok = not (np.isclose(est, b_lo) or (np.isfinite(l) and np.isclose(l, b_lo)))
+        high_ok = not (np.isclose(est, b_hi) or (np.isfinite(h) and np.isclose(h, b_hi)))
+        why = []
+        if par == "lapse":
+            low_ok = True
+        if not low_ok:
+            why.append("the fit or its interval reaches the lower bound of the search")
+        if not high_ok:
+            why.append("the fit or its interval reaches the upper bound of the search")
+        if par == "threshold" and np.isfinite(l) and l < x_min:
+            low_ok = False
+            why.append(f"its interval runs below the lowest intensity tested ({x_min:g})")
+        if par == "threshold" and np.isfinite(h) and h > x_max:
+            high_ok = False
+            why.append(f"its interval runs above the highest intensity tested ({x_max:g})")
+        if np.isfinite(l) and np.isfinite(h) and not l <= est <= h:
+            low_ok = high_ok = False
+            why.append(f"the estimate {_g(est)} lies outside its own interval")
+        side = {(True, True): "both", (False, True): "upper", (True, False): "lower", (False, False): "none"}[
+            (low_ok, high_ok)]
+        if not (np.isfinite(l) and np.isfinite(h)) and side == "both":
+            cell = _cell(par, est, l, h, est, "both", [], "bootstrap")
+        elif not (np.isfinite(l) and np.isfinite(h)):
+            cell = _cell(par, est, est, est, est, "none", why, "bootstrap")
+        else:
+            cell = _cell(par, est, l, h, est, side, why, "bootstrap")
+        if par == "lapse" and side == "lower":
+            cell = _lapse_cell(est, l, h, est, max_lapse, "bootstrap")
+        if cell["estimable"]:
+            cell["note"] = join_notes(cell["note"], boot_note)
+        cells[par] = cell
+    return cells, fit["deviance"]
+
+
+def psychometric_fits(trials: "pd.DataFrame | Trials", *, method: str = "bayes", function: str = "logistic",
+                      lapse="free", max_lapse: float = 0.5, labels: "Sequence[str] | None" = None,
+                      alpha: float = 0.05, n_boot: int = 2000, seed: "int | None" = 0) -> pd.DataFrame:
+    """Psychometric function of recognition against ``factor.intensity`` per emotion, with an interval for
+    every free parameter.
 
     Input: the trial table's scoring columns and ``factor.intensity`` (numbers; neutral faces have 0).
-    ``function``: ``logistic`` or ``weibull``; ``lapse``: ``"free"`` (0..``max_lapse``) or a fixed rate.
+    ``method``: one of :data:`METHODS`; ``function``: ``logistic`` or ``weibull``; ``lapse``: ``"free"``
+    (estimated in 0..``max_lapse``; psignifit's range is 0..0.5) or a fixed rate. ``n_boot`` and ``seed``
+    serve ``ml-bootstrap`` only.
 
-    Output, per emotion shown, four rows (``parameter`` in :data:`PARAMETERS`): ``emotion, parameter,
-    estimate, ci_low, ci_high, function, n, n_levels, n_participants, k, deviance, n_boot, ci_method,
-    method, estimable, note``. ``guess`` (and a fixed ``lapse``) has no interval (the note says it is fixed).
-    Not estimable: fewer intensity levels than free parameters (e.g. ``neutral``, shown at one level).
+    Output, per emotion shown, four rows (``parameter`` in :data:`PARAMETERS`), the columns :data:`COLUMNS`:
+    ``estimate`` (posterior median or ML estimate) with ``ci_low``, ``ci_high`` where the data identify the
+    parameter; ``identified`` (``yes``, ``upper bound``, ``lower bound``, ``no``, ``fixed``), ``bound`` (the
+    one-sided bound as text, ``"<= 0.2266"`` or ``">= 0.5888"``; ``""`` otherwise), ``fitted`` (the curve's parameter), the tested range ``x_min``, ``x_max``. ``guess``
+    (and a fixed ``lapse``) has no interval (the note says it is fixed). Not estimable: fewer intensity levels
+    than free parameters (e.g. ``neutral``, shown at one level), or what the data do not identify.
     """
+    method = choose("psychometric method", method, tuple(METHODS))
     function = validate_function(function)
     if lapse != "free":
         try:
@@ -193,77 +218,63 @@ def psychometric_fits(trials: "pd.DataFrame | Trials", *, function: str = "logis
     t = prepare_trials(trials, labels=labels)
     intensity = numeric_column(t.frame, "factor.intensity", "psychometric_fits")
     guess = 1.0 / t.k
+    if guess + max_lapse >= 1.0:
+        raise AnalysisError(f"max_lapse ({max_lapse:g}) plus the guess rate 1/k ({guess:g}) must stay below 1")
     n_free = 2 + (lapse == "free")
     rows = []
     rng = rng_for(seed, "psychometric_fits")
-    ci_method = f"percentile bootstrap over participants, {100 * (1 - alpha):g}%"
-    method = f"maximum likelihood, psi = 1/k + (1 - 1/k - lapse) F, F {function} (Wichmann & Hill 2001)"
+    level_text = f"{100 * (1 - alpha):g}%"
+    if method == "bayes":
+        ci_method = f"central {level_text} credible interval of the marginal posterior"
+        desc = (f"Bayesian (psignifit 4 priors from the tested range; Schütt et al. 2016), estimate the "
+                f"posterior median; psi = 1/k + (1 - 1/k - lapse) F, F {function}")
+    else:
+        ci_method = f"percentile bootstrap over participants, {level_text}"
+        desc = f"maximum likelihood, psi = 1/k + (1 - 1/k - lapse) F, F {function} (Wichmann & Hill 2001)"
     for e_name in t.emotions:
         e = t.labels.index(e_name)
         levels, k_p, n_p = _emotion_counts(t, intensity, e)
         kk, nn = k_p.sum(0), n_p.sum(0)
         P_e = int((n_p.sum(1) > 0).sum())
         common = {"emotion": e_name, "function": function, "n": int(nn.sum()), "n_levels": len(levels),
-                  "n_participants": P_e, "k": t.k, "n_boot": int(n_boot), "ci_method": ci_method,
-                  "method": method}
+                  "x_min": float(levels.min()) if len(levels) else np.nan,
+                  "x_max": float(levels.max()) if len(levels) else np.nan, "n_participants": P_e, "k": t.k,
+                  "n_boot": int(n_boot) if method == "ml-bootstrap" else 0, "ci_method": ci_method,
+                  "method": desc}
+        guess_row = {"parameter": "guess", "estimate": guess, "ci_low": np.nan, "ci_high": np.nan,
+                     "identified": "fixed", "bound": "", "fitted": guess, "estimable": True,
+                     "note": "fixed at 1/k: no interval"}
         if len(levels) < n_free or (function == "weibull" and levels.max() <= 0):
             reason = not_estimable(f"{len(levels)} intensity level(s) ({', '.join(f'{v:g}' for v in levels)}); "
                                    f"the fit needs at least {n_free}" if len(levels) < n_free
                                    else "every intensity is 0 (a Weibull function needs x > 0)")
-            for par in PARAMETERS:
-                est = guess if par == "guess" else np.nan
-                rows.append({**common, "parameter": par, "estimate": est, "ci_low": np.nan, "ci_high": np.nan,
-                             "deviance": np.nan, "estimable": par == "guess",
-                             "note": "fixed at 1/k: no interval" if par == "guess" else reason})
+            for par in PARAMETERS[:3]:
+                rows.append({**common, "parameter": par, "estimate": np.nan, "ci_low": np.nan, "ci_high": np.nan,
+                             "identified": "no", "bound": "", "fitted": np.nan, "deviance": np.nan,
+                             "estimable": False, "note": reason})
+            rows.append({**common, **guess_row, "deviance": np.nan})
             continue
-        fit = fit_psychometric(kk, nn, levels, guess=guess, function=function, lapse=lapse, max_lapse=max_lapse)
-        lo = hi = np.full(3, np.nan)
-        boot_note = ""
-        if P_e >= 2 and n_boot > 0:
-            boot = np.empty((n_boot, 3))
-            row = 0
-            kn = np.concatenate([k_p, n_p], axis=1)
-            L = len(levels)
-            for w in participant_weights(t.n_participants, n_boot, rng):
-                sums = w @ kn
-                th, _ = _fit_batch(sums[:, :L], sums[:, L:], levels, fit["theta"], fit["lower"], fit["upper"],
-                                   fit["free"], guess, function)
-                boot[row:row + len(th)] = th
-                row += len(th)
-            boot[:, 1] = np.exp(boot[:, 1])
-            lo, hi, _ = percentile_interval(boot, alpha)
-            lower, upper = fit["lower"], fit["upper"]
-            at_bound = (np.isclose(boot[:, 0], lower[0]) | np.isclose(boot[:, 0], upper[0]) |
-                        np.isclose(boot[:, 1], np.exp(lower[1])) | np.isclose(boot[:, 1], np.exp(upper[1])))
-            if at_bound.any():
-                boot_note = f"{int(at_bound.sum())} of {n_boot} bootstrap fits ended on a threshold or slope bound"
-        elif P_e < 2:
-            boot_note = f"interval not estimable: the participant bootstrap needs at least 2 participants, has {P_e}"
+        if method == "bayes":
+            cells, deviance = _bayes(kk, nn, levels, guess, function, lapse, max_lapse, alpha, level_text)
         else:
-            boot_note = "interval not estimable: n_boot = 0"
-        values = {"threshold": fit["threshold"], "slope": fit["slope"], "lapse": fit["lapse"], "guess": guess}
-        for j, par in enumerate(PARAMETERS):
-            fixed = par == "guess" or (par == "lapse" and lapse != "free")
-            note = ("fixed at 1/k: no interval" if par == "guess" else f"fixed at {lapse:g}: no interval") \
-                if fixed else boot_note
-            on_bound = not fixed and j < 3 and (np.isclose(fit["theta"][j], fit["lower"][j]) or
-                                               np.isclose(fit["theta"][j], fit["upper"][j]))
-            if on_bound and par != "lapse":
-                note = join_notes(note, "the estimate lies on a bound of the fit")
-            rows.append({**common, "parameter": par, "estimate": float(values[par]),
-                         "ci_low": np.nan if fixed else float(lo[j]), "ci_high": np.nan if fixed else float(hi[j]),
-                         "deviance": fit["deviance"], "estimable": True, "note": note})
+            cells, deviance = _ml(kk, nn, k_p, n_p, levels, guess, function, lapse, max_lapse, alpha, n_boot, rng,
+                                  t.n_participants)
+        if cells["lapse"] is None:
+            cells["lapse"] = {"estimate": float(lapse), "ci_low": np.nan, "ci_high": np.nan, "identified": "fixed",
+                              "bound": "", "fitted": float(lapse), "estimable": True,
+                              "note": f"fixed at {lapse:g}: no interval"}
+        for par in PARAMETERS[:3]:
+            rows.append({**common, "parameter": par, **cells[par], "deviance": deviance})
+        rows.append({**common, **guess_row, "deviance": deviance})
     if not rows:
         return pd.DataFrame([{"emotion": None, "parameter": None, "estimate": np.nan, "ci_low": np.nan,
-                              "ci_high": np.nan, "function": function, "n": 0, "n_levels": 0, "n_participants": 0,
-                              "k": t.k, "deviance": np.nan, "n_boot": int(n_boot), "ci_method": ci_method,
-                              "method": method, "estimable": False,
+                              "ci_high": np.nan, "identified": "no", "bound": "", "fitted": np.nan,
+                              "function": function, "n": 0, "n_levels": 0, "x_min": np.nan, "x_max": np.nan,
+                              "n_participants": 0, "k": t.k, "deviance": np.nan, "n_boot": 0,
+                              "ci_method": ci_method, "method": desc, "estimable": False,
                               "note": not_estimable("no scored trials (no face with a correct label was "
-                                                    "answered)")}])
-    out = pd.DataFrame(rows)
-    first = ["emotion", "parameter", "estimate", "ci_low", "ci_high", "function", "n", "n_levels",
-             "n_participants", "k", "deviance", "n_boot", "ci_method", "method", "estimable", "note"]
-    return out[first]
+                                                    "answered)")}])[list(COLUMNS)]
+    return pd.DataFrame(rows)[list(COLUMNS)]
 
 
 def psychometric_points(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None" = None,
@@ -292,18 +303,27 @@ def psychometric_points(trials: "pd.DataFrame | Trials", *, labels: "Sequence[st
 
 
 def psychometric_curve(fits: pd.DataFrame, x: "Sequence[float] | None" = None) -> pd.DataFrame:
-    """The fitted curves of a :func:`psychometric_fits` table at intensities ``x`` (default 0..1 in 101
-    steps): ``emotion, intensity, p`` for each estimable emotion."""
-    x = np.linspace(0.0, 1.0, 101) if x is None else np.asarray(x, dtype=float)
+    """The fitted curves of a :func:`psychometric_fits` table at intensities ``x`` (default: each emotion's
+    tested range ``x_min..x_max`` in 101 steps; no curve is drawn where no face was tested): ``emotion,
+    intensity, p, identified`` (the threshold's) for each emotion with a fit. The curve's parameters are the
+    ``fitted`` column (the ``estimate`` in tables without it)."""
     parts = []
     for emotion, rows in fits.groupby("emotion", sort=False):
-        par = dict(zip(rows["parameter"], rows["estimate"]))
+        col = "fitted" if "fitted" in rows.columns else "estimate"
+        par = dict(zip(rows["parameter"], rows[col]))
         if not np.isfinite([par.get(p, np.nan) for p in PARAMETERS]).all():
             continue
+        if x is not None:
+            xs = np.asarray(x, dtype=float)
+        elif "x_min" in rows.columns:
+            xs = np.linspace(float(rows["x_min"].iloc[0]), float(rows["x_max"].iloc[0]), 101)
+        else:
+            xs = np.linspace(0.0, 1.0, 101)
         function = validate_function(rows["function"].iloc[0])
-        p = psi(x, par["threshold"], par["slope"], par["lapse"], par["guess"], function)
-        parts.append(pd.DataFrame({"emotion": emotion, "intensity": x, "p": p}))
+        p = psi(xs, par["threshold"], par["slope"], par["lapse"], par["guess"], function)
+        ident = rows.loc[rows["parameter"] == "threshold", "identified"].iloc[0] if "identified" in rows else "yes"
+        parts.append(pd.DataFrame({"emotion": emotion, "intensity": xs, "p": p, "identified": ident}))
     if not parts:
         return pd.DataFrame({"emotion": pd.Series([], dtype=object), "intensity": pd.Series([], dtype=float),
-                             "p": pd.Series([], dtype=float)})
+                             "p": pd.Series([], dtype=float), "identified": pd.Series([], dtype=object)})
     return pd.concat(parts, ignore_index=True)
