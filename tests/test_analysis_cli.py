@@ -263,7 +263,8 @@ def test_a_realistic_study_recovers_what_was_simulated(alkawaz):
     for emotion, threshold in ALKAWAZ_THRESHOLDS.items():
         row = fits[(fits["emotion"] == emotion) & (fits["parameter"] == "threshold")].iloc[0]
         assert abs(row["estimate"] - threshold) < 0.12, (emotion, row["estimate"])
-        assert row["ci_low"] < row["estimate"] < row["ci_high"] and row["n_boot"] == 2000
+        assert row["ci_low"] < row["estimate"] < row["ci_high"] and row["identified"] == "yes"
+        assert row["n_boot"] == 0 and "credible interval" in row["ci_method"]  # the Bayesian fit: no resamples
     hu = pd.read_csv(out / "tables" / "unbiased_hit_rates.csv")
     assert set(hu["level"]) == {"participant mean", "pooled"} and hu["estimable"].all()
     tests = pd.read_csv(out / "tables" / "unbiased_hit_rate_tests.csv")

@@ -170,10 +170,55 @@ def _yerr(est, lo, hi) -> np.ndarray:
 
 
 # ------------------------------------------------------------------------------------------------ psychometric
+def _tested_range(points: pd.DataFrame, fits: pd.DataFrame, emotions: Sequence[str]) -> tuple[float, float]:
+    """The axis range of the psychometric panels: the intensities tested for ``emotions``, 5 % of their span
+    beyond either end."""
+    sel = fits[fits["emotion"].isin(emotions)]
+    if "x_min" in sel.columns and sel["x_min"].notna().any():
+        lo, hi = float(sel["x_min"].min()), float(sel["x_max"].max())
+    else:
+        x = points.loc[points["emotion"].isin(emotions), "intensity"].to_numpy(float)
+        lo, hi = (float(x.min()), float(x.max())) if len(x) else (0.0, 1.0)
+    margin = 0.05 * max(hi - lo, 1e-6)
+    return lo - margin, hi + margin
+
+
+def _parameter_text(name: str, row: "pd.Series | None") -> str:
+    """``threshold 0.45`` / ``threshold <= 0.23`` / ``threshold not identified`` for a panel's title."""
+    if row is None:
+        return f"{name} n/e"
+    if bool(row["estimable"]):
+        return f"{name} {float(row['estimate']):.2f}"
+    bound = row.get("bound", "")
+    if isinstance(bound, str) and bound:
+        op, value = bound.split()
+        return f"{name} {'≤' if op == '<=' else '≥'} {float(value):.2f}"
+    return f"{name} not identified"
+
+
+def _interval_bar(ax, lo: float, hi: float, y: float, x_lim: tuple[float, float], colour: str = "black"):
+    """The interval [lo, hi] at height y, clipped to the axis, with a triangle where it runs past an end
+    (an open end, ``lo`` = -inf or ``hi`` = inf, runs past it too)."""
+    if hi < x_lim[0] or lo > x_lim[1]:  # wholly outside the axis: only the mark at the near edge
+        left = hi < x_lim[0]
+        ax.plot([x_lim[0] if left else x_lim[1]], [y], marker="<" if left else ">", color=colour, markersize=6,
+                linestyle="none", clip_on=False)
+        return
+    a, b = max(lo, x_lim[0]), min(hi, x_lim[1])
+    ax.plot([a, b], [y, y], color=colour, linewidth=1.4, solid_capstyle="butt")
+    for end, inside, past in ((lo, a, "<"), (hi, b, ">")):
+        if end < x_lim[0] or end > x_lim[1]:
+            ax.plot([inside], [y], marker=past, color=colour, markersize=6, linestyle="none", clip_on=False)
+        else:
+            ax.plot([inside], [y], marker="|", color=colour, markersize=9, linestyle="none")
+
+
 def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.DataFrame, emotions: Sequence[str],
                         colours: dict, title: str = ""):
-    """One panel per emotion with a fitted function: the observed proportions correct per intensity
-    (Wilson intervals), the fitted curve, the guess rate 1/k, and the threshold with its interval."""
+    """One panel per emotion with a fitted function, over the tested intensities (5 % margin): the observed
+    proportions correct per intensity (Wilson intervals), the fitted curve over the tested range only (dashed
+    where the data do not identify its threshold), the guess rate 1/k, and the threshold's interval, clipped
+    to the axis with a triangle where it runs past it (a one-sided bound is an interval open at one end)."""
     from matplotlib.lines import Line2D  # matplotlib is heavy: loaded when a figure is drawn
 
     n = len(emotions)
@@ -181,6 +226,7 @@ def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.Dat
     nrows = math.ceil(n / ncols)
     fig = _figure(3.6 * ncols + 0.5, 3.0 * nrows + 1.0)
     axes = np.atleast_1d(fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False)).ravel()
+    x_lim = _tested_range(points, fits, emotions)
     for ax, emotion in zip(axes, emotions):
         colour, marker = colours[emotion]
         pts = points[points["emotion"] == emotion]
@@ -190,22 +236,35 @@ def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.Dat
                     color=colour, ecolor=colour, capsize=3, markersize=6)
         par = fits[fits["emotion"] == emotion].set_index("parameter")
         cur = curves[curves["emotion"] == emotion]
+        thr = par.loc["threshold"] if "threshold" in par.index else None
+        identified = thr is not None and bool(thr["estimable"])
         if len(cur):
-            ax.plot(cur["intensity"], cur["p"], color=colour, linewidth=1.8)
+            ax.plot(cur["intensity"], cur["p"], color=colour, linewidth=1.8, linestyle="-" if identified else "--")
         guess = float(par.loc["guess", "estimate"]) if "guess" in par.index else math.nan
         if np.isfinite(guess):
-            ax.axhline(guess, color=_GREY, linestyle="--", linewidth=1.0)
-        if "threshold" in par.index and np.isfinite(par.loc["threshold", "estimate"]):
-            t = float(par.loc["threshold", "estimate"])
-            lapse = float(par.loc["lapse", "estimate"])
-            mid = guess + (1 - guess - lapse) / 2
-            lo, hi = par.loc["threshold", "ci_low"], par.loc["threshold", "ci_high"]
-            xerr = _yerr(np.array([t]), np.array([lo], float), np.array([hi], float))
-            ax.errorbar([t], [mid], xerr=xerr, fmt="|", color="black", capsize=4, markersize=10)
-            slope = float(par.loc["slope", "estimate"])
-            ax.set_title(f"{emotion}: threshold {t:.2f}, slope {slope:.2f}", fontsize=9.5)
+            ax.axhline(guess, color=_GREY, linestyle=":", linewidth=1.0)
+        fitted = "fitted" if "fitted" in par.columns else "estimate"
+        if thr is not None and np.isfinite(float(par.loc["lapse", fitted])):
+            mid = guess + (1 - guess - float(par.loc["lapse", fitted])) / 2
+            bound = thr.get("bound", "") if not identified else ""
+            if identified:
+                lo, hi = float(thr["ci_low"]), float(thr["ci_high"])
+            elif isinstance(bound, str) and bound.startswith("<="):
+                lo, hi = -math.inf, float(bound.split()[1])
+            elif isinstance(bound, str) and bound.startswith(">="):
+                lo, hi = float(bound.split()[1]), math.inf
+            else:
+                lo = hi = math.nan
+            if np.isfinite(lo) or np.isfinite(hi):
+                _interval_bar(ax, lo, hi, mid, x_lim)
+            if identified:
+                ax.plot([float(thr["estimate"])], [mid], marker="o", color="black", markersize=3.5)
+            slope = par.loc["slope"] if "slope" in par.index else None
+            ax.set_title(f"{emotion}: {_parameter_text('threshold', thr)}, {_parameter_text('slope', slope)}",
+                         fontsize=9.5)
         else:
             ax.set_title(f"{emotion}: no fit (see the table)", fontsize=9.5)
+        ax.set_xlim(*x_lim)
         ax.set_ylim(0, 1.02)
         ax.grid(color="#e4e4e4", linewidth=0.6)
     for ax in axes[n:]:
@@ -213,12 +272,15 @@ def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.Dat
     for ax in axes[:n]:
         ax.tick_params(labelbottom=True)
     keys = [Line2D([], [], color=_GREY, marker="o", linestyle="none", label="observed proportion (95% Wilson)"),
-            Line2D([], [], color=_GREY, linewidth=1.8, label="fitted function"),
-            Line2D([], [], color=_GREY, linestyle="--", linewidth=1.0, label="guess rate 1/k"),
-            Line2D([], [], color="black", marker="|", markersize=10, linestyle="-", linewidth=1.0,
-                   label="threshold (95% bootstrap interval)")]
-    fig.legend(handles=keys, loc="outside upper center", ncol=2 if ncols < 3 else 4, fontsize=8.5, frameon=False)
-    fig.supxlabel("Expression intensity (the recipe's blend weight, 0 to 1)", fontsize=10)
+            Line2D([], [], color=_GREY, linewidth=1.8, label="fitted function (tested range)"),
+            Line2D([], [], color=_GREY, linewidth=1.8, linestyle="--", label="fitted, threshold not identified"),
+            Line2D([], [], color=_GREY, linestyle=":", linewidth=1.0, label="guess rate 1/k"),
+            Line2D([], [], color="black", marker="|", markersize=9, linestyle="-", linewidth=1.4,
+                   label="threshold interval"),
+            Line2D([], [], color="black", marker=">", markersize=6, linestyle="none",
+                   label="interval runs past the axis")]
+    fig.legend(handles=keys, loc="outside upper center", ncol=2 if ncols < 3 else 3, fontsize=8.5, frameon=False)
+    fig.supxlabel("Expression intensity (the recipe's blend weight; the tested range)", fontsize=10)
     fig.supylabel("Proportion correct (0 to 1)", fontsize=10)
     if title:
         fig.suptitle(title, fontsize=10)

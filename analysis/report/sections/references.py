@@ -25,6 +25,9 @@ _REFERENCES = {
              "13(7), e0199239.",
     "okabe": "Okabe, M., &amp; Ito, K. (2008). Color universal design (CUD): How to make figures and presentations "
              "that are friendly to colorblind people.",
+    "schutt": "Sch&uuml;tt, H. H., Harmeling, S., Macke, J. H., &amp; Wichmann, F. A. (2016). Painfree and accurate "
+              "Bayesian estimation of psychometric functions for (potentially) overdispersed data. <i>Vision "
+              "Research</i>, 122, 105-123.",
     "wagner": "Wagner, H. L. (1993). On measuring performance in category judgment studies of nonverbal "
               "behavior. <i>Journal of Nonverbal Behavior</i>, 17(1), 3-28.",
     "wichmann": "Wichmann, F. A., &amp; Hill, N. J. (2001). The psychometric function: I. Fitting, sampling, and "
