@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from .errors import AnalysisError
+from .results import not_estimable
 
 __all__ = ["Trials", "prepare_trials", "require_columns", "numeric_column", "rating_names", "factor_names",
            "group_codes", "check_stimuli", "REQUIRED_COLUMNS"]
@@ -170,6 +171,13 @@ class Trials:
         present = np.bincount(self.intended[self.scored], minlength=self.k) > 0
         return tuple(lab for lab, p in zip(self.labels, present) if p)
 
+    def never_shown_note(self, label: str) -> str:
+        """The note of a row for ``label``, a label offered that no scored face showed: not estimable, never
+        shown (how often it was chosen for other faces is said too)."""
+        chosen = int((self.response[self.scored] == self.labels.index(label)).sum())
+        return not_estimable(f"never shown: no face of {label} was among the scored trials ({label} was offered "
+                             f"as an answer only, chosen {chosen} time(s) for other faces)")
+
     @cached_property
     def n_no_response(self) -> int:
         """Test rows with an intended label but no response (time-outs), left out of the scores."""
@@ -250,15 +258,20 @@ def prepare_trials(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | 
 def group_codes(trials: Trials, by: "Sequence[str] | str | None", needed_by: str) -> tuple[np.ndarray, pd.DataFrame]:
     """Groups of the rows of ``trials`` by the columns ``by`` (``"emotion"`` names ``correct_label``).
 
-    Returns ``(codes, keys)``: per row its group number 0..G-1 (sorted by key; an empty cell is a level of
-    its own) and a ``(G, len(by))`` frame of the keys. No ``by``: one group, ``keys`` has one row, no column.
+    Returns ``(codes, keys)``: per row its group number 0..G-1 (sorted by key, emotions in label order, the
+    order of every table; an empty cell is a level of its own, last) and a ``(G, len(by))`` frame of the keys.
+    No ``by``: one group, ``keys`` has one row, no column.
     """
     if by is None:
         return np.zeros(len(trials.frame), dtype=np.int64), pd.DataFrame(index=range(1))
     by = [by] if isinstance(by, str) else list(by)
     columns = ["correct_label" if b == "emotion" else b for b in by]
     require_columns(trials.frame, columns, needed_by)
-    grouped = trials.frame.groupby(columns, dropna=False, sort=True)
+    frame = trials.frame[columns]
+    if "correct_label" in columns:
+        frame = frame.assign(correct_label=pd.Categorical(frame["correct_label"].astype("string"),
+                                                          categories=list(trials.labels)))
+    grouped = frame.groupby(columns, dropna=False, sort=True, observed=True)
     codes = grouped.ngroup().to_numpy(dtype=np.int64)
     first = np.full(int(codes.max()) + 1 if len(codes) else 0, -1, dtype=np.int64)
     first[codes[::-1]] = np.arange(len(codes))[::-1]

@@ -116,7 +116,10 @@ def test_one_emotion_only_has_no_noise_trials():
     obs = Observer(LABELS, {e: 0.8 for e in LABELS})
     frame = obs.simulate(factorial_trials(["anger"], [1.0], neutral=False), 5, seed=0)
     out = signal_detection(frame, n_boot=20)
-    assert not out["estimable"].any() and out["note"].str.contains("no noise trials").all()
+    assert not out["estimable"].any()
+    anger = out["emotion"] == "anger"
+    assert out.loc[anger, "note"].str.contains("no noise trials").all() and anger.sum() == 4
+    assert out.loc[~anger, "note"].str.startswith("not estimable: never shown").all()  # the labels offered only
 
 
 def test_a_factor_with_one_level_and_a_level_without_errors():

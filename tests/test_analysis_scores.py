@@ -249,3 +249,87 @@ def test_stimulus_table_lists_manifest_stimuli_nobody_saw():
     out = stimulus_table(frame, manifest=manifest).set_index("stimulus_id")
     assert out.loc["s-unseen", "n"] == 0 and not out.loc["s-unseen", "estimable"]
     assert "shown to nobody" in out.loc["s-unseen", "note"] and out.loc["s-unseen", "emotion"] == "fear"
+
+
+# --------------------------------------------------------------------------- every label offered is accounted for
+OFFERED = ["anger", "fear", "happiness", "surprise"]
+# surprise is offered but never shown (chosen once for a fear face); happiness is shown but never chosen
+UNSEEN = {("p1", "anger", "anger"): 6, ("p1", "anger", "fear"): 2, ("p1", "fear", "fear"): 5,
+          ("p1", "fear", "anger"): 2, ("p1", "fear", "surprise"): 1, ("p1", "happiness", "anger"): 3,
+          ("p1", "happiness", "fear"): 5, ("p2", "anger", "anger"): 7, ("p2", "anger", "fear"): 1,
+          ("p2", "fear", "fear"): 6, ("p2", "fear", "anger"): 2, ("p2", "happiness", "anger"): 4,
+          ("p2", "happiness", "fear"): 4}
+
+
+@pytest.fixture(scope="module")
+def unseen():
+    return table_from_counts(UNSEEN, participants=("p1", "p2"), labels=OFFERED)
+
+
+def test_a_label_never_shown_keeps_its_row(unseen):
+    tables = {"hit_rates": hit_rates(unseen), "unbiased_hit_rates": unbiased_hit_rates(unseen, n_boot=50),
+              "unbiased_hit_rate_tests": unbiased_hit_rate_tests(unseen),
+              "signal_detection": signal_detection(unseen, n_boot=50)}
+    for name, table in tables.items():
+        emotions = [e for e in dict.fromkeys(table["emotion"]) if e != "(all)"]
+        assert emotions == OFFERED, name  # every label offered, in label order
+        rows = table[table.emotion == "surprise"]
+        assert len(rows) and not rows["estimable"].any(), name
+        assert rows["estimate"].isna().all() if "estimate" in rows else rows["p"].isna().all(), name
+        assert rows["note"].str.startswith("not estimable: never shown: no face of surprise").all(), name
+        assert rows["note"].str.contains("chosen 1 time").all(), name
+    tests = tables["unbiased_hit_rate_tests"].set_index("emotion")
+    assert np.isnan(tests.loc["surprise", "p_holm"])  # not part of the Holm family
+    assert hit_rates(unseen).set_index("emotion").loc["surprise", "n"] == 0
+
+
+def test_a_label_never_chosen_says_what_its_value_rests_on(unseen):
+    hu = unbiased_hit_rates(unseen, n_boot=50).set_index(["emotion", "level"])
+    pooled = hu.loc[("happiness", "pooled")]
+    assert pooled["estimate"] == 0 and pooled["estimable"]
+    assert "label happiness was never chosen: Hu = 0 by convention" in pooled["note"]
+    assert "2 of 2 participant(s) never chose label happiness" in hu.loc[("happiness", "participant mean"), "note"]
+    assert "never chosen" not in hu.loc[("anger", "pooled"), "note"]
+    sd = signal_detection(unseen, n_boot=50)
+    row = sd[(sd.emotion == "happiness") & (sd.measure == "d_prime") & (sd.level == "pooled")].iloc[0]
+    n_signal, n_noise = 16, 32
+    h, f = 0.5 / (n_signal + 1), 0.5 / (n_noise + 1)
+    assert row["estimate"] == pytest.approx(ndtri(h) - ndtri(f))
+    assert "0 hit(s) of 16 and 0 false alarm(s) of 32 (label happiness was never chosen)" in row["note"]
+    assert f"rests on the log-linear correction (Hautus 1995): H = (hits + 0.5) / (n_signal + 1) = {h:.4g}" in \
+        row["note"]
+    mean = sd[(sd.emotion == "happiness") & (sd.measure == "d_prime") & (sd.level == "participant mean")].iloc[0]
+    assert "2 of 2 participant(s) had a hit or false-alarm rate of 0 or 1" in mean["note"]
+    anger = sd[(sd.emotion == "anger") & (sd.level == "pooled")].iloc[0]
+    assert "correction" not in anger["note"]
+
+
+def test_ratings_follow_the_label_order():
+    labels = ["anger", "sadness", "happiness", "neutral"]
+    obs = Observer(labels, {e: 0.7 for e in labels}, ratings={"intensity": Rating(20, 50, 8, 4)})
+    frame = obs.simulate(factorial_trials(["anger", "sadness", "happiness"], [0.3, 0.7]), 5, seed=0)
+    order = ["anger", "happiness", "sadness", "neutral"]  # the tables' label order: alphabetical, neutral last
+    assert list(rating_means(frame)["emotion"]) == order
+    assert list(dict.fromkeys(rating_means(frame, by=("emotion", "factor.intensity"))["emotion"])) == order
+    assert [e for e in hit_rates(frame)["emotion"] if e != "(all)"] == order
+
+
+def test_fleiss_kappa_offers_the_first_showings():
+    # three participants see s-a twice, p1 and p3 answering anger then fear, p2 fear twice; the trial numbers
+    # run backwards, so the first showing (lowest trial number) is the later row: fear for all three
+    rows = []
+    for p, answers in (("p1", ["anger", "fear"]), ("p2", ["fear", "fear"]), ("p3", ["anger", "fear"])):
+        for trial, (stim, answer) in enumerate([("s-b", "happiness"), *[("s-a", a) for a in answers]]):
+            rows.append({"participant": p, "stimulus_id": stim, "phase": "test", "correct_label": "anger",
+                         "response_label": answer, "button_order": "|".join(LABELS), "trial": 10 - trial})
+    out = fleiss_kappa(pd.DataFrame(rows), n_boot=20).set_index("showings")
+    assert list(out.index) == ["every showing", "first showing"]
+    every = np.array([[2, 4, 0], [0, 0, 3]])
+    first = np.array([[0, 3, 0], [0, 0, 3]])  # by row order it would be [[2, 1, 0], ...]: another kappa
+    assert fleiss_from_table(first) != pytest.approx(fleiss_from_table(np.array([[2, 1, 0], [0, 0, 3]])))
+    assert out.loc["every showing", "estimate"] == pytest.approx(fleiss_from_table(every))
+    assert out.loc["first showing", "estimate"] == pytest.approx(fleiss_from_table(first))
+    assert out.loc["every showing", "n_ratings"] == 9 and out.loc["first showing", "n_ratings"] == 6
+    assert "3 answered showing(s) repeat a stimulus" in out.loc["every showing", "note"]
+    assert "a participant agreeing with themself raises kappa" in out.loc["every showing", "note"]
+    assert "first answered showing of each stimulus only (3 repeat(s) left out)" in out.loc["first showing", "note"]

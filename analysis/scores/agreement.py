@@ -20,7 +20,9 @@ stimuli, the ratings the answered presentations of each::
 With the same number of ratings per stimulus this is ``statsmodels.stats.inter_rater.fleiss_kappa(table,
 method="fleiss")``, which computes the point estimate then; with unequal numbers, each stimulus's P_s uses its
 own n_s (the formula above). Stimuli with fewer than 2 ratings are left out. Repeated presentations of a
-stimulus to one participant count as separate ratings. Interval: percentile bootstrap over participants.
+stimulus to one participant count as separate ratings in the first row of the table, and only the first
+showing in the second (each participant then one rater per stimulus, as the formula assumes). Interval:
+percentile bootstrap over participants.
 
 Cohen, J. (1960). A coefficient of agreement for nominal scales. *Educational and Psychological Measurement*,
 20, 37-46. Fleiss, J. L. (1971). Measuring nominal scale agreement among many raters. *Psychological Bulletin*,
@@ -39,7 +41,7 @@ from .._stats import divide, participant_weights, percentile_interval, resample_
 from ..results import cell_not_estimable, join_notes, not_estimable
 from ..trials import Trials, prepare_trials
 
-__all__ = ["cohen_kappa", "cohen_kappa_participants", "fleiss_kappa", "kappa_from_confusion",
+__all__ = ["cohen_kappa", "cohen_kappa_participants", "fleiss_kappa", "SHOWINGS", "kappa_from_confusion",
            "fleiss_from_table"]
 
 _COHEN_BETWEEN = "each participant's labels vs the intended labels (response_label vs correct_label)"
@@ -164,19 +166,27 @@ def fleiss_from_table(table: np.ndarray) -> np.ndarray:
     return divide(p_bar - p_e, 1.0 - p_e)
 
 
-def fleiss_kappa(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None" = None, alpha: float = 0.05,
-                 n_boot: int = 2000, seed: "int | None" = 0) -> pd.DataFrame:
-    """Fleiss' kappa across participants over stimuli, with a participant-bootstrap interval.
+def _first_showings(t: Trials, answered: np.ndarray) -> np.ndarray:
+    """Rows that are a participant's first answered showing of a stimulus (the lowest ``trial`` number where
+    the table has one for every row, else the first in row order)."""
+    trial = np.arange(len(t.frame), dtype=float)
+    if "trial" in t.frame.columns:
+        numbers = pd.to_numeric(t.frame["trial"], errors="coerce").to_numpy(float)
+        if np.isfinite(numbers).all():
+            trial = numbers
+    idx = np.flatnonzero(answered)
+    order = idx[np.lexsort((trial[idx], t.stimulus[idx], t.participant[idx]))]
+    pair = t.participant[order].astype(np.int64) * max(len(t.stimuli), 1) + t.stimulus[order]
+    keep = np.ones(len(order), dtype=bool)
+    keep[1:] = pair[1:] != pair[:-1]
+    out = np.zeros(len(t.frame), dtype=bool)
+    out[order[keep]] = True
+    return out
 
-    Input: the trial table's scoring columns; every answered test row counts (with or without an intended
-    label). Output, one row: ``n_stimuli, n_ratings, ratings_min, ratings_max, n_participants, estimate,
-    ci_low, ci_high, ci_method, method, n_boot, estimable, note``. Not estimable: no stimulus with 2 ratings,
-    or every rating the same label (P_e = 1).
-    """
+
+def _fleiss_row(t: Trials, sel: np.ndarray, alpha: float, n_boot: int, rng) -> dict:
     from statsmodels.stats.inter_rater import fleiss_kappa as sm_fleiss_kappa  # statsmodels is heavy to import: loaded on first use
 
-    t = prepare_trials(trials, labels=labels)
-    sel = t.response >= 0
     S, k, P = len(t.stimuli), t.k, t.n_participants
     table = np.bincount(t.stimulus[sel] * k + t.response[sel], minlength=S * k).reshape(S, k).astype(float)
     n_s = table.sum(1)
@@ -187,7 +197,6 @@ def fleiss_kappa(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | No
         est = float(sm_fleiss_kappa(table[use], method="fleiss"))
     lo = hi = np.nan
     if P >= 2 and n_boot > 0 and use.any():
-        rng = rng_for(seed, "fleiss_kappa")
         key = (t.participant[sel] * S + t.stimulus[sel]) * k + t.response[sel]
         uniq, counts = np.unique(key, return_counts=True)
         per = sparse.csr_matrix((counts.astype(float), (uniq // (S * k), uniq % (S * k))), shape=(P, S * k))
@@ -210,11 +219,50 @@ def fleiss_kappa(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | No
         notes.append(f"{dropped} stimulus(es) with a single rating left out")
     if int((t.response < 0).sum()):
         notes.append(f"{int((t.response < 0).sum())} trial(s) without a response left out")
-    return pd.DataFrame([{
+    return {
         "n_stimuli": int(use.sum()), "n_ratings": int(n_s[use].sum()),
         "ratings_min": int(n_s[use].min()) if use.any() else 0, "ratings_max": int(n_s[use].max()) if use.any() else 0,
         "n_participants": P, "estimate": est, "ci_low": lo, "ci_high": hi,
         "ci_method": f"percentile bootstrap over participants, {100 * (1 - alpha):g}%",
         "method": ("Fleiss (1971) kappa over stimuli (statsmodels fleiss_kappa)" if balanced else
                    "Fleiss (1971) kappa over stimuli, each stimulus with its own number of ratings"),
-        "n_boot": int(n_boot), "estimable": bool(np.isfinite(est)), "note": join_notes(*notes)}])
+        "n_boot": int(n_boot), "estimable": bool(np.isfinite(est)), "notes": notes}
+
+
+#: The ``showings`` of the two rows of :func:`fleiss_kappa`.
+SHOWINGS = ("every showing", "first showing")
+
+
+def fleiss_kappa(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None" = None, alpha: float = 0.05,
+                 n_boot: int = 2000, seed: "int | None" = 0) -> pd.DataFrame:
+    """Fleiss' kappa across participants over stimuli, with a participant-bootstrap interval, twice: every
+    answered showing a rating, and each participant's first answered showing of each stimulus only.
+
+    Input: the trial table's scoring columns (and ``trial``, the presentation number, to find first showings;
+    without it the table's row order); every answered test row counts (with or without an intended label).
+    Output, two rows (``showings`` in :data:`SHOWINGS`): ``showings, n_stimuli, n_ratings, ratings_min,
+    ratings_max, n_participants, estimate, ci_low, ci_high, ci_method, method, n_boot, estimable, note``.
+    Where a participant saw a stimulus more than once, the first row counts each showing as a rater of its
+    own (a participant's agreement with themself then raises kappa; the note says how many repeats), the second
+    counts each participant once per stimulus. Not estimable: no stimulus with 2 ratings, or every rating the
+    same label (P_e = 1).
+    """
+    t = prepare_trials(trials, labels=labels)
+    answered = t.response >= 0
+    first = _first_showings(t, answered)
+    repeats = int(answered.sum() - first.sum())
+    rng = rng_for(seed, "fleiss_kappa")
+    rows = []
+    for showings, sel in zip(SHOWINGS, (answered, first)):
+        row = _fleiss_row(t, sel, alpha, n_boot, rng)
+        notes = row.pop("notes")
+        if showings == SHOWINGS[0] and repeats:
+            notes.append(f"{repeats} answered showing(s) repeat a stimulus a participant had already answered: "
+                         "each counts as a rater of its own, so a participant agreeing with themself raises kappa "
+                         "(the first-showing row counts each participant once per stimulus)")
+        elif showings == SHOWINGS[1]:
+            notes.append(f"each participant's first answered showing of each stimulus only ({repeats} repeat(s) "
+                         "left out)" if repeats else "no stimulus was shown twice to a participant: the same as "
+                         "every showing")
+        rows.append({"showings": showings, **row, "note": join_notes(*notes)})
+    return pd.DataFrame(rows)

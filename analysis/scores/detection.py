@@ -45,6 +45,22 @@ def dprime_criterion(confusion: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.
     return zh - zf, -(zh + zf) / 2.0, h, f
 
 
+def _correction_note(e: str, hits: int, n_signal: int, fa: int, n_noise: int) -> str:
+    """What a pooled d' or c rests on when a rate is 0 or 1 (z would be infinite): the correction alone."""
+    extremes = []
+    if hits in (0, n_signal):
+        extremes.append(f"{hits} hit(s) of {n_signal}")
+    if fa in (0, n_noise):
+        extremes.append(f"{fa} false alarm(s) of {n_noise}")
+    if not extremes:
+        return ""
+    never = f" (label {e} was never chosen)" if hits == 0 and fa == 0 else ""
+    h, f = (hits + 0.5) / (n_signal + 1), (fa + 0.5) / (n_noise + 1)
+    return (f"{' and '.join(extremes)}{never}: a rate of 0 or 1 has no finite z, so the value rests on the "
+            f"log-linear correction (Hautus 1995): H = (hits + 0.5) / (n_signal + 1) = {h:.4g}, "
+            f"F = (false alarms + 0.5) / (n_noise + 1) = {f:.4g}")
+
+
 def signal_detection(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None" = None,
                      alpha: float = 0.05, n_boot: int = 2000, seed: "int | None" = 0) -> pd.DataFrame:
     """d' and c per emotion, participant mean and pooled, with participant-bootstrap intervals.
@@ -53,7 +69,9 @@ def signal_detection(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] 
     (``measure`` ``"d_prime"`` / ``"c"`` x ``level`` ``"participant mean"`` / ``"pooled"``): ``emotion,
     measure, level, n_signal, n_noise, hits, false_alarms, hit_rate, false_alarm_rate, n_participants,
     estimate, ci_low, ci_high, ci_method, method, n_boot, estimable, note``. The counts and the (corrected)
-    rates are the pooled ones. Not estimable: an emotion without noise trials (only one emotion shown).
+    rates are the pooled ones. Every label offered has rows, one never shown not estimable ("never shown").
+    Not estimable: an emotion without noise trials (only one emotion shown). A rate of 0 or 1 (a label never
+    chosen: 0 hits and 0 false alarms) has no finite z: the note says the value rests on the correction.
     """
     t = prepare_trials(trials, labels=labels)
     conf = t.confusion()
@@ -87,8 +105,27 @@ def signal_detection(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] 
         ci_note = cell_not_estimable("interval", "n_boot = 0")
     else:
         ci_note = ""
-    for e in t.emotions:
+    p_hits = np.diagonal(conf, axis1=1, axis2=2)
+    p_signal = conf.sum(2)
+    p_fa = conf.sum(1) - p_hits
+    p_noise = conf.sum((1, 2))[:, None] - p_signal
+    p_extreme = ok & ((p_hits == 0) | (p_hits == p_signal) | (p_fa == 0) | (p_fa == p_noise))
+    for e in t.labels:
         i = t.labels.index(e)
+        if e not in t.emotions:
+            for measure in ("d_prime", "c"):
+                for level in ("participant mean", "pooled"):
+                    rows.append({"emotion": e, "measure": measure, "level": level, "n_signal": 0,
+                                 "n_noise": int(n_noise[i]), "hits": 0, "false_alarms": int(fa[i]),
+                                 "hit_rate": np.nan, "false_alarm_rate": np.nan, "n_participants": 0,
+                                 "estimate": np.nan, "ci_low": np.nan, "ci_high": np.nan, "ci_method": "",
+                                 "method": "d' and c (no signal trials)", "n_boot": int(n_boot), "estimable": False,
+                                 "note": t.never_shown_note(e)})
+            continue
+        pooled_note = _correction_note(e, int(hits[i]), int(n_signal[i]), int(fa[i]), int(n_noise[i]))
+        mean_note = (f"{int(p_extreme[:, i].sum())} of {int(n_ok[i])} participant(s) had a hit or false-alarm "
+                     "rate of 0 or 1: their values rest on the log-linear correction (Hautus 1995)"
+                     if p_extreme[:, i].any() else "")
         for measure, level, est, key in (("d_prime", "participant mean", mean_d, "dm"),
                                          ("d_prime", "pooled", d_pool, "dp"),
                                          ("c", "participant mean", mean_c, "cm"), ("c", "pooled", c_pool, "cp")):
@@ -103,7 +140,9 @@ def signal_detection(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] 
                          "method": "z(H) - z(F), log-linear correction (Hautus 1995)" if measure == "d_prime"
                          else "-(z(H) + z(F)) / 2, log-linear correction (Hautus 1995)",
                          "n_boot": int(n_boot), "estimable": finite,
-                         "note": join_notes(note, ci_note if finite else "", base)})
+                         "note": join_notes(note, ci_note if finite else "",
+                                            (pooled_note if level == "pooled" else mean_note) if finite else "",
+                                            base)})
     if not rows:
         return pd.DataFrame([{"emotion": None, "measure": None, "level": None, "n_signal": 0, "n_noise": 0,
                               "hits": 0, "false_alarms": 0, "hit_rate": np.nan, "false_alarm_rate": np.nan,

@@ -32,7 +32,8 @@ def hit_rates(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None"
     response.
 
     Output, one row per emotion (label order) and group, then a row ``emotion == "(all)"`` per group
-    (overall accuracy, all emotions pooled): ``emotion, <by...>, n, hits, k, chance, estimate, ci_low,
+    (overall accuracy, all emotions pooled); without ``by`` every label offered has a row, one never shown
+    not estimable ("never shown"): ``emotion, <by...>, n, hits, k, chance, estimate, ci_low,
     ci_high, method, ci_method, estimable, note``; ``estimate = hits / n``, ``chance = 1 / k``.
     """
     t = prepare_trials(trials, labels=labels)
@@ -46,7 +47,8 @@ def hit_rates(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None"
     rows = []
     for gi in range(n_groups):
         key = keys.iloc[gi].to_dict() if len(keys.columns) else {}
-        present = [i for i in range(k) if n[gi, i] > 0]
+        # without groups every label offered has a row, a label never shown too (its note says so)
+        present = [i for i in range(k) if n[gi, i] > 0 or (by is None and t.labels[i] not in t.emotions)]
         for i in present:
             rows.append({"emotion": t.labels[i], **key, "n": int(n[gi, i]), "hits": int(hits[gi, i])})
         rows.append({"emotion": ALL_EMOTIONS, **key, "n": int(n[gi].sum()), "hits": int(hits[gi].sum())})
@@ -63,6 +65,7 @@ def hit_rates(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None"
     base = t.no_response_note()
     empty = [", ".join(f"{c} empty" for c in keys.columns if pd.isna(row[c])) for _, row in out.iterrows()]
     out["note"] = [join_notes(base, f"{e} for these faces" if e else "") if ok else
+                   t.never_shown_note(emotion) if emotion in t.labels else
                    not_estimable("no scored trials (no face with a correct label was answered)")
-                   for ok, e in zip(out["estimable"], empty)]
+                   for ok, e, emotion in zip(out["estimable"], empty, out["emotion"])]
     return out

@@ -84,13 +84,14 @@ def unbiased_hit_rates(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str
     """Wagner's Hu per emotion: the mean over participants and the pooled value, each with a participant
     bootstrap interval.
 
-    Input: the trial table's scoring columns (:mod:`analysis.trials`). Output, per emotion shown (label
-    order) two rows, ``level`` ``"participant mean"`` then ``"pooled"``: ``emotion, level, n, n_participants,
+    Input: the trial table's scoring columns (:mod:`analysis.trials`). Output, per label offered (label
+    order; one never shown is not estimable, "never shown") two rows, ``level`` ``"participant mean"`` then ``"pooled"``: ``emotion, level, n, n_participants,
     k, estimate, ci_low, ci_high, chance, hit_rate, ci_method, method, n_boot, estimable, note``. ``n``: faces
     of the emotion answered; ``n_participants``: participants who saw it; ``chance``: mean pc_i over those
     participants (participant mean) or pc_i of the pooled matrix; ``hit_rate``: the matching raw hit rate.
     With one participant the intervals are not estimable (a bootstrap over one participant has no spread;
-    the note says so); the estimates are.
+    the note says so); the estimates are. A label never chosen has Hu = 0 by Wagner's convention, and the
+    note says so (and, per participant mean, how many participants never chose it).
     """
     t = prepare_trials(trials, labels=labels)
     conf, hu, pc, ok = _participant_hu(t)
@@ -116,8 +117,16 @@ def unbiased_hit_rates(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str
 
     rows = []
     base = t.no_response_note()
-    for e in t.emotions:
+    never_chosen = (conf.sum(1) == 0) & ok  # participants who saw emotion i but never chose label i
+    for e in t.labels:
         i = t.labels.index(e)
+        if e not in t.emotions:
+            for level in LEVELS:
+                rows.append({"emotion": e, "level": level, "n": 0, "n_participants": 0, "k": t.k,
+                             "estimate": np.nan, "ci_low": np.nan, "ci_high": np.nan, "chance": np.nan,
+                             "hit_rate": np.nan, "ci_method": "", "method": f"Wagner (1993) Hu ({level})",
+                             "n_boot": int(n_boot), "estimable": False, "note": t.never_shown_note(e)})
+            continue
         n_i = int(row[:, i].sum())
         if n_p < 2:
             ci_note = cell_not_estimable("interval", "the participant bootstrap needs at least 2 participants, "
@@ -136,10 +145,23 @@ def unbiased_hit_rates(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str
                          "method": ("Wagner (1993) Hu, mean of the participants' own Hu" if level == LEVELS[0]
                                     else "Wagner (1993) Hu of the pooled confusion matrix"),
                          "n_boot": int(n_boot), "estimable": bool(np.isfinite(est)),
-                         "note": join_notes(ci_note, base)})
+                         "note": join_notes(ci_note, _never_chosen_note(e, level, pooled[:, i].sum(),
+                                                                        int(never_chosen[:, i].sum()),
+                                                                        int(n_ok[i])), base)})
     if not rows:
         return _empty(t)
     return pd.DataFrame(rows)
+
+
+def _never_chosen_note(e: str, level: str, chosen: float, n_never: int, n_saw: int) -> str:
+    """What a Hu of 0 rests on where label ``e`` was never chosen: Wagner's convention, 0 for 0 / 0."""
+    if level == LEVELS[1] and chosen == 0:
+        return (f"label {e} was never chosen: Hu = 0 by convention (Wagner 1993: a_ii^2 / (n_i. n_.i) is 0 / 0, "
+                "taken as 0)")
+    if level == LEVELS[0] and n_never:
+        return (f"{n_never} of {n_saw} participant(s) never chose label {e}: their Hu is 0 by convention "
+                "(Wagner 1993: 0 / 0 taken as 0)")
+    return ""
 
 
 def _empty(t: Trials) -> pd.DataFrame:
@@ -158,7 +180,7 @@ def unbiased_hit_rate_tests(trials: "pd.DataFrame | Trials", *, labels: "Sequenc
     ``test``: ``"t"`` (paired t test) or ``"wilcoxon"`` (signed-rank; zero differences dropped, Wilcoxon's
     convention). ``alternative``: ``"greater"`` (Hu above chance, the default), ``"two-sided"`` or ``"less"``.
 
-    Output, one row per emotion shown: ``emotion, n_participants, mean_hu, mean_chance, mean_difference
+    Output, one row per label offered (one never shown: not estimable, "never shown"): ``emotion, n_participants, mean_hu, mean_chance, mean_difference
     (in arcsine units), statistic, df, p, p_holm, reject (p_holm < alpha), test, alternative, estimable,
     note``. Not estimable (and left out of the Holm family): fewer than 2 participants with the emotion, or
     differences without variance (every participant at the same distance from chance).
@@ -169,8 +191,14 @@ def unbiased_hit_rate_tests(trials: "pd.DataFrame | Trials", *, labels: "Sequenc
     _, hu, pc, ok = _participant_hu(t)
     diff = np.arcsin(np.sqrt(np.where(ok, hu, 0.0))) - np.arcsin(np.sqrt(np.where(ok, pc, 0.0)))
     rows = []
-    for e in t.emotions:
+    for e in t.labels:
         i = t.labels.index(e)
+        if e not in t.emotions:
+            rows.append({"emotion": e, "n_participants": 0, "mean_hu": np.nan, "mean_chance": np.nan,
+                         "mean_difference": np.nan, "statistic": np.nan, "df": np.nan, "p": np.nan, "test": test,
+                         "alternative": alternative, "estimable": False,
+                         "note": join_notes(t.never_shown_note(e), "not part of the Holm family")})
+            continue
         d = diff[ok[:, i], i]
         n = len(d)
         row = {"emotion": e, "n_participants": n, "mean_hu": float(hu[ok[:, i], i].mean()),

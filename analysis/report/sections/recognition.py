@@ -27,7 +27,11 @@ def section(page: Page) -> str:
              "participant's labels with the intended labels, kappa = (p<sub>o</sub> - p<sub>e</sub>) / "
              "(1 - p<sub>e</sub>): the mean over participants and the kappa of the pooled matrix "
              "(statsmodels <code>cohens_kappa</code>). Fleiss' (1971) kappa measures how much the "
-             "participants agree with each other about each stimulus, whatever its intended label. "
+             "participants agree with each other about each stimulus, whatever its intended label; its "
+             "first row counts every answered showing as a rating, so a participant who saw a stimulus twice "
+             "is two raters of it (and agreeing with themself raises kappa), its second row counts only each "
+             "participant's first showing of each stimulus, one rater per participant as Fleiss' formula "
+             "assumes. "
              f"Intervals: percentile bootstrap over participants ({page.level}, "
              f"{page.config['n_boot']} resamples).</p>")
     for level, rows in page.parts("cohen_kappa"):
@@ -38,7 +42,8 @@ def section(page: Page) -> str:
                                    Column("sd", "SD over participants"),
                                    Column("se_asymptotic", "asymptotic SE"), note_col()], scroll=False)
     for level, rows in page.parts("fleiss_kappa"):
-        agree += "<p></p>" + table_html(rows, [*page.split_col(), Column("n_stimuli", "stimuli", kind="int"),
+        agree += "<p></p>" + table_html(rows, [*page.split_col(), Column("showings", "Fleiss' kappa of"),
+                                                Column("n_stimuli", "stimuli", kind="int"),
                                                 Column("n_ratings", "ratings", kind="int"),
                                                 Column("ratings_min", "ratings per stimulus, min", kind="int"),
                                                 Column("ratings_max", "max", kind="int"),
