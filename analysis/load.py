@@ -58,6 +58,7 @@ from study.plan.conditions import blocks_shown
 from study.plan.errors import PlanError
 
 from .errors import AnalysisError
+from .results import join_notes
 from .run import AnalysisConfig
 from .trials import REQUIRED_COLUMNS, require_columns
 
@@ -244,8 +245,8 @@ def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | 
     its attributes; None: its defaults) to a tidy trial table, in the order of the module docstring.
 
     ``protocol_hash``: the protocol the rows must come from (None: any); ``accept_hashes``: other hashes
-    admitted too. :class:`AnalysisError` when no row is of the protocol, or no test trial is left (naming
-    what left them out)."""
+    admitted too. :class:`AnalysisError` when the table has no rows, no row is of the protocol, or no test
+    trial is left (naming what left them out)."""
     exclude_simulated = bool(_rule(rules, "exclude_simulated", True))
     exclude_incomplete = bool(_rule(rules, "exclude_incomplete", True))
     min_pass = float(_rule(rules, "min_attention_pass", 1.0))
@@ -260,6 +261,9 @@ def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | 
         raise AnalysisError(f"{source}: {exc}", column=exc.column) from exc
     frame = trials.reset_index(drop=True)
     n = len(frame)
+    if n == 0:
+        raise AnalysisError(f"{source}: the table is empty: it has its columns but no rows (nothing was collected, "
+                            "or the export was made before any participant answered)")
     participant = frame["participant"].astype("string")
     if participant.isna().any():
         raise AnalysisError(f"{source}: column 'participant' is empty in {int(participant.isna().sum())} row(s)",
@@ -354,8 +358,8 @@ def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | 
                f"share of attention checks passed < {min_pass:g}" + (" (every check must be passed)"
                                                                       if min_pass >= 1 else ""),
                np.isin(pid, failing),
-               (f"{without} participant(s) without attention checks kept" if without else "") +
-               ("; an unanswered check counts as failed" if is_att.any() else ""))
+               join_notes(f"{without} participant(s) without attention checks kept" if without else "",
+                          "an unanswered check counts as failed" if is_att.any() else ""))
 
     # 5.-6. rows that are never scored as recognition
     remove("practice trials", "trials", "phase is 'practice' (never scored)", phase == "practice")
@@ -525,13 +529,17 @@ class StudyData:
     config: AnalysisConfig
     files: dict = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    #: Who kept the simulated participants against the protocol's ``exclude_simulated`` ("" when nobody did).
+    simulated_included: str = ""
 
 
-def load_study(protocol, export_dir: "str | Path", stimuli_dir: "str | Path", *, include_simulated: bool = False,
-               accept_hashes: Iterable[str] = ()) -> StudyData:
+def load_study(protocol, export_dir: "str | Path", stimuli_dir: "str | Path", *,
+               include_simulated: "bool | str" = False, accept_hashes: Iterable[str] = ()) -> StudyData:
     """Read the export and the stimulus set of ``protocol`` (a :class:`~stimuli.protocol.Protocol`), check
     them against each other and apply the exclusions (see the module docstring). ``include_simulated``
-    keeps simulated participants whatever the protocol says (the report says so)."""
+    keeps simulated participants whatever the protocol says, and the report says who asked: ``True`` is the
+    command line's ``--include-simulated``; a string names the caller (``"the demo, whose participants are all
+    simulated"``)."""
     model = protocol.model
     data_file = find_data_file(export_dir, protocol.name)
     trials = read_trials(data_file)
@@ -545,9 +553,11 @@ def load_study(protocol, export_dir: "str | Path", stimuli_dir: "str | Path", *,
     check_manifest(trials[ours], manifest, source=str(data_file), manifest_source=f"the manifest of {stimuli}")
     rules = model.analysis.exclusions
     notes = []
+    who = ""
     if include_simulated and rules.exclude_simulated:
+        who = include_simulated if isinstance(include_simulated, str) else "--include-simulated"
         rules = rules.model_copy(update={"exclude_simulated": False})
-        notes.append("simulated participants are included (--include-simulated), although the protocol's "
+        notes.append(f"simulated participants are included ({who}), although the protocol's "
                      "[analysis.exclusions] exclude_simulated is true")
     excl = apply_exclusions(trials, rules, protocol_hash=protocol.hash, accept_hashes=accept, source=str(data_file))
     set_hashes = sorted(map(str, manifest["protocol_hash"].dropna().unique())) if "protocol_hash" in manifest else []
@@ -564,4 +574,4 @@ def load_study(protocol, export_dir: "str | Path", stimuli_dir: "str | Path", *,
              "manifest_sha256": _sha256(manifest_file), "stimulus_set_protocol_hashes": set_hashes,
              "accepted_hashes": accept}
     return StudyData(protocol=protocol, trials=excl.trials, manifest=manifest, exclusions=excl, config=config,
-                     files=files, notes=notes)
+                     files=files, notes=notes, simulated_included=who)

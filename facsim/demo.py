@@ -65,7 +65,8 @@ def run_demo(out, *, participants: int = DEMO_PARTICIPANTS, seed: int = 0, proto
 
     t0 = time.perf_counter()
     shutil.rmtree(out / "report", ignore_errors=True)
-    folder = make_report(proto, report.out, out / "stimuli", out / "report", include_simulated=True)
+    folder = make_report(proto, report.out, out / "stimuli", out / "report",
+                         include_simulated="the demo, whose participants are all simulated")
     html = Path(folder) / "report.html" if Path(folder).is_dir() else Path(folder)
     _say(f"4/4 analysis: report with its tables in {html.parent} ({time.perf_counter() - t0:.1f} s)")
     _say(f"done in {time.perf_counter() - started:.0f} s")

@@ -223,6 +223,17 @@ def test_simulated_participants_can_be_included(stored, tmp_path):
     assert "simulated participants are included (--include-simulated)" in text
 
 
+def test_the_report_names_who_kept_the_simulated_participants(stored, tmp_path):
+    from analysis.report import make_report
+
+    who = "the demo, whose participants are all simulated"
+    make_report(stored["protocol"], stored["export"], stored["stimuli"], tmp_path / "r", include_simulated=who)
+    text = (tmp_path / "r" / "report.html").read_text()
+    assert f"simulated participants are included ({who})" in text
+    assert f"simulated participants are <b>kept</b> ({who}, although" in text
+    assert "--include-simulated" not in text  # nobody typed it
+
+
 def test_an_earlier_protocol_version_can_be_admitted(stored, tmp_path):
     result = run_cli(stored["protocol"], "--data", stored["export"], "--stimuli", stored["stimuli"], "-o",
                      tmp_path / "r", "--accept-hash", "b" * 64)

@@ -588,3 +588,46 @@ def test_an_empty_cell_says_why_it_is_empty():
     assert missing_word("sd", "sd: not applicable (see the participant-mean row)", True) == "n/a"
     assert cell(0.00042, "p", kind="p") == ("< 0.001", "num") and cell(1234.5, "n")[0] == "1,234"
     assert cell("<b>", "label") == ("&lt;b&gt;", "") and cell(True) == ("yes", "")
+
+
+# --------------------------------------------------------------------------------- what a reader of the page sees
+def test_a_header_only_table_is_called_empty():
+    empty = study_frame().iloc[:0]
+    with pytest.raises(AnalysisError, match=r"^t\.tsv: the table is empty: it has its columns but no rows") as err:
+        apply_exclusions(empty, None, protocol_hash=H, source="t.tsv")
+    assert "protocol(s)" not in str(err.value)
+
+
+def test_the_exclusion_flow_notes_have_no_stray_separator():
+    flow = apply_exclusions(study_frame(), None, protocol_hash=H).flow.set_index("criterion")
+    note = flow.loc["failed attention checks", "note"]
+    assert note == "an unanswered check counts as failed" or not note.startswith(";"), note
+    for n in flow["note"]:
+        assert not n.startswith(";") and not n.endswith(";") and "; ;" not in n, n
+
+
+def test_every_row_and_column_prints(mixed):
+    from analysis.report.html import STYLE
+
+    print_css = STYLE[STYLE.index("@media print"):]
+    for rule in (".scroll { max-height: none; overflow: visible;", "th { position: static; }",
+                 "td.num { white-space: normal; }"):
+        assert rule in print_css, rule
+    text = (mixed["report"] / "report.html").read_text()
+    assert "@media print" in text  # the page carries it, under the page's own style hash
+
+
+def test_no_number_is_written_in_scientific_notation(mixed):
+    from analysis.report.html import cell
+
+    assert cell(-0.00806, digits=2)[0] == "-0.01" and cell(0.0049, digits=2)[0] == "0.0049"
+    assert cell(-8.06e-5, digits=3)[0] == "-0.000081"
+    text = (mixed["report"] / "report.html").read_text()
+    cells = re.findall(r"<td[^>]*>([^<]*)</td>", text)
+    assert not [c for c in cells if re.search(r"\d[eE][-+]\d", c)]
+
+
+def test_the_stimulus_order_is_stated(mixed):
+    text = (mixed["report"] / "report.html").read_text()
+    assert "Rows are sorted by emotion, in the label order of every table (anger, fear, happiness, sadness, " \
+           "neutral), then by recognition from lowest to highest" in text

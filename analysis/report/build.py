@@ -56,7 +56,7 @@ class ReportError(AnalysisError):
 
 
 # ------------------------------------------------------------------------------------------------ entry point
-def make_report(protocol, data_dir, stimuli_dir, out_dir, *, include_simulated: bool = False,
+def make_report(protocol, data_dir, stimuli_dir, out_dir, *, include_simulated: "bool | str" = False,
                 accept_hashes: Iterable[str] = ()) -> Path:
     """Analyse a study from its export and stimulus set, and write its report folder (module docstring).
 
@@ -70,8 +70,9 @@ def make_report(protocol, data_dir, stimuli_dir, out_dir, *, include_simulated: 
         The rendered stimulus set (its folder, or its manifest file).
     out_dir : str or path
         The report folder to write; an existing one must be empty or hold only an earlier report.
-    include_simulated : bool
-        Keep the simulated participants, whatever the protocol's ``exclude_simulated`` says.
+    include_simulated : bool or str
+        Keep the simulated participants, whatever the protocol's ``exclude_simulated`` says; the report names
+        who asked (``True``: ``--include-simulated``; a string: that text, e.g. the demo's).
     accept_hashes : iterable of str
         Hashes of earlier protocol versions whose rows are analysed too.
 
@@ -169,13 +170,14 @@ def _provenance(study: StudyData) -> dict:
     """What the report records of where its numbers come from: files, notes, versions, date, exclusions."""
     excl = study.exclusions
     rules = study.protocol.model.analysis.exclusions.model_dump()
-    if any("--include-simulated" in n for n in study.notes):
+    if study.simulated_included:
         rules["exclude_simulated"] = False
     ours = excl.participants[excl.participants["excluded_by"] != "another protocol"]
     return {"files": dict(study.files), "notes": list(study.notes), "versions": _versions(),
             "date": _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat(),
             "study": study.protocol.name, "title": study.protocol.model.study.title,
-            "exclusion_rules": rules, "n_participants_recorded": int(len(ours)),
+            "exclusion_rules": rules, "simulated_included": study.simulated_included,
+            "n_participants_recorded": int(len(ours)),
             "n_participants_excluded": int(ours["excluded"].sum())}
 
 

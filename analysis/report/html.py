@@ -52,6 +52,17 @@ dl.meta dd { margin: 0; word-break: break-all; }
 nav ol { columns: 2; font-size: 0.95rem; }
 code { font-size: 0.88em; background: #f4f4f4; padding: 0 0.2em; }
 .refs li { margin-bottom: 0.35rem; }
+@media print {
+  body { max-width: none; padding: 0; font-size: 9pt; }
+  .scroll { max-height: none; overflow: visible; border: none; }
+  table { width: 100%; font-size: 7pt; }
+  th { position: static; }
+  td.num { white-space: normal; }
+  td.note { min-width: 0; }
+  td img { width: 28px; height: 28px; }
+  tr, figure { break-inside: avoid; }
+  h2, h3 { break-after: avoid; }
+}
 """
 
 
@@ -85,10 +96,14 @@ def missing_word(column: str, note: str, estimable: bool) -> str:
 
 
 def _number(value: float, digits: int) -> str:
+    """``value`` with ``digits`` decimals, never in scientific notation: a value too small to show that way
+    gets two significant digits (up to 6 decimals), so that ``-0.0081`` does not read ``-0.01`` or ``-8.06e-03``
+    beside a ``0.18``."""
     if math.isinf(value):
         return "∞" if value > 0 else "-∞"
-    if value != 0 and abs(value) < 10 ** -digits:
-        return f"{value:.2e}"
+    if value != 0 and abs(value) < 0.5 * 10 ** -digits:
+        decimals = min(6, 1 - math.floor(math.log10(abs(value))))
+        return f"{value:.{decimals}f}"
     if abs(value) >= 1000:
         return f"{value:,.0f}"
     return f"{value:.{digits}f}"

@@ -61,9 +61,8 @@ def _settings_table(results: AnalysisResults, study: StudyData) -> pd.DataFrame:
         rows.append({"setting": key, "value": shown, "source": where})
     for key, value in results.provenance.get("exclusion_rules", {}).items():
         rows.append({"setting": f"exclusions.{key}", "value": _plain_text(value),
-                     "source": "[analysis.exclusions]" + (" (overridden by --include-simulated)"
-                                                          if key == "exclude_simulated" and any(
-                                                              "--include-simulated" in n for n in study.notes)
+                     "source": "[analysis.exclusions]" + (f" (overridden by {study.simulated_included})"
+                                                          if key == "exclude_simulated" and study.simulated_included
                                                           else "")})
     out = pd.DataFrame(rows)
     out["estimable"] = True

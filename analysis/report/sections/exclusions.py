@@ -4,7 +4,7 @@ and every participant.
 
 from __future__ import annotations
 
-from ..html import Column, download_html, table_html
+from ..html import Column, download_html, esc, table_html
 from ..page import LEGEND, Page, note_col
 
 
@@ -16,7 +16,8 @@ def section(page: Page) -> str:
             "the table below; each participant and each trial is counted once, at the first rule that leaves "
             "it out. Rows recorded under another protocol version are reported and left out first.")
     rules = page.results.provenance.get("exclusion_rules", {})
-    rules_html = "<ol>" + "".join(f"<li>{i}</li>" for i in _rules_in_words(rules)) + "</ol>"
+    who = page.results.provenance.get("simulated_included", "")
+    rules_html = "<ol>" + "".join(f"<li>{i}</li>" for i in _rules_in_words(rules, who)) + "</ol>"
     flow = table_html(page.tables["exclusions"], [
         Column("step", "step", kind="int"), Column("criterion", "criterion"), Column("rule", "rule"),
         Column("participants_excluded", "participants out", kind="int"),
@@ -49,14 +50,16 @@ def section(page: Page) -> str:
                         + download_html("excluded_rows", page.tables["excluded_rows"].to_csv(index=False)) + "</p>")
 
 
-def _rules_in_words(rules: dict) -> list[str]:
-    """Each exclusion rule (the provenance's ``exclusion_rules``; a missing one at its default) as a sentence."""
+def _rules_in_words(rules: dict, who: str = "") -> list[str]:
+    """Each exclusion rule (the provenance's ``exclusion_rules``; a missing one at its default) as a sentence;
+    ``who``: who kept the simulated participants against the protocol (the report's caller), if anyone."""
     items = []
     if rules.get("exclude_simulated", True):
         items.append("participants whose rows are marked <code>simulated</code> (not people) are left out;")
     else:
-        items.append("simulated participants are <b>kept</b> (<code>exclude_simulated</code> false or "
-                     "<code>--include-simulated</code>);")
+        items.append(f"simulated participants are <b>kept</b> ({esc(who)}, although the protocol's "
+                     "<code>exclude_simulated</code> is true);" if who else
+                     "simulated participants are <b>kept</b> (<code>exclude_simulated</code> is false);")
     items.append("participants whose session is not <code>complete</code> are left out;" if
                  rules.get("exclude_incomplete", True) else "incomplete sessions are <b>kept</b>;")
     mp = float(rules.get("min_attention_pass", 1.0))

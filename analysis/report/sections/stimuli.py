@@ -28,7 +28,10 @@ def section(page: Page) -> str:
         + (f", or when it is not recognised above chance (p &ge; {page.alpha:g})"
            if page.config.get("require_above_chance") else "")
         + ". Faces without an intended label (morphs, domain-map points) are listed with their modal label and "
-          "never flagged; stimuli of the set that nobody saw are listed too.")
+          "never flagged; stimuli of the set that nobody saw are listed too. Rows are sorted by emotion, in the "
+          f"label order of every table ({esc(', '.join(page.labels))}), then by recognition from lowest to "
+          "highest (the stimuli most in need of a look first), then by stimulus id; within an emotion, stimuli "
+          "nobody saw come last, and faces without an intended label after every emotion.")
     if table is None:
         return page.section("stimuli", "Per-stimulus table", lead, page.skipped("stimuli"))
     content = ""
