@@ -11,7 +11,9 @@ and their sources are in each module's docstring):
   c (:mod:`~analysis.scores.detection`), Cohen's and Fleiss' kappa (:mod:`~analysis.scores.agreement`),
   ratings (:mod:`~analysis.scores.ratings`), the per-stimulus screening table (:mod:`~analysis.scores.stimuli`);
 * :mod:`analysis.models` -- psychometric functions of intensity (:mod:`~analysis.models.psychometric`,
-  shapes in :mod:`~analysis.models.functions`) and factor effects (:mod:`~analysis.models.effects`);
+  shapes in :mod:`~analysis.models.functions`, the Bayesian fit in :mod:`~analysis.models.schutt2016`, the
+  maximum-likelihood one in :mod:`~analysis.models.wichmann2001`) and factor effects
+  (:mod:`~analysis.models.effects`);
 * :mod:`analysis.domain` -- choice proportions and recognition over the domain control map;
 * :mod:`analysis.run` -- :func:`~analysis.run.analyse`, every table that applies from one
   :class:`~analysis.run.AnalysisConfig`, as :class:`~analysis.run.AnalysisResults` that round-trip through JSON;

@@ -21,7 +21,8 @@ PUBLIC = ["analysis.scores", "analysis.models", "analysis.simulate", "analysis.t
           "analysis.errors", "analysis.scores.hits", "analysis.scores.confusion", "analysis.scores.unbiased",
           "analysis.scores.detection", "analysis.scores.agreement", "analysis.scores.ratings",
           "analysis.scores.stimuli", "analysis.models.functions", "analysis.models.psychometric",
-          "analysis.models.effects", "analysis.domain", "analysis.run", "analysis.simulate.observer"]
+          "analysis.models.effects", "analysis.models.schutt2016", "analysis.models.wichmann2001", "analysis.domain",
+          "analysis.run", "analysis.simulate.observer"]
 
 
 def test_the_package_is_documented_and_imports_nothing_itself():

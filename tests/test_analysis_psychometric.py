@@ -264,3 +264,7 @@ def test_bad_method_and_lapse_range_are_errors():
         psychometric_fits(frame, method="mle")
     with pytest.raises(AnalysisError, match="max_lapse"):
         psychometric_fits(frame, max_lapse=0.9)  # with 1/k = 0.25 the curve could not rise
+    from analysis.run import AnalysisConfig
+
+    with pytest.raises(AnalysisError, match="unknown psychometric_method 'mle'; valid values: bayes, ml-bootstrap"):
+        AnalysisConfig(psychometric_method="mle")
