@@ -631,3 +631,12 @@ def test_the_stimulus_order_is_stated(mixed):
     text = (mixed["report"] / "report.html").read_text()
     assert "Rows are sorted by emotion, in the label order of every table (anger, fear, happiness, sadness, " \
            "neutral), then by recognition from lowest to highest" in text
+
+
+def test_the_settings_say_how_the_psychometric_functions_were_fitted(mixed):
+    settings = pd.read_csv(mixed["report"] / "tables" / "settings.csv", keep_default_na=False).set_index("setting")
+    assert settings.loc["psychometric_method", "value"] == "bayes"
+    assert settings.loc["psychometric_method", "source"].startswith("facsim's default, not a protocol setting")
+    text = (mixed["report"] / "report.html").read_text()
+    assert "Fitted the Bayesian way, as psignifit 4 does (Sch&uuml;tt et al. 2016)" in text
+    assert "Sch&uuml;tt, H. H., Harmeling, S., Macke, J. H., &amp; Wichmann, F. A. (2016)" in text

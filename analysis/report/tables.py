@@ -56,6 +56,8 @@ def _settings_table(results: AnalysisResults, study: StudyData) -> pd.DataFrame:
         where = "[analysis]" if key in type(section).model_fields else "derived from the protocol"
         if key == "factors" and section.factors is None:
             where = "derived: the factors the design crosses at two or more levels"
+        if key == "psychometric_method":
+            where = "facsim's default, not a protocol setting (Python: analyse(..., psychometric_method='ml-bootstrap'))"
         if key == "labels":
             where = "derived: the protocol's response labels"
         rows.append({"setting": key, "value": shown, "source": where})
