@@ -268,3 +268,20 @@ def test_bad_method_and_lapse_range_are_errors():
 
     with pytest.raises(AnalysisError, match="unknown psychometric_method 'mle'; valid values: bayes, ml-bootstrap"):
         AnalysisConfig(psychometric_method="mle")
+
+
+@pytest.mark.parametrize("function", ["logistic", "weibull"])
+def test_credible_intervals_cover_threshold_and_slope(function):
+    """A curve the design brackets: the Bayesian fit identifies it and its 95 % credible intervals cover the
+    truth at about their level over 40 simulated studies (participants alike: the pooled binomial model holds)."""
+    truth = Psychometric(0.45, 2.0, 0.03)
+    obs = Observer(LABELS, {"anger": truth, "fear": 0.7, "happiness": 0.7, "neutral": 0.7}, function=function)
+    tr = factorial_trials(["anger"], [0.1, 0.2, 0.3, 0.4, 0.5, 0.7, 1.0], neutral=False, repetitions=6)
+    covered = {"threshold": 0, "slope": 0}
+    for r in range(REPS):
+        fit = psychometric_fits(obs.simulate(tr, 20, seed=2000 + r), function=function)
+        fit = fit[fit.emotion == "anger"].set_index("parameter")
+        for p in covered:
+            row = fit.loc[p]
+            covered[p] += row["identified"] == "yes" and row["ci_low"] <= getattr(truth, p) <= row["ci_high"]
+    assert min(covered.values()) >= MIN_COVERED, covered

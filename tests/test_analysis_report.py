@@ -640,3 +640,18 @@ def test_the_settings_say_how_the_psychometric_functions_were_fitted(mixed):
     text = (mixed["report"] / "report.html").read_text()
     assert "Fitted the Bayesian way, as psignifit 4 does (Sch&uuml;tt et al. 2016)" in text
     assert "Sch&uuml;tt, H. H., Harmeling, S., Macke, J. H., &amp; Wichmann, F. A. (2016)" in text
+
+
+def test_a_label_never_shown_has_its_row_on_the_page(mixed, analysis_kit, tmp_path):
+    from analysis.report import make_report
+
+    rows = mixed["rows"][mixed["rows"]["correct_label"] != "sadness"]  # sadness is offered, never shown
+    export = analysis_kit.write_export(rows, tmp_path / "export", mixed["protocol"].name)
+    out = make_report(mixed["protocol"], export, mixed["stimuli"], tmp_path / "report")
+    for name in ("hit_rates", "unbiased_hit_rates", "signal_detection", "unbiased_hit_rate_tests"):
+        table = pd.read_csv(out / "tables" / f"{name}.csv", keep_default_na=False)
+        sad = table[table["emotion"] == "sadness"]
+        assert len(sad) and sad["note"].str.startswith("not estimable: never shown: no face of sadness").all(), name
+    page = analysis_kit.parse_page(out / "report.html")
+    cells = [c for _, c in page.cells]
+    assert any(c.startswith("not estimable: never shown: no face of sadness") for c in cells)

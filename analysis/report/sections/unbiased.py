@@ -74,6 +74,9 @@ def _by_emotion(emotions: list, h: pd.DataFrame, u: pd.DataFrame, t: "pd.DataFra
     rows = []
     for e in emotions:
         hr = h[h["emotion"] == e].iloc[0]
+        if not hr["estimable"] and "never shown" in hr["note"]:  # every cell of the row is empty, for one reason
+            rows.append({"emotion": e, "note": hr["note"], "estimable": False})
+            continue
         row = {"emotion": e, "H": hr["estimate"], "H_lo": hr["ci_low"], "H_hi": hr["ci_high"]}
         notes = [hr["note"]] if hr["note"] else []
         for lev, key in (("participant mean", "pm"), ("pooled", "po")):
