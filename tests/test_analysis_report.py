@@ -609,9 +609,9 @@ def test_the_exclusion_flow_notes_have_no_stray_separator():
 def test_every_row_and_column_prints(mixed):
     from analysis.report.html import STYLE
 
-    print_css = STYLE[STYLE.index("@media print"):]
-    for rule in (".scroll { max-height: none; overflow: visible;", "th { position: static; }",
-                 "td.num { white-space: normal; }"):
+    print_css = STYLE[STYLE.index("@page"):]
+    for rule in ("@page { size: A4 landscape; margin: 12mm; }", ".scroll { max-height: none; overflow: visible;",
+                 "th { position: static; }", "td:not(.num) { overflow-wrap: anywhere; }"):
         assert rule in print_css, rule
     text = (mixed["report"] / "report.html").read_text()
     assert "@media print" in text  # the page carries it, under the page's own style hash
@@ -655,3 +655,17 @@ def test_a_label_never_shown_has_its_row_on_the_page(mixed, analysis_kit, tmp_pa
     page = analysis_kit.parse_page(out / "report.html")
     cells = [c for _, c in page.cells]
     assert any(c.startswith("not estimable: never shown: no face of sadness") for c in cells)
+
+
+def test_printing_hides_no_row_or_column(mixed, new_page):
+    """In Chromium under print media, at the width the page's landscape A4 leaves inside its 12 mm margins
+    (1032 px), no table box keeps a row or a column out of sight (on screen the long tables scroll in their box)."""
+    page, _ = new_page(1032, 700)
+    page.goto((mixed["report"] / "report.html").resolve().as_uri())
+    hidden = "[...document.querySelectorAll('.scroll')].filter(e => e.scrollHeight > e.clientHeight + 1 " \
+             "|| e.scrollWidth > e.clientWidth + 1).length"
+    assert page.evaluate(hidden) > 0  # on screen the participants' and the stimuli's tables scroll
+    page.emulate_media(media="print")
+    assert page.evaluate(hidden) == 0
+    page.pdf(path=str(mixed["root"] / "report.pdf"))  # and the page prints
+    assert (mixed["root"] / "report.pdf").stat().st_size > 10_000

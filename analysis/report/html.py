@@ -52,12 +52,15 @@ dl.meta dd { margin: 0; word-break: break-all; }
 nav ol { columns: 2; font-size: 0.95rem; }
 code { font-size: 0.88em; background: #f4f4f4; padding: 0 0.2em; }
 .refs li { margin-bottom: 0.35rem; }
+@page { size: A4 landscape; margin: 12mm; }
 @media print {
   body { max-width: none; padding: 0; font-size: 9pt; }
   .scroll { max-height: none; overflow: visible; border: none; }
   table { width: 100%; font-size: 7pt; }
   th { position: static; }
-  td.num { white-space: normal; }
+  th, td { padding: 0.1rem 0.25rem; }
+  td:not(.num) { overflow-wrap: anywhere; }
+  td.num { white-space: nowrap; }
   td.note { min-width: 0; }
   td img { width: 28px; height: 28px; }
   tr, figure { break-inside: avoid; }
