@@ -12,7 +12,8 @@ emotions at five intensities x three tints x two skin tones, neutral on each, an
 participants as it takes to reach ``--rows`` (948 for a million). Then, timed one by one on that table:
 :func:`analysis.trials.prepare_trials` (checking and coding the rows, once) and every table of
 :data:`analysis.run.TABLES`, with ``--n-boot`` participant resamples where a table bootstraps (Hu, d' and c,
-both kappas, the psychometric fits), the effects by GEE. ``total`` = preparation + every table; the run
+both kappas, Fleiss' twice: every showing and first showings), the psychometric fits from their
+Bayesian posteriors (no resamples), the effects by GEE. ``total`` = preparation + every table; the run
 fails (exit status 1) when it exceeds ``--budget`` seconds.
 
 The Bayesian mixed model (``factor_effects(method="bayes-mixed")``) works on trial rows, not counts, and is
