@@ -267,14 +267,25 @@ def group_codes(trials: Trials, by: "Sequence[str] | str | None", needed_by: str
     by = [by] if isinstance(by, str) else list(by)
     columns = ["correct_label" if b == "emotion" else b for b in by]
     require_columns(trials.frame, columns, needed_by)
-    frame = trials.frame[columns]
-    if "correct_label" in columns:
-        frame = frame.assign(correct_label=pd.Categorical(frame["correct_label"].astype("string"),
-                                                          categories=list(trials.labels)))
-    grouped = frame.groupby(columns, dropna=False, sort=True, observed=True)
+    grouped = trials.frame.groupby(columns, dropna=False, sort=True)
     codes = grouped.ngroup().to_numpy(dtype=np.int64)
     first = np.full(int(codes.max()) + 1 if len(codes) else 0, -1, dtype=np.int64)
     first[codes[::-1]] = np.arange(len(codes))[::-1]
     keys = trials.frame.iloc[first][columns].reset_index(drop=True)
+    if "correct_label" in columns and len(keys):
+        # the groups in label order rather than alphabetical: re-sort the (few) keys, then renumber the rows
+        rank = {lab: i for i, lab in enumerate(trials.labels)}
+        ordinals = []
+        for c in columns:
+            if c == "correct_label":
+                ordinals.append(keys[c].map(lambda v: rank.get(v, len(rank))).to_numpy(np.int64))
+            else:
+                o, _ = pd.factorize(keys[c], sort=True, use_na_sentinel=True)
+                ordinals.append(np.where(o < 0, o.max() + 1, o))
+        order = np.lexsort(ordinals[::-1])
+        renumber = np.empty(len(order), dtype=np.int64)
+        renumber[order] = np.arange(len(order))
+        codes = renumber[codes]
+        keys = keys.iloc[order].reset_index(drop=True)
     keys.columns = by
     return codes, keys
