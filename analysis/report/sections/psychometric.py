@@ -72,10 +72,11 @@ def section(page: Page) -> str:
                 + (f" Not fitted: {esc(why)}." if unfitted else ""))
         content += page.part_heading(level) + table_html(f, [
             Column("emotion", "emotion"), Column("parameter", "parameter"), Column("estimate", "estimate"),
-            ci(title=f"{page.level} CI"), Column("identified", "identified"), Column("bound", "bound"),
+            ci(title=f"{page.level} CI"), Column("identified", "identified"),
+            Column(lambda r: _bound(r.get("bound")), "bound", css="num"),
             Column("n", "trials", kind="int"), Column("n_levels", "levels", kind="int"),
             Column(lambda r: f"{r['x_min']:g} to {r['x_max']:g}" if r.get("x_min") == r.get("x_min") else None,
-                   "tested", missing_as="x_min"),
+                   "tested", missing_as="x_min", css="num"),
             Column("n_participants", "participants", kind="int"), Column("deviance", "deviance", digits=2),
             note_col()])
     content += (f"<p class=\"tablefoot\">{LEGEND} {page.download('psychometric_fits')}; points: "
@@ -85,3 +86,8 @@ def section(page: Page) -> str:
                 + (f"; hit rates per intensity: {page.download('hit_rates_by_intensity')}"
                    if "hit_rates_by_intensity" in page.tables else "") + "</p>")
     return page.section("psychometric", "Psychometric functions", lead, content)
+
+
+def _bound(value) -> str:
+    """A one-sided bound (``"<= 0.505"``) as the page shows it (``≤ 0.505``); ``""`` where there is none."""
+    return value.replace("<=", "≤").replace(">=", "≥") if isinstance(value, str) else ""
