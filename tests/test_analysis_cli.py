@@ -225,6 +225,17 @@ def test_simulated_participants_can_be_included(stored, tmp_path):
     assert "simulated participants are included (--include-simulated)" in text
 
 
+def test_the_report_names_who_kept_the_simulated_participants(stored, tmp_path):
+    from analysis.report import make_report
+
+    who = "the demo, whose participants are all simulated"
+    make_report(stored["protocol"], stored["export"], stored["stimuli"], tmp_path / "r", include_simulated=who)
+    text = (tmp_path / "r" / "report.html").read_text()
+    assert f"simulated participants are included ({who})" in text
+    assert f"simulated participants are <b>kept</b> ({who}, although" in text
+    assert "--include-simulated" not in text  # nobody typed it
+
+
 def test_an_earlier_protocol_version_can_be_admitted(stored, tmp_path):
     result = run_cli(stored["protocol"], "--data", stored["export"], "--stimuli", stored["stimuli"], "-o",
                      tmp_path / "r", "--accept-hash", "b" * 64)
@@ -265,7 +276,8 @@ def test_a_realistic_study_recovers_what_was_simulated(alkawaz):
     for emotion, threshold in ALKAWAZ_THRESHOLDS.items():
         row = fits[(fits["emotion"] == emotion) & (fits["parameter"] == "threshold")].iloc[0]
         assert abs(row["estimate"] - threshold) < 0.12, (emotion, row["estimate"])
-        assert row["ci_low"] < row["estimate"] < row["ci_high"] and row["n_boot"] == 2000
+        assert row["ci_low"] < row["estimate"] < row["ci_high"] and row["identified"] == "yes"
+        assert row["n_boot"] == 0 and "credible interval" in row["ci_method"]  # the Bayesian fit: no resamples
     hu = pd.read_csv(out / "tables" / "unbiased_hit_rates.csv")
     assert set(hu["level"]) == {"participant mean", "pooled"} and hu["estimable"].all()
     tests = pd.read_csv(out / "tables" / "unbiased_hit_rate_tests.csv")

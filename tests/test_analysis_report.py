@@ -588,3 +588,84 @@ def test_an_empty_cell_says_why_it_is_empty():
     assert missing_word("sd", "sd: not applicable (see the participant-mean row)", True) == "n/a"
     assert cell(0.00042, "p", kind="p") == ("< 0.001", "num") and cell(1234.5, "n")[0] == "1,234"
     assert cell("<b>", "label") == ("&lt;b&gt;", "") and cell(True) == ("yes", "")
+
+
+# --------------------------------------------------------------------------------- what a reader of the page sees
+def test_a_header_only_table_is_called_empty():
+    empty = study_frame().iloc[:0]
+    with pytest.raises(AnalysisError, match=r"^t\.tsv: the table is empty: it has its columns but no rows") as err:
+        apply_exclusions(empty, None, protocol_hash=H, source="t.tsv")
+    assert "protocol(s)" not in str(err.value)
+
+
+def test_the_exclusion_flow_notes_have_no_stray_separator():
+    flow = apply_exclusions(study_frame(), None, protocol_hash=H).flow.set_index("criterion")
+    note = flow.loc["failed attention checks", "note"]
+    assert note == "an unanswered check counts as failed" or not note.startswith(";"), note
+    for n in flow["note"]:
+        assert not n.startswith(";") and not n.endswith(";") and "; ;" not in n, n
+
+
+def test_every_row_and_column_prints(mixed):
+    from analysis.report.html import STYLE
+
+    print_css = STYLE[STYLE.index("@page"):]
+    for rule in ("@page { size: A4 landscape; margin: 12mm; }", ".scroll { max-height: none; overflow: visible;",
+                 "th { position: static; }", "td:not(.num) { overflow-wrap: anywhere; }"):
+        assert rule in print_css, rule
+    text = (mixed["report"] / "report.html").read_text()
+    assert "@media print" in text  # the page carries it, under the page's own style hash
+
+
+def test_no_number_is_written_in_scientific_notation(mixed):
+    from analysis.report.html import cell
+
+    assert cell(-0.00806, digits=2)[0] == "-0.01" and cell(0.0049, digits=2)[0] == "0.0049"
+    assert cell(-8.06e-5, digits=3)[0] == "-0.000081"
+    text = (mixed["report"] / "report.html").read_text()
+    cells = re.findall(r"<td[^>]*>([^<]*)</td>", text)
+    assert not [c for c in cells if re.search(r"\d[eE][-+]\d", c)]
+
+
+def test_the_stimulus_order_is_stated(mixed):
+    text = (mixed["report"] / "report.html").read_text()
+    assert "Rows are sorted by emotion, in the label order of every table (anger, fear, happiness, sadness, " \
+           "neutral), then by recognition from lowest to highest" in text
+
+
+def test_the_settings_say_how_the_psychometric_functions_were_fitted(mixed):
+    settings = pd.read_csv(mixed["report"] / "tables" / "settings.csv", keep_default_na=False).set_index("setting")
+    assert settings.loc["psychometric_method", "value"] == "bayes"
+    assert settings.loc["psychometric_method", "source"].startswith("facsim's default, not a protocol setting")
+    text = (mixed["report"] / "report.html").read_text()
+    assert "Fitted the Bayesian way, as psignifit 4 does (Sch&uuml;tt et al. 2016)" in text
+    assert "Sch&uuml;tt, H. H., Harmeling, S., Macke, J. H., &amp; Wichmann, F. A. (2016)" in text
+
+
+def test_a_label_never_shown_has_its_row_on_the_page(mixed, analysis_kit, tmp_path):
+    from analysis.report import make_report
+
+    rows = mixed["rows"][mixed["rows"]["correct_label"] != "sadness"]  # sadness is offered, never shown
+    export = analysis_kit.write_export(rows, tmp_path / "export", mixed["protocol"].name)
+    out = make_report(mixed["protocol"], export, mixed["stimuli"], tmp_path / "report")
+    for name in ("hit_rates", "unbiased_hit_rates", "signal_detection", "unbiased_hit_rate_tests"):
+        table = pd.read_csv(out / "tables" / f"{name}.csv", keep_default_na=False)
+        sad = table[table["emotion"] == "sadness"]
+        assert len(sad) and sad["note"].str.startswith("not estimable: never shown: no face of sadness").all(), name
+    page = analysis_kit.parse_page(out / "report.html")
+    cells = [c for _, c in page.cells]
+    assert any(c.startswith("not estimable: never shown: no face of sadness") for c in cells)
+
+
+def test_printing_hides_no_row_or_column(mixed, new_page):
+    """In Chromium under print media, at the width the page's landscape A4 leaves inside its 12 mm margins
+    (1032 px), no table box keeps a row or a column out of sight (on screen the long tables scroll in their box)."""
+    page, _ = new_page(1032, 700)
+    page.goto((mixed["report"] / "report.html").resolve().as_uri())
+    hidden = "[...document.querySelectorAll('.scroll')].filter(e => e.scrollHeight > e.clientHeight + 1 " \
+             "|| e.scrollWidth > e.clientWidth + 1).length"
+    assert page.evaluate(hidden) > 0  # on screen the participants' and the stimuli's tables scroll
+    page.emulate_media(media="print")
+    assert page.evaluate(hidden) == 0
+    page.pdf(path=str(mixed["root"] / "report.pdf"))  # and the page prints
+    assert (mixed["root"] / "report.pdf").stat().st_size > 10_000

@@ -56,14 +56,15 @@ def _settings_table(results: AnalysisResults, study: StudyData) -> pd.DataFrame:
         where = "[analysis]" if key in type(section).model_fields else "derived from the protocol"
         if key == "factors" and section.factors is None:
             where = "derived: the factors the design crosses at two or more levels"
+        if key == "psychometric_method":
+            where = "facsim's default, not a protocol setting (Python: analyse(..., psychometric_method='ml-bootstrap'))"
         if key == "labels":
             where = "derived: the protocol's response labels"
         rows.append({"setting": key, "value": shown, "source": where})
     for key, value in results.provenance.get("exclusion_rules", {}).items():
         rows.append({"setting": f"exclusions.{key}", "value": _plain_text(value),
-                     "source": "[analysis.exclusions]" + (" (overridden by --include-simulated)"
-                                                          if key == "exclude_simulated" and any(
-                                                              "--include-simulated" in n for n in study.notes)
+                     "source": "[analysis.exclusions]" + (f" (overridden by {study.simulated_included})"
+                                                          if key == "exclude_simulated" and study.simulated_included
                                                           else "")})
     out = pd.DataFrame(rows)
     out["estimable"] = True
