@@ -11,6 +11,7 @@ import json
 import re
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -382,6 +383,25 @@ def test_a_missing_exclusion_column_is_named():
 
 
 # ------------------------------------------------------------------------------------------------ the report
+def test_the_report_tables_write_every_float_in_full_after_colour_is_imported(mixed):
+    """colour-science switches numpy to its legacy printing on import, under which pandas writes 12 significant
+    digits; the report's CSV tables read back as exactly the floats of their JSON twins."""
+    import sys
+
+    assert "colour" in sys.modules  # the study's stimuli were rendered in this process
+    out = mixed["report"]
+    checked = 0
+    for path in (out / "tables").glob("*.csv"):
+        csv = pd.read_csv(path, keep_default_na=False)
+        table = from_jsonable(json.loads(path.with_suffix(".json").read_text()))
+        for column in table.columns:
+            if pd.api.types.is_float_dtype(table[column]) and pd.api.types.is_float_dtype(csv[column]):
+                assert np.array_equal(csv[column].to_numpy(), table[column].to_numpy(), equal_nan=True), \
+                    (path.name, column)
+                checked += 1
+    assert checked > 20
+
+
 def test_the_report_folder_holds_every_table_as_csv_and_json(mixed):
     out = mixed["report"]
     assert sorted(p.name for p in out.iterdir()) == ["figures", "report.html", "results.json", "tables"]

@@ -27,7 +27,7 @@ import shutil
 from collections.abc import Iterable
 from pathlib import Path
 
-from stimuli.output.files import check_replaceable, partial_folder, replace_folder
+from stimuli.output.files import check_replaceable, csv_text, partial_folder, replace_folder
 from stimuli.versions import facsim_version, package_version
 from stimuli.protocol import Protocol, load_protocol
 from study.plan.conditions import blocks_shown
@@ -220,7 +220,7 @@ def write_report(results: AnalysisResults, study: StudyData, out_dir) -> Path:
         (tmp / "tables").mkdir()
         (tmp / "figures").mkdir()
         for name, table in tables.items():
-            (tmp / "tables" / f"{name}.csv").write_text(table.to_csv(index=False, lineterminator="\n"),
+            (tmp / "tables" / f"{name}.csv").write_text(csv_text(table),
                                                        encoding="utf-8")
             (tmp / "tables" / f"{name}.json").write_text(json.dumps(to_jsonable(table), allow_nan=False) + "\n",
                                                         encoding="utf-8")

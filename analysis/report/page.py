@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import pandas as pd
 
+from stimuli.output.files import csv_text
+
 from ..load import StudyData
 from ..run import AnalysisResults
 from . import figures as fg
@@ -72,7 +74,7 @@ class Page:
 
     def download(self, name: str) -> str:
         """``Download:`` and a link to the report table ``name`` as CSV."""
-        return "Download: " + download_html(name, self.tables[name].to_csv(index=False, lineterminator="\n"))
+        return "Download: " + download_html(name, csv_text(self.tables[name]))
 
     def parts(self, name: str) -> list:
         """``(level or None, rows)`` of the result table ``name`` per level of ``split_by`` (none: no table)."""

@@ -4,6 +4,8 @@ and every participant.
 
 from __future__ import annotations
 
+from stimuli.output.files import csv_text
+
 from ..html import Column, download_html, esc, table_html
 from ..page import LEGEND, Page, note_col
 
@@ -47,7 +49,7 @@ def section(page: Page) -> str:
                         rules_html + "<h3>Exclusion flow</h3>" + flow + page.download("exclusions") +
                         f"<h3>Every participant ({len(parts)})</h3>" + ptab + f"<p class=\"tablefoot\">{LEGEND} "
                         + page.download("participants") + "; every excluded row with its reason: "
-                        + download_html("excluded_rows", page.tables["excluded_rows"].to_csv(index=False)) + "</p>")
+                        + download_html("excluded_rows", csv_text(page.tables["excluded_rows"])) + "</p>")
 
 
 def _rules_in_words(rules: dict, who: str = "") -> list[str]:

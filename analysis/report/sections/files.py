@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import pandas as pd
 
+from stimuli.output.files import csv_text
+
 from ..html import Column, download_html, esc, table_html
 from ..page import Page
 
@@ -16,7 +18,7 @@ def section(page: Page) -> str:
     rows = []
     for name, table in page.tables.items():
         rows.append({"table": name, "rows": len(table), "columns": len(table.columns),
-                     "download": download_html(name, table.to_csv(index=False, lineterminator="\n")),
+                     "download": download_html(name, csv_text(table)),
                      "estimable": True, "note": ""})
     listing = table_html(pd.DataFrame(rows), [Column("table", "table"), Column("rows", "rows", kind="int"),
                                               Column("columns", "columns", kind="int"),
