@@ -153,6 +153,11 @@ class SetPlan:
         A manifest was in the folder (readable or not).
     up_to_date : bool
         That manifest lists exactly the kept rows, unchanged.
+    listed_hashes : frozenset of str
+        The protocol hashes the folder's manifest lists (empty for a new folder); another protocol's set when
+        one differs from ``protocol_hash`` (:attr:`other_protocols`).
+    stale_files : list of str
+        The image and sidecar files of the ``stale`` rows, relative to the folder.
     """
 
     folder: Path
@@ -166,10 +171,7 @@ class SetPlan:
     rewrite_sidecars: list[dict] = field(default_factory=list)
     had_manifest: bool = False  # a manifest was there (readable or not)
     up_to_date: bool = False    # ... and it lists exactly the kept rows, unchanged
-    #: the protocol hashes the folder's manifest lists (empty for a new folder): another protocol's set
-    #: when one differs from ``protocol_hash``
     listed_hashes: frozenset = frozenset()
-    #: the image and sidecar files of the ``stale`` rows, relative to the folder
     stale_files: list[str] = field(default_factory=list)
 
     @property
@@ -698,6 +700,9 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
     stop_signals : sequence of int
         Signals that stop the run gracefully (``interrupted`` then true).
 
+    remove_stale : bool
+        Delete the image and sidecar files of the rows the manifest drops, once it no longer lists them
+        (``facsim stimuli --replace``).
     Returns
     -------
     SetResult
