@@ -699,10 +699,10 @@ def render_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash
         Called with the :class:`SetPlan` before anything is written; it may raise to stop.
     stop_signals : sequence of int
         Signals that stop the run gracefully (``interrupted`` then true).
-
     remove_stale : bool
         Delete the image and sidecar files of the rows the manifest drops, once it no longer lists them
         (``facsim stimuli --replace``).
+
     Returns
     -------
     SetResult
