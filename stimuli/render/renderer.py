@@ -268,11 +268,12 @@ class FaceRenderer:
     def _uniform(self, name: str, value=None, data: bytes | None = None) -> None:
         """Set a uniform on every program that uses it (the GLSL compiler drops unused ones)."""
         for prog in self._programs():
-            if name in prog:
+            member = prog.get(name, None)  # (a dict look-up; ``name in prog`` walks every member)
+            if member is not None:
                 if data is not None:
-                    prog[name].write(data)
+                    member.write(data)
                 else:
-                    prog[name].value = value
+                    member.value = value
 
     def _set_static_uniforms(self) -> None:
         lm, ap = self.rig.landmarks, self.appearance
