@@ -54,6 +54,7 @@ __all__ = [
     "sidecar_path",
     "jsonable",
     "metadata_json",
+    "frame_pixels",
 ]
 
 #: extension -> (OpenImageIO format name, sample types it accepts, in order of preference)
@@ -264,6 +265,40 @@ def _unpremultiply(pixels: np.ndarray) -> np.ndarray:
         np.divide(out[..., :3], a, out=out[..., :3], where=a > 0)
     out[..., :3][np.broadcast_to(a <= 0, out[..., :3].shape)] = 0.0
     return out
+
+
+def frame_pixels(rgba_linear, *, dtype: str = "uint8", alpha: bool = True, premultiplied: bool = False) -> np.ndarray:
+    """The stored samples of a frame, exactly as :func:`write_image` stores them in a PNG or TIFF: ``(H, W, 4)``
+    (or ``(H, W, 3)`` without ``alpha``) sRGB code values of ``dtype`` (``uint8``, ``uint16``), the colour
+    divided by alpha first when ``premultiplied``. Clips (:mod:`stimuli.output.clips`) encode these, so a
+    lossless clip's frame equals the picture ``facsim render`` writes.
+
+    Parameters
+    ----------
+    rgba_linear : (H, W, 4) float
+        Linear light, top row first.
+    dtype : str
+        ``uint8`` or ``uint16``.
+    alpha : bool
+        Keep the alpha channel.
+    premultiplied : bool
+        The colour is premultiplied by alpha.
+
+    Returns
+    -------
+    numpy.ndarray
+        C-contiguous.
+
+    Raises
+    ------
+    ValueError, TypeError
+        Pixels that are not an ``(H, W, 4)`` float array.
+    """
+    pixels = _pixels(rgba_linear)
+    if premultiplied:
+        pixels = _unpremultiply(pixels)
+    stored = encode(pixels, str(dtype).lower())
+    return np.ascontiguousarray(stored if alpha else stored[..., :3])
 
 
 def _spec(oiio, shape: tuple[int, ...], dtype: str, fmt: str, description: str, software: str,
