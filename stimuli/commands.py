@@ -18,6 +18,7 @@ from .blend.domain_map import DEFAULT_POLES
 from .colour import format_skin_presets
 from .errors import FacsimError
 from .face import Expression, FaceSpec, parse_map_point, parse_morph, parse_poles, resolve
+from .facs.au_table import AU_TABLE
 from .facs.notation import parse_au
 from .motion import NATURAL_BLINK_RATE, Blinks, Phases, Timeline, parse_easing
 from .motion.timing import to_ms
@@ -179,6 +180,8 @@ def parse_au_timing(text: str) -> tuple[int, dict]:
         code_n = int(code.strip().upper().removeprefix("AU"))
     except ValueError:
         raise FacsimError(f"expected CODE:delay=MS,rise=MS,... (e.g. 6:delay=150), got {text!r}") from None
+    if code_n not in AU_TABLE:
+        raise FacsimError(f"unknown AU code {code_n} in {text!r} (see 'facsim au list')")
     values = {}
     for item in filter(None, (t.strip() for t in rest.split(","))):
         key, eq, value = item.partition("=")

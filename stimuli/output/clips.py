@@ -46,7 +46,7 @@ from .images import _check_directory, frame_pixels, metadata_json, sidecar_path,
 from .files import fsync_dir
 
 __all__ = ["CLIP_FORMATS", "ClipFormat", "ClipWriter", "check_clip_path", "clip_sidecar_path", "read_clip",
-           "FRAME_FOLDER"]
+           "FRAME_FOLDER", "rgb_to_yuv420", "yuv420_to_rgb"]
 
 FRAME_FOLDER = ""
 _FRAME_NAME = "frame_{:05d}.png"
@@ -246,7 +246,9 @@ class ClipWriter:
         import av
 
         frame = av.VideoFrame.from_ndarray(pixels, format="rgba" if self.alpha else "rgb24")
-        if self.format.pix_fmt == "yuv420p":
+        if self._stream.pix_fmt == "yuv420p":
+            frame = av.VideoFrame.from_ndarray(rgb_to_yuv420(pixels), format="yuv420p")
+        elif self.format.pix_fmt == "yuv420p":
             frame = frame.reformat(format=self._stream.pix_fmt, dst_colorspace="ITU709", dst_color_range="MPEG")
         elif self.format.container == "gif":
             frame = av.VideoFrame.from_ndarray((_gif_indices(pixels), _GIF_PALETTE), format="pal8")
@@ -318,6 +320,40 @@ class ClipWriter:
             self._tmp.unlink()
 
 
+# BT.709 with limited range, in numpy: swscale's fast conversions are biased by about half a code value each
+# way (-0.6 when encoding, -0.5 when decoding, measured on a face at 64 px), numpy's are correctly rounded
+_KR, _KB = 0.2126, 0.0722
+_KG = 1.0 - _KR - _KB
+
+
+def rgb_to_yuv420(rgb: np.ndarray) -> np.ndarray:
+    """``(H, W, 3+) uint8`` sRGB code values -> the ``(3H/2, W) uint8`` planes of BT.709 limited-range YUV
+    4:2:0 (chroma the mean of each 2 x 2 block), as :meth:`av.VideoFrame.from_ndarray` takes ``yuv420p``."""
+    x = rgb[..., :3].astype(np.float64) / 255.0
+    y = _KR * x[..., 0] + _KG * x[..., 1] + _KB * x[..., 2]
+    h, w = y.shape
+
+    def half(c):
+        return c.reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
+
+    cb, cr = half((x[..., 2] - y) / (2 * (1 - _KB))), half((x[..., 0] - y) / (2 * (1 - _KR)))
+    planes = [np.round(16 + 219 * y), np.round(128 + 224 * cb), np.round(128 + 224 * cr)]
+    return np.concatenate([p.ravel() for p in planes]).astype(np.uint8).reshape(h * 3 // 2, w)
+
+
+def yuv420_to_rgb(planes: np.ndarray) -> np.ndarray:
+    """The inverse of :func:`rgb_to_yuv420` (chroma repeated over each 2 x 2 block): ``(H, W, 3) uint8``."""
+    h, w = planes.shape[0] * 2 // 3, planes.shape[1]
+    flat = planes.ravel().astype(np.float64)
+    y = (flat[: h * w].reshape(h, w) - 16) / 219
+    cb, cr = ((flat[h * w * (4 + i) // 4: h * w * (5 + i) // 4].reshape(h // 2, w // 2) - 128) / 224
+              for i in (0, 1))
+    cb, cr = (np.repeat(np.repeat(c, 2, 0), 2, 1) for c in (cb, cr))
+    r, b = y + 2 * (1 - _KR) * cr, y + 2 * (1 - _KB) * cb
+    g = (y - _KR * r - _KB * b) / _KG
+    return np.clip(np.round(np.stack([r, g, b], -1) * 255), 0, 255).astype(np.uint8)
+
+
 # GIF: a fixed palette of 6 x 7 x 6 sRGB levels (252 colours) and a 4 x 4 ordered dither: deterministic,
 # frame by frame (no second pass over the clip), good enough for a preview in a document
 _GIF_LEVELS = np.array([6, 7, 6])
@@ -381,7 +417,10 @@ def read_clip(path: "str | os.PathLike", *, alpha: bool = False):
         raw = c.metadata.get("comment") or c.metadata.get("COMMENT") or ""
         stream = c.streams.video[0]
         for frame in c.decode(stream):
-            frames.append(frame.to_ndarray(format="rgba" if alpha else "rgb24"))
+            if frame.format.name == "yuv420p" and not alpha:
+                frames.append(yuv420_to_rgb(frame.to_ndarray()))
+            else:
+                frames.append(frame.to_ndarray(format="rgba" if alpha else "rgb24"))
             times.append(Fraction(frame.pts) * frame.time_base)
     try:
         metadata = json.loads(raw) if raw else {}
