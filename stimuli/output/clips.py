@@ -70,11 +70,11 @@ class ClipFormat:
 #: extension -> format (``""``: a folder of PNG frames).
 CLIP_FORMATS: dict[str, ClipFormat] = {
     ".webm": ClipFormat("webm", "libvpx-vp9", "yuv420p", "yuva420p", False, True,
-                        (("crf", "18"), ("b", "0"), ("deadline", "good"), ("cpu-used", "5"), ("row-mt", "1"))),
+                        (("crf", "18"), ("b", "0"), ("deadline", "realtime"), ("cpu-used", "8"), ("row-mt", "1"))),
     ".mp4": ClipFormat("mp4", "libx264", "yuv420p", None, False, True,
                        (("crf", "18"), ("preset", "fast")), (("movflags", "+faststart"),)),
     ".mkv": ClipFormat("matroska", "ffv1", "bgr0", "bgra", True, True, (("level", "3"), ("g", "1"))),
-    ".apng": ClipFormat("apng", "apng", "rgb24", "rgba", True, False, (), (("plays", "0"),)),
+    ".apng": ClipFormat("apng", "apng", "rgb24", "rgba", True, False, (("compression_level", "1"),), (("plays", "0"),)),
     ".gif": ClipFormat("gif", "gif", "pal8", None, False, False, (), (("loop", "0"),)),
     FRAME_FOLDER: ClipFormat("png", "png", "rgb24", "rgba", True, False),
 }
@@ -328,17 +328,19 @@ _KG = 1.0 - _KR - _KB
 
 def rgb_to_yuv420(rgb: np.ndarray) -> np.ndarray:
     """``(H, W, 3+) uint8`` sRGB code values -> the ``(3H/2, W) uint8`` planes of BT.709 limited-range YUV
-    4:2:0 (chroma the mean of each 2 x 2 block), as :meth:`av.VideoFrame.from_ndarray` takes ``yuv420p``."""
-    x = rgb[..., :3].astype(np.float64) / 255.0
-    y = _KR * x[..., 0] + _KG * x[..., 1] + _KB * x[..., 2]
-    h, w = y.shape
-
-    def half(c):
-        return c.reshape(h // 2, 2, w // 2, 2).mean(axis=(1, 3))
-
-    cb, cr = half((x[..., 2] - y) / (2 * (1 - _KB))), half((x[..., 0] - y) / (2 * (1 - _KR)))
-    planes = [np.round(16 + 219 * y), np.round(128 + 224 * cb), np.round(128 + 224 * cr)]
-    return np.concatenate([p.ravel() for p in planes]).astype(np.uint8).reshape(h * 3 // 2, w)
+    4:2:0 (chroma from the mean of each 2 x 2 block), as :meth:`av.VideoFrame.from_ndarray` takes ``yuv420p``."""
+    x = rgb[..., :3].astype(np.float32)
+    h, w = x.shape[:2]
+    y = x @ np.array([_KR, _KG, _KB], np.float32)
+    q = (x[0::2, 0::2] + x[0::2, 1::2] + x[1::2, 0::2] + x[1::2, 1::2]) * np.float32(0.25)  # chroma is linear
+    qy = q @ np.array([_KR, _KG, _KB], np.float32)
+    cb = (q[..., 2] - qy) * np.float32(224 / 255 / (2 * (1 - _KB)))
+    cr = (q[..., 0] - qy) * np.float32(224 / 255 / (2 * (1 - _KR)))
+    out = np.empty((h * 3 // 2, w), np.uint8)
+    out[:h] = np.rint(y * np.float32(219 / 255) + 16)
+    out[h:].reshape(-1)[: h * w // 4] = np.rint(cb + 128).ravel()
+    out[h:].reshape(-1)[h * w // 4:] = np.rint(cr + 128).ravel()
+    return out
 
 
 def yuv420_to_rgb(planes: np.ndarray) -> np.ndarray:
@@ -374,10 +376,14 @@ _GIF_PALETTE = _gif_palette()
 
 def _gif_indices(rgb: np.ndarray) -> np.ndarray:
     h, w = rgb.shape[:2]
-    steps = (_GIF_LEVELS - 1).astype(np.float32)
-    dither = np.tile(_BAYER, (h // 4 + 1, w // 4 + 1))[:h, :w, None]
-    q = np.clip(np.floor(rgb[..., :3].astype(np.float32) / 255 * steps + 0.5 + dither), 0, steps).astype(np.int32)
-    return np.ascontiguousarray((q[..., 0] * _GIF_LEVELS[1] + q[..., 1]) * _GIF_LEVELS[2] + q[..., 2], np.uint8)
+    dither = np.tile(_BAYER + np.float32(0.5), (h // 4 + 1, w // 4 + 1))[:h, :w]
+    index = np.zeros((h, w), np.float32)
+    for c, (levels, stride) in enumerate(zip(_GIF_LEVELS, (_GIF_LEVELS[1] * _GIF_LEVELS[2], _GIF_LEVELS[2], 1))):
+        q = rgb[..., c] * np.float32((levels - 1) / 255) + dither
+        np.floor(q, out=q)
+        np.clip(q, 0, levels - 1, out=q)
+        index += q * np.float32(stride)
+    return index.astype(np.uint8)
 
 
 def read_clip(path: "str | os.PathLike", *, alpha: bool = False):

@@ -297,8 +297,8 @@ def frame_pixels(rgba_linear, *, dtype: str = "uint8", alpha: bool = True, premu
     pixels = _pixels(rgba_linear)
     if premultiplied:
         pixels = _unpremultiply(pixels)
-    stored = encode(pixels, str(dtype).lower())
-    return np.ascontiguousarray(stored if alpha else stored[..., :3])
+    # colour channels are encoded one by one, so encoding only RGB gives the same codes as dropping alpha after
+    return encode(pixels if alpha else pixels[..., :3], str(dtype).lower())
 
 
 def _spec(oiio, shape: tuple[int, ...], dtype: str, fmt: str, description: str, software: str,
