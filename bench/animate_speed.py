@@ -4,7 +4,7 @@
 Usage::
 
     OPENBLAS_NUM_THREADS=1 python bench/animate_speed.py [--size 512] [--fps 30] [--rise 500 --apex 1000
-        --offset 500] [--formats .webm .mp4 .mkv .apng .gif] [--json out.json]
+        --offset 500] [--formats .webm .mp4 .mkv .apng .gif] [--rounds 3] [--json out.json]
 
 One timeline (``fear:E``, 500 ms rise, 1000 ms apex, 500 ms offset: a 2 s clip, 61 frames at 30 fps) and one
 :class:`~stimuli.render.renderer.FaceRenderer` (one GL context) for every row, in one run:
@@ -17,8 +17,11 @@ One timeline (``fear:E``, 500 ms rise, 1000 ms apex, 500 ms offset: a 2 s clip, 
   the sRGB encoding, the codec and the container, the sidecar.
 
 ``overhead`` is (row - render) / render: what encoding adds to the rendering time (the issue's budget is 25 %).
-The ``render`` row runs first and again last; both are printed, and the overhead uses their mean, so a change
-in the machine's load during the run shows. The load average is printed with the results.
+The machine is shared, and its load drifts by tens of percent within a minute, so every row is timed right
+after a ``render`` run of its own, in ``--rounds`` rounds (default 3), and the overhead is the median of those
+pairs (with their range). Both wall time and the process's CPU time (which counts llvmpipe's and the
+codecs' threads, and little of the other tenants' load) are reported. The load average is printed with the
+results.
 """
 
 from __future__ import annotations
@@ -27,6 +30,7 @@ import argparse
 import json
 import os
 import platform
+import statistics
 import sys
 import tempfile
 import time
@@ -43,6 +47,7 @@ def main(argv=None) -> int:
     ap.add_argument("--apex", type=int, default=1000)
     ap.add_argument("--offset", type=int, default=500)
     ap.add_argument("--formats", nargs="+", default=[".webm", ".mp4", ".mkv", ".apng", ".gif"])
+    ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--json", type=Path)
     args = ap.parse_args(argv)
 
@@ -61,17 +66,15 @@ def main(argv=None) -> int:
     tl = Timeline.expression(FaceSpec.parse("fear:E"), Phases(args.rise, args.apex, args.offset))
     options = RenderOptions(size=args.size)
     times = tl.frame_times(args.fps)
-    rows = []
+    pairs = {}
     with FaceRenderer(rig, size=args.size) as r, tempfile.TemporaryDirectory() as tmp:
         for t in times[:5]:  # warm-up: shader compilation, skin calibration, first uploads
             render_pixels(tl.face_at(t, rig), options, r)
 
-        def timed(name, run):
-            start = time.perf_counter()
+        def seconds(run):
+            wall, cpu = time.perf_counter(), time.process_time()
             run()
-            seconds = time.perf_counter() - start
-            rows.append({"row": name, "frames": len(times), "seconds": seconds, "fps": len(times) / seconds})
-            print(f"{name:14s} {seconds:7.2f} s  {len(times) / seconds:6.1f} frames/s", flush=True)
+            return time.perf_counter() - wall, time.process_time() - cpu
 
         def render_only():
             for t in times:
@@ -82,24 +85,38 @@ def main(argv=None) -> int:
                 img, _ = render_pixels(tl.face_at(t, rig), options, r)
                 write_image(Path(tmp) / f"f{k:05d}.png", img, alpha=False, metadata={"frame": k})
 
-        timed("render", render_only)
-        timed("render+png", render_png)
+        rows = {"render+png": render_png}
         for ext in args.formats:
-            timed(f"clip {ext}", lambda ext=ext: render_clip(tl, Path(tmp) / f"clip{ext}", options, fps=args.fps,
-                                                             renderer=r))
-        timed("render (again)", render_only)
-    base = (rows[0]["seconds"] + rows[-1]["seconds"]) / 2
-    for row in rows:
-        row["overhead"] = (row["seconds"] - base) / base
+            rows[f"clip {ext}"] = lambda ext=ext: render_clip(tl, Path(tmp) / f"clip{ext}", options, fps=args.fps,
+                                                              renderer=r)
+        for round_ in range(args.rounds):
+            for name, run in rows.items():
+                (base, base_cpu), (row, row_cpu) = seconds(render_only), seconds(run)
+                pairs.setdefault(name, []).append((base, row, base_cpu, row_cpu))
+                print(f"round {round_ + 1} {name:12s} render {base:5.2f} s ({base_cpu:5.2f} s CPU), this {row:5.2f} s "
+                      f"({row_cpu:5.2f} s CPU): {100 * (row / base - 1):+6.1f} % wall, "
+                      f"{100 * (row_cpu / base_cpu - 1):+6.1f} % CPU", flush=True)
     load = os.getloadavg()
-    print(f"\n{'row':14s} {'frames/s':>9s} {'overhead':>9s}   (render = mean of the two render rows, {base:.2f} s)")
-    for row in rows:
-        print(f"{row['row']:14s} {row['fps']:9.1f} {100 * row['overhead']:8.1f} %")
-    print(f"\n{len(times)} frames, {args.size}x{args.size}, {args.fps} fps; PyAV {av.__version__}; "
+    n = len(times)
+    print(f"\n{'row':12s} {'frames/s':>9s} {'render':>7s} {'wall overhead: median (range)':>31s} "
+          f"{'CPU overhead: median (range)':>30s}")
+    summary = []
+    for name, values in pairs.items():
+        wall = sorted(row / base - 1 for base, row, _, _ in values)
+        cpu = sorted(row / base - 1 for _, _, base, row in values)
+        fps_row = statistics.median(n / v[1] for v in values)
+        fps_base = statistics.median(n / v[0] for v in values)
+        summary.append({"row": name, "fps": fps_row, "render_fps": fps_base,
+                        "wall_overhead": [statistics.median(wall), wall[0], wall[-1]],
+                        "cpu_overhead": [statistics.median(cpu), cpu[0], cpu[-1]], "pairs_seconds": values})
+        print(f"{name:12s} {fps_row:9.1f} {fps_base:7.1f} {100 * statistics.median(wall):+12.1f} % "
+              f"({100 * wall[0]:+.1f} .. {100 * wall[-1]:+.1f}) {100 * statistics.median(cpu):+12.1f} % "
+              f"({100 * cpu[0]:+.1f} .. {100 * cpu[-1]:+.1f})")
+    print(f"\n{n} frames, {args.size}x{args.size}, {args.fps} fps, {args.rounds} rounds; PyAV {av.__version__}; "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores")
     if args.json:
-        args.json.write_text(json.dumps({"rows": rows, "render_seconds": base, "size": args.size, "fps": args.fps,
-                                         "frames": len(times), "load_average": load, "cpus": os.cpu_count(),
+        args.json.write_text(json.dumps({"rows": summary, "size": args.size, "fps": args.fps, "frames": n,
+                                         "rounds": args.rounds, "load_average": load, "cpus": os.cpu_count(),
                                          "python": platform.python_version(), "av": av.__version__}, indent=2))
     return 0
 

@@ -266,7 +266,21 @@ class Timeline:
     def frame_times(self, fps: int) -> list[Fraction]:
         """The frame times ``1000 k / fps`` ms, ``k = 0 .. floor(end_ms * fps / 1000)`` (exact Fractions).
 
-        Raises :class:`ValueError` for an ``fps`` that is not a whole number in :data:`FPS_RANGE`."""
+        Parameters
+        ----------
+        fps : int
+            Frames a second, a whole number in :data:`FPS_RANGE`.
+
+        Returns
+        -------
+        list of Fraction
+            Times in ms; the first is 0, the last at or before :attr:`end_ms`.
+
+        Raises
+        ------
+        ValueError
+            An ``fps`` that is not a whole number in :data:`FPS_RANGE` (the message names ``--fps``).
+        """
         if isinstance(fps, bool) or not isinstance(fps, (int, np.integer)) or not FPS_RANGE[0] <= fps <= FPS_RANGE[1]:
             raise ValueError(f"--fps must be a whole number of frames a second in {FPS_RANGE[0]}..{FPS_RANGE[1]}, "
                              f"got {fps!r}")
@@ -345,7 +359,25 @@ class Timeline:
         return face
 
     def shape_weights(self, t_ms, rig, mapping=None, *, calibration=None) -> np.ndarray:
-        """``(K,) float32``: the rig's shape weights at ``t_ms`` (:meth:`face_at`'s)."""
+        """The rig's shape weights at ``t_ms`` (:meth:`face_at`'s).
+
+        Parameters
+        ----------
+        t_ms : number
+        rig : FaceRig
+        mapping : AUMapping, optional
+        calibration : stimuli.identity.calibration.Calibration, optional
+
+        Returns
+        -------
+        (K,) float32
+            Over ``rig.target_names``, each in 0..1.
+
+        Raises
+        ------
+        stimuli.errors.FACSError
+            An AU the rig cannot show.
+        """
         return self.face_at(t_ms, rig, mapping, calibration=calibration).shape_weights
 
     def frames(self, fps: int, rig, mapping=None, *, calibration=None) -> Iterator[Frame]:

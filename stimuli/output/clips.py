@@ -8,7 +8,9 @@ clip is left. Formats by the output's extension (case-insensitive):
 ============  ==========================  ==================================================================
 extension     codec (library, licence)    use
 ============  ==========================  ==================================================================
-``.webm``     VP9 (libvpx, BSD-3)         the default: royalty-free, plays in Chromium and Firefox; CRF 18
+``.webm``     VP9 (libvpx, BSD-3)         the default: royalty-free, plays in Chromium and Firefox; CRF 18,
+                                          libvpx's realtime mode (cpu-used 8: the same error as its "good"
+                                          mode at CRF 18 on faces, files about 30 % larger, 3x faster)
 ``.mp4``      H.264 (libx264, GPL-2+)     where asked for; the encoder is GPL, and H.264 is patent-pooled
 ``.mkv``      FFV1 (FFmpeg, LGPL-2.1+)    lossless (RGB kept as RGB), for analysis: decodes to the rendered
                                           sRGB pixels exactly
