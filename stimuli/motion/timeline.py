@@ -99,7 +99,7 @@ class Timeline:
     points: tuple = ()
     blinks: Blinks | None = None
     duration: Fraction | None = None
-    _apex: tuple = field(default=(), repr=False, compare=False)
+    _apex: tuple = field(default=(), init=False, repr=False, compare=False)  # the moving AUs at their apex
 
     # --------------------------------------------------------------------------------------- constructors
 
@@ -240,7 +240,14 @@ class Timeline:
             timed[int(code)] = p
         if duration is not None:
             duration = to_ms(duration, "duration")
-        return cls(kind, face, phases, tuple(sorted(timed.items())), points, blinks, duration, apex)
+        return cls(kind, face, phases, tuple(sorted(timed.items())), points, blinks, duration)
+
+    def __post_init__(self) -> None:
+        if self.kind not in KINDS:
+            raise UnknownNameError("kind of movement", self.kind, KINDS)
+        e = self.face.expression
+        apex = recipe_activations(self.face.recipes, e.name, e.intensity) if self.kind == "expression" and e else ()
+        object.__setattr__(self, "_apex", tuple(apex) + tuple(self.face.aus))
 
     # ------------------------------------------------------------------------------------------ sampling
 
