@@ -19,7 +19,8 @@ One timeline (``fear:E``, 500 ms rise, 1000 ms apex, 500 ms offset: a 2 s clip, 
 ``overhead`` is (row - render) / render: what encoding adds to the rendering time (the issue's budget is 25 %).
 The machine is shared, and its load drifts by tens of percent within a minute, so every row is timed right
 after a ``render`` run of its own, in ``--rounds`` rounds (default 3), and the overhead is the median of those
-pairs (with their range). Both wall time and the process's CPU time (which counts llvmpipe's and the
+pairs (with their range). Last, ``encoding alone`` times each format's writer (no writer thread) on the same
+frames drawn once and held in memory, against one more render run. Both wall time and the process's CPU time (which counts llvmpipe's and the
 codecs' threads, and little of the other tenants' load) are reported. The load average is printed with the
 results.
 """
@@ -55,6 +56,7 @@ def main(argv=None) -> int:
 
     from stimuli.face import FaceSpec
     from stimuli.motion import Phases, Timeline
+    from stimuli.output.clips import ClipWriter
     from stimuli.output.images import write_image
     from stimuli.picture.clip import render_clip
     from stimuli.picture.image import render_pixels
@@ -96,6 +98,20 @@ def main(argv=None) -> int:
                 print(f"round {round_ + 1} {name:12s} render {base:5.2f} s ({base_cpu:5.2f} s CPU), this {row:5.2f} s "
                       f"({row_cpu:5.2f} s CPU): {100 * (row / base - 1):+6.1f} % wall, "
                       f"{100 * (row_cpu / base_cpu - 1):+6.1f} % CPU", flush=True)
+        # the encoding alone, on the same frames drawn once and held (here only: clips never hold their frames),
+        # without the writer thread: its CPU time is what encoding costs, whatever the load did to the rows above
+        drawn = [render_pixels(tl.face_at(t, rig), options, r)[0] for t in times]
+        base_wall, base_cpu = seconds(render_only)
+        encode_only = []
+        for ext in args.formats:
+            def encode(ext=ext):
+                with ClipWriter(Path(tmp) / f"only{ext}", args.fps, (args.size, args.size), threaded=False) as w:
+                    for img in drawn:
+                        w.write(img)
+                    w.finish({})
+            wall, cpu = seconds(encode)
+            encode_only.append({"format": ext, "wall": wall, "cpu": cpu, "render_wall": base_wall,
+                                "render_cpu": base_cpu})
     load = os.getloadavg()
     n = len(times)
     print(f"\n{'row':12s} {'frames/s':>9s} {'render':>7s} {'wall overhead: median (range)':>31s} "
@@ -112,10 +128,15 @@ def main(argv=None) -> int:
         print(f"{name:12s} {fps_row:9.1f} {fps_base:7.1f} {100 * statistics.median(wall):+12.1f} % "
               f"({100 * wall[0]:+.1f} .. {100 * wall[-1]:+.1f}) {100 * statistics.median(cpu):+12.1f} % "
               f"({100 * cpu[0]:+.1f} .. {100 * cpu[-1]:+.1f})")
+    print(f"\nencoding alone (no writer thread), against one render run of {base_wall:.2f} s ({base_cpu:.2f} s CPU):")
+    for row in encode_only:
+        print(f"  {row['format']:6s} {1000 * row['wall'] / n:6.1f} ms a frame, {100 * row['wall'] / base_wall:5.1f} % "
+              f"of the render wall time; {1000 * row['cpu'] / n:6.1f} ms CPU, {100 * row['cpu'] / base_cpu:5.1f} % of "
+              f"its CPU time")
     print(f"\n{n} frames, {args.size}x{args.size}, {args.fps} fps, {args.rounds} rounds; PyAV {av.__version__}; "
           f"load average {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} on {os.cpu_count()} cores")
     if args.json:
-        args.json.write_text(json.dumps({"rows": summary, "size": args.size, "fps": args.fps, "frames": n,
+        args.json.write_text(json.dumps({"rows": summary, "encode_only": encode_only, "size": args.size, "fps": args.fps, "frames": n,
                                          "rounds": args.rounds, "load_average": load, "cpus": os.cpu_count(),
                                          "python": platform.python_version(), "av": av.__version__}, indent=2))
     return 0

@@ -146,3 +146,25 @@ def test_bad_input_is_one_line_naming_the_option_exit_2_nothing_written(tmp_path
     err = capsys.readouterr().err.strip().splitlines()
     assert option in err[-1], err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_the_writer_thread_changes_no_byte_and_a_failure_leaves_nothing(tmp_path):
+    from stimuli.output.clips import ClipWriter
+
+    rng = np.random.default_rng(0)
+    source = [np.concatenate([rng.random((32, 32, 3), dtype=np.float32), np.ones((32, 32, 1), np.float32)], 2)
+              for _ in range(4)]
+    for threaded in (False, True):
+        with ClipWriter(tmp_path / f"{threaded}.mkv", 10, (32, 32), threaded=threaded) as w:
+            for f in source:
+                frame = f.copy()
+                w.write(frame)
+                frame[...] = 0  # the caller reuses its array: what was written is what was given
+            w.finish({"frames": 4})
+    assert (tmp_path / "False.mkv").read_bytes() == (tmp_path / "True.mkv").read_bytes()
+    with pytest.raises(ValueError, match="shape"):
+        with ClipWriter(tmp_path / "bad.webm", 10, (32, 32)) as w:
+            w.write(np.zeros((32, 32, 4), np.float32))
+            w.write(np.zeros((16, 16, 4), np.float32))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["False.mkv", "False.mkv.json", "True.mkv",
+                                                         "True.mkv.json"]

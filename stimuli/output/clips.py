@@ -35,8 +35,10 @@ same frames give the same bytes.
 from __future__ import annotations
 
 import os
+import queue
 import shutil
 import tempfile
+import threading
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -154,6 +156,9 @@ class ClipWriter:
         Width and height in pixels (even for the YUV 4:2:0 formats, WebM and MP4).
     alpha : bool
         Keep the frames' alpha channel.
+    threaded : bool
+        Encode on a worker thread, in order, while the caller draws the next frame (at most three frames in
+        flight); an encoder error is raised by the next :meth:`write` or by :meth:`finish`.
 
     Raises
     ------
@@ -165,7 +170,8 @@ class ClipWriter:
     ``with ClipWriter("a.webm", 30, (64, 64)) as w: w.write(rgba_linear); w.finish(record)``
     """
 
-    def __init__(self, path: "str | os.PathLike", fps: int, size: tuple[int, int], *, alpha: bool = False) -> None:
+    def __init__(self, path: "str | os.PathLike", fps: int, size: tuple[int, int], *, alpha: bool = False,
+                 threaded: bool = True) -> None:
         self.path = check_clip_path(path, alpha=alpha)
         self.format = _format_for(self.path)
         self.fps, self.size, self.alpha = int(fps), (int(size[0]), int(size[1])), bool(alpha)
@@ -176,6 +182,9 @@ class ClipWriter:
         self._tmp = self.path.with_name(f".{self.path.name}.{os.urandom(8).hex()}.tmp")
         self._container = self._stream = None
         self._done = False
+        self.threaded = bool(threaded)
+        self._worker = self._queue = None
+        self._error: BaseException | None = None
 
     # -------------------------------------------------------------------------------------------- open
 
@@ -234,39 +243,77 @@ class ClipWriter:
         stimuli.errors.OutputError
             The encoder failed; ValueError for pixels of the wrong shape.
         """
+        self._raise_worker_error()
         if self.frames == 0 and self._container is None and not self._tmp.exists():
             self._open(clip_metadata)
-        pixels = frame_pixels(rgba_linear, alpha=self.alpha, premultiplied=premultiplied)
-        if pixels.shape[1::-1] != self.size:
-            raise ValueError(f"frame {self.frames} is {pixels.shape[1]}x{pixels.shape[0]}, the clip "
-                             f"{self.size[0]}x{self.size[1]}")
+        shape = np.shape(rgba_linear)
+        if len(shape) != 3 or shape[1::-1] != self.size or shape[2] != 4:
+            raise ValueError(f"frame {self.frames} has shape {shape}, the clip is {self.size[0]}x{self.size[1]} RGBA")
+        if self.threaded and isinstance(rgba_linear, np.ndarray) and rgba_linear.flags.writeable:
+            rgba_linear = rgba_linear.copy()  # encoded later: the caller may reuse its array (read-only ones stay)
+        item = (self.frames, rgba_linear, premultiplied, record)
+        self.frames += 1
+        if not self.threaded:
+            self._encode(*item)
+            return
+        if self._worker is None:
+            self._queue = queue.Queue(maxsize=2)  # at most three frames in flight: memory stays bounded
+            self._worker = threading.Thread(target=self._work, name=f"encode {self.path.name}", daemon=True)
+            self._worker.start()
+        self._queue.put(item)
+
+    def _work(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is None:
+                try:
+                    self._encode(*item)
+                except BaseException as exc:  # handed to the caller's next write, finish or abort
+                    self._error = exc
+
+    def _raise_worker_error(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _stop_worker(self) -> None:
+        if self._worker is not None:
+            self._queue.put(None)
+            self._worker.join()
+            self._worker = None
+
+    def _encode(self, index: int, rgba_linear, premultiplied: bool, record: dict | None) -> None:
         if self.format.container == "png":
-            write_image(self._tmp / _FRAME_NAME.format(self.frames), rgba_linear, alpha=self.alpha,
+            write_image(self._tmp / _FRAME_NAME.format(index), rgba_linear, alpha=self.alpha,
                         premultiplied=premultiplied, metadata=record)
-            self.frames += 1
             return
         import av
 
-        frame = av.VideoFrame.from_ndarray(pixels, format="rgba" if self.alpha else "rgb24")
+        pixels = frame_pixels(rgba_linear, alpha=self.alpha, premultiplied=premultiplied)
         if self._stream.pix_fmt == "yuv420p":
             frame = av.VideoFrame.from_ndarray(rgb_to_yuv420(pixels), format="yuv420p")
-        elif self.format.pix_fmt == "yuv420p":
-            frame = frame.reformat(format=self._stream.pix_fmt, dst_colorspace="ITU709", dst_color_range="MPEG")
         elif self.format.container == "gif":
             frame = av.VideoFrame.from_ndarray((_gif_indices(pixels), _GIF_PALETTE), format="pal8")
-        frame.pts = self.frames
+        else:
+            frame = av.VideoFrame.from_ndarray(pixels, format="rgba" if self.alpha else "rgb24")
+            if self.format.pix_fmt == "yuv420p":
+                frame = frame.reformat(format=self._stream.pix_fmt, dst_colorspace="ITU709", dst_color_range="MPEG")
+        frame.pts = index
         frame.time_base = Fraction(1, self.fps)
         try:
             self._container.mux(self._stream.encode(frame))
         except av.FFmpegError as exc:
-            raise OutputError(f"encoding frame {self.frames} of {str(self.path)!r} failed: {exc}") from exc
-        self.frames += 1
+            raise OutputError(f"encoding frame {index} of {str(self.path)!r} failed: {exc}") from exc
 
     def finish(self, record: dict) -> Path:
         """Flush the encoder, write the sidecar record and move both into place; returns the clip's path.
 
         Raises :class:`~stimuli.errors.OutputError` when no frame was written or a write fails (nothing is
         left behind)."""
+        self._stop_worker()
+        self._raise_worker_error()
         if self.frames == 0:
             raise OutputError(f"cannot write clip {str(self.path)!r}: no frames")
         text = metadata_json(record, indent=2)
@@ -310,6 +357,8 @@ class ClipWriter:
 
     def abort(self) -> None:
         """Stop and remove the temporary output (the target is left as it was)."""
+        self._stop_worker()
+        self._error = None
         if self._container is not None:
             try:
                 self._container.close()
