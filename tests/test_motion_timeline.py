@@ -119,8 +119,9 @@ def test_natural_blinks_are_seeded_and_never_overlap(rig):
     tl = Timeline.expression(FaceSpec.parse("happiness"), blinks=Blinks(times=(600,)))
     assert tl.blink_weight(700) == 1.0 and tl.blink_weight(500) == 0.0
     assert 45 in {a.code for a in tl.spec_at(700).aus}
-    closed = tl.face_at(700, rig).shape_weights[[rig.target_names.index("eyeBlinkLeft")]]
-    assert closed[0] == 1.0
+    closed = tl.face_at(700, rig)
+    assert closed.shape_weights[rig.target_names.index("eyeBlinkLeft")] == 1.0
+    assert not any(w.startswith("AU45") for w in closed.warnings)  # "a still shows only the closed phase"
 
 
 def test_head_motion_from_head_codes(rig):

@@ -317,6 +317,10 @@ class Timeline:
         starts = self.blinks.starts(self.end_ms if duration_ms is None else duration_ms)
         return max((Blinks.phases(s).value(t_ms) for s in starts), default=0.0)
 
+    def _moving(self) -> tuple:
+        """The AUs that follow envelopes, at their apex weights: the recipe's and the extra ones."""
+        return self._apex if self.kind == "expression" else tuple(self.face.aus)
+
     def spec_at(self, t_ms) -> FaceSpec:
         """The plain face request at ``t_ms``: what ``facsim render`` would be asked for to draw this frame.
 
@@ -324,7 +328,7 @@ class Timeline:
         kind: the morph at the envelope's position; path kind: the path's map point. Extra AUs scaled by their
         envelopes, and AU45 at the blink's weight when a blink is under way, add to each."""
         face = self.face
-        moving = self._apex if self.kind == "expression" else tuple(face.aus)
+        moving = self._moving()
         aus = tuple(AUSpec(a.code, a.side, a.weight * self._phases_of(a.code).value(t_ms)) for a in moving)
         blink = self.blink_weight(t_ms)
         if blink > 0:
@@ -360,6 +364,9 @@ class Timeline:
             An AU the rig cannot show.
         """
         face = resolve(self.spec_at(t_ms), rig, mapping, calibration=calibration)
+        if self.blinks is not None and not any(a.code == _BLINK for a in self._moving()):
+            # the mapping's AU45 note says a still shows only the closed phase; a clip shows the whole blink
+            face.warnings = [w for w in face.warnings if not w.startswith("AU45 ")]
         e = self.face.expression
         if self.kind == "expression" and e is not None:
             face.expression_weights = {e.name: float(e.intensity) * self.envelope(t_ms), **face.expression_weights}
