@@ -168,3 +168,21 @@ def test_the_writer_thread_changes_no_byte_and_a_failure_leaves_nothing(tmp_path
             w.write(np.zeros((16, 16, 4), np.float32))
     assert sorted(p.name for p in tmp_path.iterdir()) == ["False.mkv", "False.mkv.json", "True.mkv",
                                                          "True.mkv.json"]
+
+
+def test_every_lossless_frame_is_the_picture_of_its_weights(tmp_path, rig, gl_ctx):
+    """Mid-movement frames too, with a tint coupled to the expression's weight: each frame of the clip equals
+    render_image of the face the timeline gives at that frame's time."""
+    from stimuli.picture.image import render_image
+    from stimuli.render.renderer import FaceRenderer
+
+    tl = Timeline.expression(FaceSpec.parse("anger:D", aus=["51B"]), Phases(rise=200, apex=0, offset=200),
+                             au_phases={51: Phases(rise=200, apex=0, offset=200, delay=100)})
+    options = RenderOptions(size=SIZE, tints=("anger-flush:0.8@expression",))
+    with FaceRenderer(rig, size=SIZE, ctx=gl_ctx) as r:
+        render_clip(tl, tmp_path / "a.mkv", options, fps=FPS, renderer=r)
+        frames = read_clip(tmp_path / "a.mkv")[0]
+        assert len(frames) == 6
+        for k, t in enumerate(tl.frame_times(FPS)):
+            render_image(tl.face_at(t, rig), tmp_path / f"{k}.png", options, renderer=r)
+            assert np.array_equal(frames[k], read_image(tmp_path / f"{k}.png")[0]), k

@@ -158,3 +158,14 @@ def test_the_record_holds_every_envelope():
     rec = tl.record(30)
     assert rec["phases"] == {"delay": 0, "rise": 500, "apex": 1000, "offset": 500, "easing": "natural"}
     assert rec["au_phases"]["AU6"]["delay"] == 50 and rec["frames"] == 61 and rec["blinks"]["seed"] == 3
+
+
+def test_timelines_and_the_command_line_load_neither_the_codecs_nor_opengl():
+    import subprocess
+    import sys
+
+    code = ("import sys, stimuli.motion, stimuli.commands, stimuli.output.clips; "
+            "print(sorted(m for m in ('av', 'moderngl') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == "[]"
