@@ -132,6 +132,7 @@ def test_morph_path_and_tints_over_time(tmp_path, rig, gl_ctx, capsys):
     (["--morph", "happiness,sadness"], "--morph"),
     (["-o", "OUT.avi"], "--output"),
     (["--background", "transparent", "-o", "OUT.mp4"], "--output"),
+    (["--mask", "-o", "OUT.webm"], "--output"),
     (["--size", "63"], "--size"),
 ])
 def test_bad_input_is_one_line_naming_the_option_exit_2_nothing_written(tmp_path, capsys, args, option):

@@ -73,7 +73,9 @@ class ClipFormat:
 
 #: extension -> format (``""``: a folder of PNG frames).
 CLIP_FORMATS: dict[str, ClipFormat] = {
-    ".webm": ClipFormat("webm", "libvpx-vp9", "yuv420p", "yuva420p", False, True,
+    # no alpha in WebM: libvpx writes it (alpha_mode 1), but PyAV's decoders give it back opaque, so it could
+    # not be checked here
+    ".webm": ClipFormat("webm", "libvpx-vp9", "yuv420p", None, False, True,
                         (("crf", "18"), ("b", "0"), ("deadline", "realtime"), ("cpu-used", "8"), ("row-mt", "1"))),
     ".mp4": ClipFormat("mp4", "libx264", "yuv420p", None, False, True,
                        (("crf", "18"), ("preset", "fast")), (("movflags", "+faststart"),)),
@@ -298,8 +300,6 @@ class ClipWriter:
             frame = av.VideoFrame.from_ndarray((_gif_indices(pixels), _GIF_PALETTE), format="pal8")
         else:
             frame = av.VideoFrame.from_ndarray(pixels, format="rgba" if self.alpha else "rgb24")
-            if self.format.pix_fmt == "yuv420p":
-                frame = frame.reformat(format=self._stream.pix_fmt, dst_colorspace="ITU709", dst_color_range="MPEG")
         frame.pts = index
         frame.time_base = Fraction(1, self.fps)
         try:
