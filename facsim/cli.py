@@ -31,6 +31,8 @@ class Command(NamedTuple):
 #: Every sub-command, in the order ``facsim --help`` lists them.
 COMMANDS = (
     Command("render", "stimuli.commands", "render one face to an image file (.png, .tif, .exr)"),
+    Command("animate", "stimuli.commands",
+            "a dynamic expression to a clip (.webm, .mp4, .mkv, .apng, .gif, PNG frames)"),
     Command("mesh", "stimuli.commands", "export the blended face mesh (.obj, .ply, .glb)"),
     Command("au", "stimuli.commands", "the action units"),
     Command("expressions", "stimuli.commands", "the expression recipes"),

@@ -20,11 +20,11 @@ from .errors import FacsimError
 from .face import Expression, FaceSpec, parse_map_point, parse_morph, parse_poles, resolve
 from .facs.au_table import AU_TABLE
 from .facs.notation import parse_au
-from .motion import NATURAL_BLINK_RATE, Blinks, Phases, Timeline, parse_easing
-from .motion.timing import to_ms
 from .facs import AUMapping, format_au_table, format_expressions
 from .identity import identity_rig
 from .identity.calibration import calibration_factors
+from .motion import NATURAL_BLINK_RATE, Blinks, Phases, Timeline, parse_easing
+from .motion.timing import to_ms
 from .output.images import SAMPLE_TYPES
 from .picture.options import RenderOptions, parse_background
 from .render.camera import VIEWS, view_yaw
