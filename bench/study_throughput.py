@@ -22,7 +22,8 @@ For every backend x commit mode x load (interleaved, the order rotating from rep
    settings with the store opened as ``Store(URL, commit="each")`` (``facsim serve`` has no such switch);
 3. the load generator in a separate process (``python bench/study_throughput.py --generator CONFIG``; asyncio,
    uvloop when installed, one aiohttp client with keep-alive connections): ``--participants`` simulated
-   participants. Each first opens its session (``POST /api/sessions``); the clock starts once all have one
+   participants. Each first opens its session (``POST /api/sessions``) and answers its gates (the consent,
+   a browser check: one request; the server stores a trial only after them); the clock starts once all have one
    (opening 200 sessions at once takes the server 10-20 s: reported as ``open_sessions_s``, not measured as
    load). Then each posts its trial nodes one record per request (``POST /api/sessions/{id}/records``), each
    node once, in plan order; a participant that has posted every trial opens a new session as a new
@@ -112,6 +113,8 @@ repetitions = 10
 TOKEN = "bench-token-0123456789abcdef"
 TRIAL_DATA = {"choice": 0, "rt": 812.5, "onset": 1000.0, "offset": None, "duration": None, "frame_interval": 16.7,
               "ratings": {}, "free_text": None, "fullscreen_exits": 0, "simulated": True}
+#: The records that open a session's gates (study.plan.nodes.GATES): consent given, browser check passed.
+GATE_DATA = {"consent": {"consent": True}, "browser-check": {"width": 1280, "height": 800, "passed": True}}
 CLK_TCK = os.sysconf("SC_CLK_TCK")
 
 
@@ -180,7 +183,23 @@ async def generate(cfg: dict) -> dict:
                 return None
             open_lat.append(done - t)
             sessions += 1
-            return json.loads(text)
+            s = json.loads(text)
+            gates = [{"node": node["index"], "data": GATE_DATA[node["kind"]]} for node in s["nodes"]
+                     if node.get("gate") and node.get("record")]
+            if gates:  # trials are stored only after the consent (and a browser check): not measured
+                try:
+                    async with http.post(f"{base}/api/sessions/{s['session']}/records",
+                                         data=json.dumps({"records": gates}).encode(),
+                                         headers={"Content-Type": "application/json", "X-Write-Key": s["key"]}) as r:
+                        await r.read()
+                        status = r.status
+                except (aiohttp.ClientError, asyncio.TimeoutError) as exc:
+                    error("transport", {"request": "POST gates", "exception": repr(exc)})
+                    return None
+                if status != 200:
+                    error("gates", {"status": status})
+                    return None
+            return s
 
         async def participant(k: int) -> None:
             nonlocal in_window, sent, behind

@@ -160,8 +160,8 @@ def test_nodes_can_be_left_out(protocol, catalogue):
     assert kinds(plan)[:3] == ["consent", "instructions", "preload"]
     plan = build_plan(protocol("[presentation]\nmin_width = 0\nmin_height = 500\n"), catalogue, seed=1,
                       condition="main")
-    assert plan.nodes[1] == {"index": 1, "kind": "browser-check", "record": True, "rerun": False, "min_width": 0,
-                             "min_height": 500, "private": {}}
+    assert plan.nodes[1] == {"index": 1, "kind": "browser-check", "record": True, "rerun": False, "gate": "passed",
+                             "min_width": 0, "min_height": 500, "private": {}}
 
 
 # -- the seed ----------------------------------------------------------------------------------------------------

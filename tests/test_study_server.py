@@ -256,3 +256,101 @@ def test_a_whole_session_on_postgresql_is_stored_and_exported(study, study_app, 
         assert len(table) == len(trials)
         assert table["response_label"].tolist() == [n["choices"][1]["label"] for n in trials]
         assert set(table["participant"]) == {"p-pg"} and set(table["status"]) == {"complete"}
+
+
+# ------------------------------------------------------------------------------- records on both back ends
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def client_on(request, study, study_app):
+    """A client of the study app on a SQLite file, or on a PostgreSQL schema of its own; ``client.store`` is
+    a store beside the app's on the same database, to read what was stored."""
+    from study.store import Store
+
+    if request.param == "sqlite":
+        with study_app(study) as c:
+            with Store(f"sqlite:///{c.db}") as store:
+                c.store = store
+                yield c
+        return
+    with Store(request.getfixturevalue("pg_db")) as store:
+        with study_app(study, store=store) as c:
+            c.store = store
+            yield c
+
+
+def status_of(client, session):
+    return client.store.get_session_sync(session["session"]).status
+
+
+def payloads(client, session):
+    return {r["node_index"]: r["payload"] for r in client.store.iter_records(session["session"])}
+
+
+def complete(client, session):
+    return client.post(f"/api/sessions/{session['session']}/complete", headers={"X-Write-Key": session["key"]})
+
+
+def test_a_resent_record_that_differs_is_refused_and_changes_nothing(client_on):
+    c = client_on
+    s = c.open_session("p-resend")
+    nodes = c.recording(s)
+    assert c.post_records(s, [{"node": 0, "data": {"consent": True}}]).status_code == 200
+    r = c.post_records(s, [{"node": 0, "data": {"consent": False}}])
+    assert r.status_code == 409 and r.json()["node"] == 0 and "node 0" in r.json()["error"], r.text
+    assert status_of(c, s) == "active" and payloads(c, s) == {0: {"consent": True}}
+    again = c.post_records(s, [{"node": 0, "data": {"consent": True}}])  # the same record again: acknowledged
+    assert again.status_code == 200 and again.json()["stored"] == [0]
+    trial = next(n for n in nodes if n["kind"] == "trial")
+    assert c.post_records(s, [c.record(n) for n in nodes[1:] if n["index"] <= trial["index"]]).status_code == 200
+    r = c.post_records(s, [c.record(nodes[-1]), c.record(trial, choice=1)])  # one differs: nothing is stored
+    assert r.status_code == 409 and r.json()["node"] == trial["index"], r.text
+    assert nodes[-1]["index"] not in payloads(c, s)
+    r = c.post_records(s, [c.record(nodes[-1]), c.record(nodes[-1], choice=1)])  # differing twice in one request
+    assert r.status_code == 409 and r.json()["node"] == nodes[-1]["index"]
+    assert c.post_records(s, [c.record(n) for n in nodes]).status_code == 200
+    r = complete(c, s)
+    assert r.status_code == 200 and r.json()["code"] == "FACSIMOK"
+    assert status_of(c, s) == "complete" and payloads(c, s)[0] == {"consent": True}
+
+
+def test_records_out_of_order_are_refused_until_their_gates_are_stored(client_on):
+    c = client_on
+    s = c.open_session("p-order")
+    nodes = c.recording(s)
+    trial = next(n for n in nodes if n["kind"] == "trial")
+    r = c.post_records(s, [c.record(trial)])  # a scripted client: a trial before any consent
+    assert r.status_code == 409 and r.json()["node"] == trial["index"] and "node 0" in r.json()["error"], r.text
+    assert payloads(c, s) == {}
+    assert c.post_records(s, [{"node": 0, "data": {"consent": False}}]).status_code == 200
+    assert status_of(c, s) == "declined"
+    r = c.post_records(s, [c.record(trial)])
+    assert r.status_code == 409 and payloads(c, s) == {0: {"consent": False}}
+    assert complete(c, s).status_code == 409
+    from study.export import raw_records
+
+    assert [(r["session"], r["node_index"]) for r in raw_records(c.store)] == [(s["session"], 0)]
+    # consent and what follows it in one request: the gate is passed within the request
+    t = c.open_session("p-in-order")
+    assert c.post_records(t, [c.record(n) for n in nodes[:3]]).status_code == 200
+    assert sorted(payloads(c, t)) == [n["index"] for n in nodes[:3]]
+    # a declining consent and a later node in one request: neither is stored
+    u = c.open_session("p-decline-and-go-on")
+    r = c.post_records(u, [{"node": 0, "data": {"consent": False}}, c.record(nodes[1])])
+    assert r.status_code == 409 and r.json()["node"] == nodes[1]["index"]
+    assert payloads(c, u) == {} and status_of(c, u) == "active"
+
+
+def test_a_failed_browser_check_gates_what_follows_it(make_study, study_app):
+    """The plan marks the browser check as a gate (its ``passed``): after a failed check nothing more is stored."""
+    with study_app(make_study("rich")) as c:
+        s = c.open_session("p-small-window")
+        check = next(n for n in s["nodes"] if n["kind"] == "browser-check")
+        assert check["gate"] == "passed" and s["nodes"][0]["gate"] == "consent"
+        later = next(n for n in c.recording(s) if n["index"] > check["index"])
+        assert c.post_records(s, [{"node": 0, "data": {"consent": True}}]).status_code == 200
+        r = c.post_records(s, [{"node": check["index"], "data": {"passed": False}}, c.record(later)])
+        assert r.status_code == 409 and r.json()["node"] == later["index"]
+        assert c.post_records(s, [{"node": check["index"], "data": {"passed": False}}]).status_code == 200
+        r = c.post_records(s, [c.record(later)])
+        assert r.status_code == 409 and f"node {check['index']}" in r.json()["error"]
+        assert [row[1] for row in stored_rows(c.db)] == [0, check["index"]]
+

@@ -6,11 +6,16 @@ its position in the plan (set by :func:`number`), ``record`` says whether the cl
 even though it was done (fullscreen, preloading). ``private`` holds what only the server may know (the
 stimulus id, the correct label, the factors); :meth:`study.plan.Plan.public` drops it.
 
+A node with ``gate`` is a gate: ``gate`` names the boolean field of its record that lets the participant
+through (the consent's ``consent``, the browser check's ``passed``). The server stores a record of a later
+node only once every gate before it is stored with that field true, so a declined consent or a failed check
+ends what a session can store, whatever a client sends (:mod:`study.server.participant`).
+
 ========================  ======  =====  =========================================================================
 kind                      record  rerun  public fields
 ========================  ======  =====  =========================================================================
-``consent``               yes     no     ``paragraphs``, ``accept_text``, ``decline_text``
-``browser-check``         yes     no     ``min_width``, ``min_height``
+``consent``               yes     no     ``paragraphs``, ``accept_text``, ``decline_text``; ``gate``: ``consent``
+``browser-check``         yes     no     ``min_width``, ``min_height``; ``gate``: ``passed``
 ``fullscreen``            yes     yes    ``message``
 ``instructions``          yes     no     ``pages``
 ``demographics``          yes     no     ``questions``: ``{"name", "prompt", "type", "choices"}`` each
@@ -29,13 +34,15 @@ import re
 
 from stimuli.protocol.presentation import DEMOGRAPHICS
 
-__all__ = ["KINDS", "PHASES", "ACCEPT_TEXT", "DECLINE_TEXT", "FULLSCREEN_MESSAGE", "PRACTICE_OVER",
+__all__ = ["KINDS", "PHASES", "GATES", "ACCEPT_TEXT", "DECLINE_TEXT", "FULLSCREEN_MESSAGE", "PRACTICE_OVER",
            "consent", "browser_check", "fullscreen", "instructions", "demographics", "preload", "trial",
            "pause", "end", "number"]
 
 KINDS = ("consent", "browser-check", "fullscreen", "instructions", "demographics", "preload", "trial", "break",
          "end")
 PHASES = ("practice", "test", "attention")
+#: The gates of the plan, by kind: the field of the record that must be true to go on past the node.
+GATES = {"consent": "consent", "browser-check": "passed"}
 ACCEPT_TEXT = "I agree"
 DECLINE_TEXT = "I do not agree"
 FULLSCREEN_MESSAGE = "The study runs in fullscreen. Press the button to switch to fullscreen and continue."
@@ -49,11 +56,13 @@ def _node(kind: str, *, record: bool, rerun: bool = False, private: dict | None 
 def consent(text: str) -> dict:
     """The consent page: ``text`` split into paragraphs on blank lines."""
     paragraphs = [p.strip() for p in re.split(r"\n[ \t]*\n", text.strip()) if p.strip()]
-    return _node("consent", record=True, paragraphs=paragraphs, accept_text=ACCEPT_TEXT, decline_text=DECLINE_TEXT)
+    return _node("consent", record=True, gate=GATES["consent"], paragraphs=paragraphs, accept_text=ACCEPT_TEXT,
+                 decline_text=DECLINE_TEXT)
 
 
 def browser_check(min_width: int, min_height: int) -> dict:
-    return _node("browser-check", record=True, min_width=int(min_width), min_height=int(min_height))
+    return _node("browser-check", record=True, gate=GATES["browser-check"], min_width=int(min_width),
+                 min_height=int(min_height))
 
 
 def fullscreen(message: str = FULLSCREEN_MESSAGE) -> dict:

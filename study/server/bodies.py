@@ -13,6 +13,8 @@ from typing import Annotated, Any, Literal, NamedTuple, Optional, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
 
+from ..plan.nodes import GATES
+
 __all__ = ["SessionBody", "RecordsBody", "RecordBody", "RECORD_MODELS", "NodeSpec", "check_against_node",
            "MAX_RECORDS"]
 
@@ -143,12 +145,15 @@ class NodeSpec(NamedTuple):
     n_choices: int
     ratings: tuple  # ((name, low, high), ...): a slider's min..max, a Likert scale's 1..points
     free_text: bool
+    gate: Optional[str]  # a gate's field that must be true to go on (study.plan.nodes), else None
 
     @classmethod
     def of(cls, node: dict) -> "NodeSpec":
         ratings = tuple((r["name"], r["min"], r["max"]) for r in node.get("ratings", ()))
+        # plans stored before nodes named their gate: the gates of their kind
+        gate = node.get("gate", GATES.get(node["kind"]))
         return cls(node["index"], node["kind"], bool(node.get("record")), node.get("phase"),
-                   len(node.get("choices", ())), ratings, node.get("free_text") is not None)
+                   len(node.get("choices", ())), ratings, node.get("free_text") is not None, gate)
 
 
 def check_against_node(data: BaseModel, node: NodeSpec) -> Optional[str]:

@@ -13,7 +13,15 @@ refresher has not reached in time is read by the request itself. Those intervals
 
 Every body is validated whole before anything is stored (:mod:`study.server.bodies`); a record is accepted
 only for a node of the session's plan that records, with data of that node's kind that fits the node. Writes
-are idempotent on (session, node index): a resent record is acknowledged and not stored twice.
+are idempotent on (session, node index): a resent record is acknowledged and not stored twice, and a resent
+record whose data differs from the stored one is refused (409 naming the node), so a duplicate never changes
+what is stored nor the session's status.
+
+Records follow the plan's gates (:mod:`study.plan.nodes`: the consent, the browser check): a record of a node is
+accepted only when every gate before it is stored, or comes earlier in the same request, with a value that
+lets the participant through; otherwise the request is refused (409 naming the node) and nothing of it is
+stored. How a gate was answered never changes once stored, so each process caches it. The session's status
+follows what is stored: a declining consent is stored and sets ``declined`` in one transaction.
 """
 
 from __future__ import annotations
@@ -34,6 +42,7 @@ from starlette.responses import Response
 from stimuli.protocol.presentation import PLATFORM_PARAMETERS
 
 from ..clock import SYSTEM, Clock
+from ..store import RecordConflict
 from .bodies import RECORD_MODELS, NodeSpec, RecordsBody, SessionBody, check_against_node
 
 __all__ = ["ParticipantAPI", "PROLIFIC_REDIRECT"]
@@ -74,10 +83,11 @@ class _Cached:
     was last used. Every change of ``row`` assigns a new row (rows are frozen), which is how a refresh knows that
     a request changed the session while it was reading."""
 
-    __slots__ = ("row", "specs", "until", "recorded", "used")
+    __slots__ = ("row", "specs", "until", "recorded", "used", "gates")
 
     def __init__(self, row, recorded: set[int] | None, now: float):
         self.specs = tuple(NodeSpec.of(node) for node in row.plan)
+        self.gates: dict[int, bool] = {}  # gate node -> whether its stored record lets the participant through
         self.row = dataclasses.replace(row, plan=[])
         self.used, self.until = now, now + CACHE_S
         self.recorded = recorded
@@ -200,7 +210,6 @@ class ParticipantAPI:
             return body
         specs = entry.specs
         ins = []
-        declined = False
         for i, rec in enumerate(body.records):
             if rec.node >= len(specs):
                 return _error(422, f"records[{i}].node: the plan has no node {rec.node} (it has {len(specs)})")
@@ -215,20 +224,62 @@ class ParticipantAPI:
             why = check_against_node(data, node)
             if why is not None:
                 return _error(422, f"records[{i}].data: {why}")
-            if node.kind == "consent" and not data.consent:
-                declined = True
             ins.append(st.record_in(node, data.model_dump(), rec.client_time))
-        if row.status == "declined" and any(r.node_index != 0 for r in ins):
-            return _error(409, "this participant declined consent: nothing more is stored")
-        stored = await st.store.submit(row.id, ins, protocol_hash=row.protocol_hash)
-        if declined and row.status == "active":
-            entry.row = row = await st.store.set_status(row.id, "declined")
+        refusal = await self._gate_refusal(entry, ins)
+        if refusal is not None:
+            return refusal
+        declines = any(specs[r.node_index].kind == "consent" and r.payload.get("consent") is not True for r in ins)
+        status = "declined" if declines and row.status == "active" else None
+        try:
+            stored = await st.store.submit(row.id, ins, protocol_hash=row.protocol_hash, strict=True, status=status)
+        except RecordConflict as exc:
+            return _error(409, f"node {exc.node} {exc.why}: a node is answered once", node=exc.node)
+        for r in ins:  # stored now, and for good
+            gate = specs[r.node_index].gate
+            if gate is not None:
+                entry.gates.setdefault(r.node_index, r.payload.get(gate) is True)
+        if status is not None:
+            entry.row = row = dataclasses.replace(row, status=status)
         if entry.recorded is not None:
             entry.recorded.update(stored)
             remaining = row.n_expected - len(entry.recorded)
         else:
             remaining = None
         return _json({"stored": stored, "remaining": remaining})
+
+    async def _gate_refusal(self, entry: _Cached, ins: list) -> Response | None:
+        """The 409 for the first record that comes after a gate not passed (not stored and not earlier in this
+        request, or answered with its field not true), or ``None``. Gates this process has not seen stored
+        are read from the store, once: a stored record never changes."""
+        specs = entry.specs
+        last = max(r.node_index for r in ins)
+        gates = [spec for spec in specs[:last] if spec.gate is not None]
+        if not gates:
+            return None
+        sent: dict[int, dict] = {}
+        for r in ins:
+            sent.setdefault(r.node_index, r.payload)
+        unread = [g.index for g in gates if g.index not in entry.gates and g.index not in sent]
+        if unread:
+            for index, payload in (await self.state.store.payloads(entry.row.id, unread)).items():
+                entry.gates[index] = payload.get(specs[index].gate) is True
+        for r in sorted(ins, key=lambda r: r.node_index):
+            for g in gates:
+                if g.index >= r.node_index:
+                    break
+                if g.index in entry.gates:
+                    passed = entry.gates[g.index]
+                elif g.index in sent:
+                    passed = sent[g.index].get(g.gate) is True
+                else:
+                    return _error(409, f"node {r.node_index} comes after node {g.index} ({g.kind}), which is not "
+                                       "stored yet: send it first", node=r.node_index)
+                if not passed:
+                    why = ("this participant declined consent" if g.kind == "consent" else
+                           f"node {g.index} ({g.kind}) was answered with {g.gate} false")
+                    return _error(409, f"{why}: nothing after node {g.index} is stored (node {r.node_index} was "
+                                       "sent)", node=r.node_index)
+        return None
 
     async def complete(self, request: Request) -> Response:
         st = self.state

@@ -6,11 +6,12 @@
   queued together in one transaction, answering each caller only once its write is durable;
 * :mod:`study.store.store` -- :class:`Store`, the sessions and records API (async for the server, ``_sync``
   for tests, the command line and the export), :class:`SessionRow`, :class:`RecordIn` and
-  :class:`StoreError`.
+  :class:`StoreError` (and its :class:`RecordConflict`: a strict resubmission that differs).
 """
 
-from .store import BACKENDS, COMMIT_MODES, Chooser, RecordIn, SessionRow, SessionState, Store, StoreError
+from .store import (BACKENDS, COMMIT_MODES, Chooser, RecordConflict, RecordIn, SessionRow, SessionState, Store,
+                    StoreError)
 from .tables import STATUSES, STORE_VERSION
 
-__all__ = ["Store", "SessionRow", "SessionState", "RecordIn", "StoreError", "Chooser", "BACKENDS", "COMMIT_MODES", "STATUSES",
+__all__ = ["Store", "SessionRow", "SessionState", "RecordIn", "StoreError", "RecordConflict", "Chooser", "BACKENDS", "COMMIT_MODES", "STATUSES",
            "STORE_VERSION"]

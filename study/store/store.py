@@ -10,8 +10,11 @@
   ``busy_timeout=10000`` and ``foreign_keys=ON`` on every connection; PostgreSQL with the server's
   ``synchronous_commit`` (``on`` unless an administrator changed it).
 * **Records are idempotent.** A record is keyed by (session, node index) and stored once: submitting it again,
-  with any payload, changes nothing and reports it as stored (the first write wins). A record for a session
-  that does not exist is refused (:class:`StoreError`), never stored as an orphan.
+  with any payload, changes nothing and reports it as stored (the first write wins). With ``strict=True`` (what
+  the server uses) a resubmission whose payload differs from the stored one, or from another record of the
+  same node in the same call, raises :class:`RecordConflict` instead, and nothing of that call is stored: a
+  duplicate can never be mistaken for an answer. A record for a session that does not exist is refused
+  (:class:`StoreError`), never stored as an orphan.
 * **One session per participant and protocol.** :meth:`Store.open_session` finds the session of (study,
   protocol hash, participant) or makes it; the condition of a new session is chosen by the caller's
   ``choose(counts)`` from the numbers of sessions per condition, inside the writer's transaction, so
@@ -62,7 +65,8 @@ from ..clock import SYSTEM, Clock
 from .tables import STATUSES, STORE_VERSION, meta, metadata, plans, records, sessions
 from .writer import Writer, WriterClosed
 
-__all__ = ["Store", "SessionRow", "RecordIn", "StoreError", "Chooser", "BACKENDS", "COMMIT_MODES"]
+__all__ = ["Store", "SessionRow", "RecordIn", "StoreError", "RecordConflict", "Chooser", "BACKENDS",
+           "COMMIT_MODES"]
 
 BACKENDS = ("sqlite", "postgresql")
 """The databases the store runs on."""
@@ -84,6 +88,15 @@ _SETUP_LOCK = 0x66616373696D  # "facsim": the advisory lock held while PostgreSQ
 
 class StoreError(FacsimError):
     """The store cannot be opened, or a write was refused or failed; the message names the (masked) URL."""
+
+
+class RecordConflict(StoreError):
+    """A strict submission (``submit(..., strict=True)``) carried a record of node ``node`` that differs from
+    the one stored, or from another of the same node in the same call; nothing of that submission was stored."""
+
+    def __init__(self, session_id: str, node: int, why: str):
+        super().__init__(f"node {node} of session {session_id!r} {why}")
+        self.session_id, self.node, self.why = session_id, node, why
 
 
 @dataclass(frozen=True)
@@ -197,8 +210,9 @@ class Store:
         except Exception as exc:  # a driver that is not installed, a bad option
             raise self._error("cannot open the study store", exc) from exc
         dialect = sqlite_dialect if self.backend == "sqlite" else pg_dialect
+        # RETURNING names the rows inserted: a strict submission compares the others with what is stored
         self._insert_records = dialect.insert(records).on_conflict_do_nothing(
-            index_elements=["session_id", "node_index"])
+            index_elements=["session_id", "node_index"]).returning(records.c.session_id, records.c.node_index)
         self._touch = (update(sessions).where(sessions.c.id == bindparam("sid"))
                        .values(updated_at=bindparam("now")))  # built once: submit is the hot path
         self._insert_meta = dialect.insert(meta).on_conflict_do_nothing(index_elements=["key"])
@@ -483,9 +497,12 @@ class Store:
         self._write_sync(lambda conn: conn.execute(self._upsert_meta, {"key": key, "value": value}) and None)
 
     # records -----------------------------------------------------------------------------------------------
-    def _submit_op(self, session_id: str, items: Sequence[RecordIn], protocol_hash: str):
+    def _submit_op(self, session_id: str, items: Sequence[RecordIn], protocol_hash: str, strict: bool = False,
+                   status: str | None = None):
         if not isinstance(protocol_hash, str) or not protocol_hash:
             raise StoreError(f"submit: protocol_hash must be a non-empty str, got {protocol_hash!r}")
+        if status is not None and status not in STATUSES:
+            raise StoreError(f"submit: unknown session status {status!r}; valid values: {', '.join(STATUSES)}")
         rows: dict[int, dict] = {}
         for i, rec in enumerate(items):
             if not isinstance(rec, RecordIn):
@@ -502,10 +519,14 @@ class Store:
             if ctime is not None and (isinstance(ctime, bool) or not isinstance(ctime, (int, float))
                                       or ctime != ctime or ctime in (float("inf"), float("-inf"))):
                 raise StoreError(f"submit: node {index} has client_time {ctime!r}; it must be a finite number or None")
-            rows.setdefault(index, dict(session_id=session_id, node_index=index, kind=rec.kind, phase=rec.phase,
-                                        payload=self._json(f"the payload of node {index}", rec.payload),
-                                        client_time=None if ctime is None else float(ctime),
-                                        protocol_hash=protocol_hash))  # the first of a node in one call wins too
+            payload = self._json(f"the payload of node {index}", rec.payload)
+            if index in rows:  # the first of a node in one call wins too
+                if strict and json.loads(rows[index]["payload"]) != rec.payload:
+                    raise RecordConflict(session_id, index, "comes twice in one submission with different data")
+                continue
+            rows[index] = dict(session_id=session_id, node_index=index, kind=rec.kind, phase=rec.phase,
+                               payload=payload, client_time=None if ctime is None else float(ctime),
+                               protocol_hash=protocol_hash)
         indices = sorted(rows)
 
         def op(conn: Connection) -> list[int]:
@@ -513,17 +534,22 @@ class Store:
             if conn.execute(self._touch, {"sid": session_id, "now": now}).rowcount == 0:
                 raise self._unknown(session_id)
             if rows:
-                conn.execute(self._insert_records, [dict(row, server_time=now) for row in rows.values()])
+                inserted = conn.execute(self._insert_records, [dict(row, server_time=now) for row in rows.values()])
+                if strict:
+                    self._refuse_conflicts(conn, [op], {tuple(key) for key in inserted})
+            if status is not None:
+                conn.execute(update(sessions).where(sessions.c.id == session_id).values(status=status))
             return indices
 
-        op.merge = self._submit_many  # the writer runs the submits of one batch together (two statements)
-        op.session_id, op.rows, op.indices = session_id, rows, indices
+        if status is None:  # a status change is rare (a declined consent): it runs on its own
+            op.merge = self._submit_many  # the writer runs the submits of one batch together (two statements)
+        op.session_id, op.rows, op.indices, op.strict = session_id, rows, indices, strict
         return op
 
     def _submit_many(self, conn: Connection, ops: Sequence) -> list[list[int]]:
         """Every submit of one batch as two statements: one ``updated_at`` update per session, one insert of
-        every record. An unknown session among them raises, and the writer runs the batch op by op, so it fails
-        alone (with its own message)."""
+        every record. An unknown session among them, or a strict one with a conflicting record, raises, and the
+        writer runs the batch op by op, so it fails alone (with its own message)."""
         now = self.clock.time()
         sids = list(dict.fromkeys(op.session_id for op in ops))
         touched = conn.execute(self._touch, [{"sid": sid, "now": now} for sid in sids]).rowcount
@@ -531,18 +557,39 @@ class Store:
             raise StoreError(f"{len(sids) - touched} unknown session(s) in a batch of submissions")
         rows = [dict(row, server_time=now) for op in ops for row in op.rows.values()]
         if rows:
-            conn.execute(self._insert_records, rows)
+            inserted = {tuple(key) for key in conn.execute(self._insert_records, rows)}
+            self._refuse_conflicts(conn, [op for op in ops if op.strict], inserted)
         return [op.indices for op in ops]
 
-    async def submit(self, session_id: str, records: Sequence[RecordIn], *, protocol_hash: str) -> list[int]:
+    def _refuse_conflicts(self, conn: Connection, ops: Sequence, inserted: set) -> None:
+        """Raise :class:`RecordConflict` for the first record of the strict ``ops`` that was not ``inserted``
+        (its node was stored already, or by another op of the batch) and whose stored payload differs."""
+        for op in ops:
+            kept = [i for i in op.indices if (op.session_id, i) not in inserted]
+            if not kept:
+                continue
+            stored = dict(conn.execute(select(records.c.node_index, records.c.payload).where(
+                records.c.session_id == op.session_id, records.c.node_index.in_(kept))).all())
+            for i in kept:
+                if json.loads(stored[i]) != json.loads(op.rows[i]["payload"]):
+                    raise RecordConflict(op.session_id, i, "is stored already with different data")
+
+    async def submit(self, session_id: str, records: Sequence[RecordIn], *, protocol_hash: str,
+                     strict: bool = False, status: str | None = None) -> list[int]:
         """Store records of a session; returns, once they are durable, the node indices now stored (those just
         written and those that already were: a node is stored once, the first write wins). Also updates the
-        session's ``updated_at``. An unknown session raises :class:`StoreError`."""
-        return await self._write(self._submit_op(session_id, records, protocol_hash))
+        session's ``updated_at``. An unknown session raises :class:`StoreError`.
 
-    def submit_sync(self, session_id: str, records: Sequence[RecordIn], *, protocol_hash: str) -> list[int]:
+        ``strict``: a record that differs from the stored one of its node (or from another of its node in
+        ``records``) raises :class:`RecordConflict`, and nothing of this call is stored. ``status`` (one of
+        :data:`~study.store.tables.STATUSES`): set the session's status in the same transaction, so the status
+        can never disagree with the records that decided it (a declined consent)."""
+        return await self._write(self._submit_op(session_id, records, protocol_hash, strict, status))
+
+    def submit_sync(self, session_id: str, records: Sequence[RecordIn], *, protocol_hash: str,
+                    strict: bool = False, status: str | None = None) -> list[int]:
         """:meth:`submit`, blocking."""
-        return self._write_sync(self._submit_op(session_id, records, protocol_hash))
+        return self._write_sync(self._submit_op(session_id, records, protocol_hash, strict, status))
 
     # ------------------------------------------------------------------------------------------- reading
     def _read(self, fn: Callable[[Connection], Any]) -> Any:
@@ -601,6 +648,20 @@ class Store:
     async def recorded_nodes(self, session_id: str) -> list[int]:
         """:meth:`recorded_nodes_sync` in a worker thread."""
         return await asyncio.to_thread(self.recorded_nodes_sync, session_id)
+
+    def payloads_sync(self, session_id: str, node_indices: Sequence[int]) -> dict[int, dict]:
+        """The stored payloads of some of the session's nodes: node index -> payload (decoded); nodes not stored
+        are absent. What the server reads to learn how a gate (a consent) was answered."""
+        wanted = sorted({int(i) for i in node_indices})
+        if not wanted:
+            return {}
+        rows = self._read(lambda c: c.execute(select(records.c.node_index, records.c.payload).where(
+            records.c.session_id == session_id, records.c.node_index.in_(wanted))).all())
+        return {int(i): json.loads(payload) for i, payload in rows}
+
+    async def payloads(self, session_id: str, node_indices: Sequence[int]) -> dict[int, dict]:
+        """:meth:`payloads_sync` in a worker thread."""
+        return await asyncio.to_thread(self.payloads_sync, session_id, node_indices)
 
     def condition_counts(self, study: str, protocol_hash: str) -> dict[str, int]:
         """Sessions per condition of a protocol, declined ones excluded (conditions with none are absent)."""
