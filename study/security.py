@@ -52,8 +52,12 @@ def json_error(status: int, message: str, **extra) -> tuple[int, bytes]:
 
 class SecurityMiddleware:
     """Adds :data:`SECURITY_HEADERS` to every HTTP response, refuses request bodies over ``max_body`` bytes
-    with 413 (by ``Content-Length``, and while streaming for chunked bodies), and turns any unhandled error
-    into a bare 500 (the traceback goes to the server log only)."""
+    with 413, and turns any unhandled error into a bare 500 (the traceback goes to the server log only).
+
+    A body is measured before the app sees it: by ``Content-Length`` when the request has one (and, while it
+    streams, that the body keeps to it), else (``Transfer-Encoding: chunked``) by reading it here, up to the
+    limit, before the app is called. An error raised from inside the app's reading would be answered by the
+    framework's own error handler first (a plain 500), so the limit is never enforced from inside the app."""
 
     def __init__(self, app, *, max_body: int):
         self.app = app
@@ -72,6 +76,8 @@ class SecurityMiddleware:
                 message["headers"] = list(message.get("headers", [])) + SECURITY_HEADERS
             await send(message)
 
+        length = None
+        chunked = False
         for name, value in scope.get("headers", ()):
             if name == b"content-length":
                 try:
@@ -81,6 +87,15 @@ class SecurityMiddleware:
                 if length > self.max_body:
                     return await _respond(send_with_headers, *json_error(
                         413, f"request body of {length} bytes exceeds the limit of {self.max_body}"))
+            elif name == b"transfer-encoding":
+                chunked = True
+
+        if length is None and chunked:
+            body = await _read_body(receive, self.max_body)
+            if body is None:
+                return await _respond(send_with_headers, *json_error(
+                    413, f"request body exceeds the limit of {self.max_body} bytes"))
+            receive = _replay(body, receive)
 
         received = 0
 
@@ -89,7 +104,7 @@ class SecurityMiddleware:
             message = await receive()
             if message["type"] == "http.request":
                 received += len(message.get("body", b""))
-                if received > self.max_body:
+                if received > self.max_body:  # more than its Content-Length said: the server stops it first
                     raise _TooLarge()
             return message
 
@@ -97,11 +112,38 @@ class SecurityMiddleware:
             await self.app(scope, limited_receive, send_with_headers)
         except _TooLarge:
             if not started:
-                await _respond(send_with_headers, *json_error(413, f"request body exceeds {self.max_body} bytes"))
+                await _respond(send_with_headers, *json_error(
+                    413, f"request body exceeds the limit of {self.max_body} bytes"))
         except Exception:  # noqa: BLE001 - the one place that turns any failure into a bare 500
             log.exception("unhandled error on %s %s", scope.get("method"), scope.get("path"))
             if not started:
                 await _respond(send_with_headers, *json_error(500, "internal server error"))
+
+
+async def _read_body(receive, limit: int) -> bytes | None:
+    """The whole request body, or ``None`` as soon as it exceeds ``limit`` bytes (or the client left)."""
+    chunks, size = [], 0
+    while True:
+        message = await receive()
+        if message["type"] != "http.request":
+            return None
+        chunk = message.get("body", b"")
+        size += len(chunk)
+        if size > limit:
+            return None
+        chunks.append(chunk)
+        if not message.get("more_body", False):
+            return b"".join(chunks)
+
+
+def _replay(body: bytes, receive):
+    """A ``receive`` that gives ``body`` as one message, then whatever ``receive`` gives (a disconnect)."""
+    pending = [{"type": "http.request", "body": body, "more_body": False}]
+
+    async def replayed():
+        return pending.pop() if pending else await receive()
+
+    return replayed
 
 
 class _TooLarge(Exception):

@@ -354,3 +354,41 @@ def test_a_failed_browser_check_gates_what_follows_it(make_study, study_app):
         assert r.status_code == 409 and f"node {check['index']}" in r.json()["error"]
         assert [row[1] for row in stored_rows(c.db)] == [0, check["index"]]
 
+
+def test_an_oversized_chunked_body_gets_413_from_the_real_server(study, serve):
+    """``facsim serve`` under uvicorn: a body over the limit sent with ``Transfer-Encoding: chunked`` (no
+    Content-Length to check first) is refused while it streams in, as JSON with the headers of every 4xx."""
+    import http.client
+    from urllib.parse import urlsplit
+
+    server = serve.study(study)
+    where = urlsplit(server.url)
+
+    def post(path, body, headers):
+        conn = http.client.HTTPConnection(where.hostname, where.port, timeout=30)
+        try:
+            conn.request("POST", path, body=body, headers=headers, encode_chunked=True)
+            r = conn.getresponse()
+            return r.status, dict(r.getheaders()), r.read()
+        finally:
+            conn.close()
+
+    status, _, text = post("/api/sessions", iter([json.dumps({"params": {"participant": "p-chunked"}}).encode()]),
+                           {"Content-Type": "application/json", "Transfer-Encoding": "chunked"})
+    assert status == 200, text  # a chunked body within the limit is read as any other
+    s = json.loads(text)
+    small = json.dumps({"records": [{"node": 0, "data": {"consent": "yes"}}]}).encode()
+    status, reference, _ = post(f"/api/sessions/{s['session']}/records", small,
+                                {"Content-Type": "application/json", "X-Write-Key": s["key"]})
+    assert status == 422
+    big = json.dumps({"records": [{"node": 0, "data": {"consent": True}}], "pad": "x" * 300_000}).encode()
+    chunks = iter([big[i:i + 16_384] for i in range(0, len(big), 16_384)])
+    status, headers, text = post(f"/api/sessions/{s['session']}/records", chunks,
+                                 {"Content-Type": "application/json", "X-Write-Key": s["key"],
+                                  "Transfer-Encoding": "chunked"})
+    assert status == 413, text
+    assert set(json.loads(text)) == {"error"} and "limit" in json.loads(text)["error"]
+    drop = {"date", "content-length", "server"}
+    assert {k.lower(): v for k, v in headers.items() if k.lower() not in drop} == {
+        k.lower(): v for k, v in reference.items() if k.lower() not in drop}
+    assert server.stored(s["session"]) == []
