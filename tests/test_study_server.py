@@ -392,3 +392,27 @@ def test_an_oversized_chunked_body_gets_413_from_the_real_server(study, serve):
     assert {k.lower(): v for k, v in headers.items() if k.lower() not in drop} == {
         k.lower(): v for k, v in reference.items() if k.lower() not in drop}
     assert server.stored(s["session"]) == []
+
+
+def test_wrong_experimenter_tokens_from_one_address_are_slowed_down(study, study_app, clock, caplog):
+    """After a few wrong tokens an address waits (429, ``Retry-After``, doubling): even the right token is not
+    checked meanwhile; a log line names the address; other addresses are not held up."""
+    from starlette.testclient import TestClient
+
+    caplog.set_level("WARNING", logger="facsim.study")
+    with study_app(study, clock=clock) as c:
+        statuses = [c.post("/experimenter/login", data={"token": f"wrong-token-{i}"}).status_code for i in range(30)]
+        assert statuses[:5] == [401] * 5 and set(statuses[5:]) == {429}, statuses
+        r = c.post("/experimenter/login", data={"token": c.token}, follow_redirects=False)
+        assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1
+        bearer = c.get("/experimenter/api/summary", headers={"Authorization": f"Bearer {c.token}"})
+        assert bearer.status_code == 429 and "error" in bearer.json() and bearer.headers["retry-after"]
+        assert bearer.headers["content-security-policy"] == CSP
+        elsewhere = TestClient(c.app, client=("192.0.2.7", 50000))
+        assert elsewhere.get("/experimenter/api/summary",
+                             headers={"Authorization": f"Bearer {c.token}"}).status_code == 200
+        clock.advance(int(r.headers["retry-after"]))
+        assert c.post("/experimenter/login", data={"token": c.token}, follow_redirects=False).status_code == 303
+        assert c.post("/experimenter/login", data={"token": "wrong-again"}).status_code == 401  # a success resets
+    held = [rec.getMessage() for rec in caplog.records if "experimenter token" in rec.getMessage()]
+    assert held and "testclient" in held[0], [rec.getMessage() for rec in caplog.records]

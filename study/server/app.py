@@ -148,7 +148,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     state = StudyState(protocol=protocol, catalogue=catalogue, store=store, token_hash=token_hash_value,
                        conditions=conditions(protocol))
     api = ParticipantAPI(state, clock=clock)
-    pages = ExperimenterPages(state)
+    pages = ExperimenterPages(state, clock=clock)
     designer = DesignerRoutes(FaceRig.default(), guard=pages.refusal)
 
     async def stimulus(request: Request) -> Response:

@@ -2,7 +2,9 @@
 abandoned per condition; live record counts; export links) and the exports themselves.
 
 The token is given as ``Authorization: Bearer TOKEN`` (scripts) or typed once into the login form, which sets
-an HttpOnly, SameSite=Strict cookie scoped to ``/experimenter``. Without it every page here answers 401.
+an HttpOnly, SameSite=Strict cookie scoped to ``/experimenter``. Without it every page here answers 401. A
+token is compared in constant time (as SHA-256 digests); an address that sends wrong tokens again and again
+waits between tries (429 with ``Retry-After``; :mod:`study.server.logins`).
 """
 
 from __future__ import annotations
@@ -17,7 +19,9 @@ from urllib.parse import parse_qs
 from starlette.requests import Request
 from starlette.responses import HTMLResponse, RedirectResponse, Response, StreamingResponse
 
+from ..clock import SYSTEM, Clock
 from ..security import token_matches
+from .logins import LoginLimiter
 
 __all__ = ["ExperimenterPages", "COOKIE"]
 
@@ -38,23 +42,50 @@ def _page(title: str, body: str, status: int = 200, refresh: int | None = None) 
 
 
 class ExperimenterPages:
-    def __init__(self, state):
-        self.state = state
+    """The experimenter's pages over one study (``state``: :class:`study.server.app.StudyState`); ``clock``
+    times the waits of :class:`~study.server.logins.LoginLimiter`."""
 
-    def _authorised(self, request: Request) -> bool:
-        auth = request.headers.get("authorization", "")
-        token = auth[7:] if auth.lower().startswith("bearer ") else request.cookies.get(COOKIE)
-        return token_matches(token, self.state.token_hash)
+    def __init__(self, state, clock: Clock = SYSTEM):
+        self.state = state
+        self.limiter = LoginLimiter(clock)
+
+    def _check(self, request: Request, token: str | None) -> Response | None:
+        """``None`` when ``token`` is the experimenter token, else the answer: 429 while the address waits
+        (the token is then not even compared), 401 otherwise. A wrong token counts against the address."""
+        if not token:
+            return self._denied(request)
+        address = request.client.host if request.client else "unknown"
+        if self.limiter.wait(address) > 0:
+            return self._held(request, address)
+        if token_matches(token, self.state.token_hash):
+            self.limiter.succeeded(address)
+            return None
+        self.limiter.failed(address)
+        return self._denied(request)
 
     def refusal(self, request: Request) -> Response | None:
-        """``None`` for a request that carries the token, else the 401 answer (the login form for a browser)."""
-        return None if self._authorised(request) else self._denied(request)
+        """``None`` for a request that carries the token, else the 401 (the login form for a browser) or 429."""
+        auth = request.headers.get("authorization", "")
+        token = auth[7:] if auth.lower().startswith("bearer ") else request.cookies.get(COOKIE)
+        return self._check(request, token)
 
     def _denied(self, request: Request) -> Response:
         if "text/html" in request.headers.get("accept", ""):
             return _page("facsim: experimenter login", _login_form(request.url.path), status=401)
         return Response('{"error":"the experimenter token is required"}', status_code=401,
                         media_type="application/json", headers={"www-authenticate": "Bearer"})
+
+    def _held(self, request: Request, address: str, form: bool = False) -> Response:
+        wait = self.limiter.retry_after(address)
+        message = f"too many wrong tokens from this address: try again in {wait} s"
+        if form or "text/html" in request.headers.get("accept", ""):
+            response = _page("facsim: experimenter login", f"<p>{html.escape(message.capitalize())}.</p>"
+                             + _login_form(request.url.path), status=429)
+        else:
+            response = Response(json.dumps({"error": message}), status_code=429, media_type="application/json",
+                                headers={"cache-control": "no-store"})
+        response.headers["retry-after"] = str(wait)
+        return response
 
     async def css(self, request: Request) -> Response:
         return Response(_STYLE, media_type="text/css")
@@ -66,7 +97,10 @@ class ExperimenterPages:
         fields = parse_qs((await request.body()).decode("utf-8", "replace"), max_num_fields=5)
         token = (fields.get("token") or [""])[0]
         back = _return_path((fields.get("next") or [""])[0])
-        if not token_matches(token, self.state.token_hash):
+        refused = self._check(request, token)
+        if refused is not None and refused.status_code == 429:
+            return self._held(request, request.client.host if request.client else "unknown", form=True)
+        if refused is not None:
             return _page("facsim: experimenter login", "<p>Wrong token.</p>" + _login_form(back), status=401)
         response = RedirectResponse(back, status_code=303)
         response.set_cookie(COOKIE, token, httponly=True, samesite="strict", path="/experimenter",
@@ -74,16 +108,18 @@ class ExperimenterPages:
         return response
 
     async def summary(self, request: Request) -> Response:
-        if not self._authorised(request):
-            return self._denied(request)
+        refused = self.refusal(request)
+        if refused is not None:
+            return refused
         rows = await asyncio.to_thread(self.state.store.summary, self.state.protocol.name)
         return Response(json.dumps({"study": self.state.protocol.name, "protocol_hash": self.state.protocol.hash,
                                     "conditions": rows, "time": time.time()}),
                         media_type="application/json", headers={"cache-control": "no-store"})
 
     async def dashboard(self, request: Request) -> Response:
-        if not self._authorised(request):
-            return self._denied(request)
+        refused = self.refusal(request)
+        if refused is not None:
+            return refused
         st = self.state
         rows = await asyncio.to_thread(st.store.summary, st.protocol.name)
         mine = [r for r in rows if r.get("protocol_hash") == st.protocol.hash]
@@ -118,8 +154,9 @@ class ExperimenterPages:
         return _page(f"facsim: {st.protocol.name}", body, refresh=10)
 
     async def export(self, request: Request) -> Response:
-        if not self._authorised(request):
-            return self._denied(request)
+        refused = self.refusal(request)
+        if refused is not None:
+            return refused
         from study import export  # pandas: loaded when a table is exported, not at start-up
 
         name = request.path_params["name"]
