@@ -499,3 +499,70 @@ def test_a_plan_from_build_plan_exports(real_study, store, tmp_path):
 
 def test_docstring_examples(doctests):
     doctests("study.export.psychds", optionflags=0)
+    doctests("study.export.spreadsheet", optionflags=0)
+
+
+# ------------------------------------------------------------------------------------- spreadsheet safety
+FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def spreadsheet_cells(path):
+    """The CSV at ``path`` read as a spreadsheet imports it: every cell with what the spreadsheet makes of it,
+    ``("formula", text)`` for a cell it would run (one starting with = + - @ tab or CR that is not a plain
+    number), ``("number", float)``, ``("text", text)``; raises on a NUL byte (the file is then binary)."""
+    import csv
+    import io
+
+    data = path.read_bytes()
+    assert b"\x00" not in data, "a NUL byte: spreadsheets and text tools take the file for binary"
+    rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
+    out = []
+    for row in rows[1:]:
+        cells = []
+        for cell in row:
+            try:
+                cells.append(("number", float(cell)))
+            except ValueError:
+                cells.append(("formula" if cell.startswith(FORMULA_START) else "text", cell))
+        out.append(dict(zip(rows[0], cells)))
+    return out
+
+
+def test_text_that_a_spreadsheet_would_run_is_neutralised_in_the_csv(store, tmp_path):
+    """Free text, platform ids and browser strings beginning with = + - @ tab or CR get a leading apostrophe in
+    the CSV (a spreadsheet shows them as text); numbers stay numbers (-0.5 too); the raw JSONL keeps the exact
+    text. A NUL stored before the server refused control characters does not reach the CSV, and a CR does not
+    break a row."""
+    plan = make_plan()
+    ratings = [dict(RATINGS[0], min=-1, max=1, start=0)]
+    plan[5]["ratings"] = ratings
+    nasty = {"free": "=HYPERLINK(\"http://x\",\"y\")", "ua": "+cmd|' /C calc'!A0", "os": "@SUM(1+1)",
+             "browser": "\t=1", "browser_version": "\r=2", "participant": "-2+3"}
+    row = open_session(store, nasty["participant"], plan=plan, client=dict(CLIENT, user_agent=nasty["ua"]))
+    check = dict(CHECK, os=nasty["os"], browser=nasty["browser"], browser_version=nasty["browser_version"])
+    submit(store, row, [
+        (0, "consent", None, {"consent": True}, 1.7e12),
+        (1, "browser-check", None, check, 1.7e12),
+        (5, "trial", "test", trial_payload(0, free_text=nasty["free"], ratings={
+            "intensity": {"value": -0.5, "start": 0, "moved": True, "rt": 900.0}}), 1.7e12),
+        (6, "trial", "test", trial_payload(1, free_text="-", rt=-3.0), 1.7e12),
+        (8, "trial", "test", trial_payload(1, free_text="a\x00b"), 1.7e12)])
+    out = write_dataset(store, tmp_path / "ds")
+    cells = spreadsheet_cells(out / "data" / "study-pilot_data.csv")
+    assert not [(c, v) for r in cells for c, v in r.items() if v[0] == "formula"]
+    first = cells[0]
+    assert first["free_text"] == ("text", "'" + nasty["free"]) and first["participant"] == ("text", "'-2+3")
+    assert first["os"] == ("text", "'@SUM(1+1)") and first["browser"] == ("text", "'\t=1")
+    assert first["browser_version"] == ("text", "'\n=2")  # a CR inside a text cell: a newline
+    assert first["rating.intensity"] == ("number", -0.5) and cells[1]["rt_ms"] == ("number", -3.0)
+    assert cells[1]["free_text"] == ("text", "'-")
+    assert cells[2]["free_text"] == ("text", "a\ufffdb")
+    table = pd.read_csv(out / "data" / "study-pilot_data.csv")
+    assert table["rating.intensity"].iloc[0] == -0.5 and table["rt_ms"].iloc[1] == -3.0
+    raw = [json.loads(line) for line in (out / "raw_data" / "study-pilot_records.jsonl").read_text().splitlines()]
+    assert {r["node_index"]: r["payload"].get("free_text") for r in raw}[5] == nasty["free"]
+    assert {r["node_index"]: r["payload"].get("free_text") for r in raw}[8] == "a\x00b"
+    sessions = [json.loads(line) for line in (out / "raw_data" / "study-pilot_sessions.jsonl").read_text().splitlines()]
+    assert sessions[0]["participant"] == nasty["participant"] and sessions[0]["client"]["user_agent"] == nasty["ua"]
+    desc = json.loads((out / "dataset_description.json").read_text())
+    assert "apostrophe" in desc["description"]

@@ -416,3 +416,25 @@ def test_wrong_experimenter_tokens_from_one_address_are_slowed_down(study, study
         assert c.post("/experimenter/login", data={"token": "wrong-again"}).status_code == 401  # a success resets
     held = [rec.getMessage() for rec in caplog.records if "experimenter token" in rec.getMessage()]
     assert held and "testclient" in held[0], [rec.getMessage() for rec in caplog.records]
+
+
+@pytest.mark.parametrize("bad", ["a\x00b", "\x1b[31m", "x\x7f", "\x0bv"])
+def test_control_characters_are_refused_at_input(client, bad):
+    """NUL and the other control characters but tab, newline and CR are refused (422, nothing stored) in every
+    text a client sends: free text, platform parameters, browser strings; tab and newlines pass."""
+    r = client.post("/api/sessions", json={"params": {"participant": "p-ctl", "STUDY_ID": bad}, "client": {}})
+    assert r.status_code == 422 and "control character" in r.json()["error"], r.text[:300]
+    r = client.post("/api/sessions", json={"params": {"participant": "p-ctl"}, "client": {"user_agent": bad}})
+    assert r.status_code == 422 and "control character" in r.json()["error"], r.text[:300]
+    s = client.open_session("p-ctl")
+    nodes = client.recording(s)
+    assert client.post_records(s, [client.record(n) for n in nodes[:1]]).status_code == 200
+    trial = next(n for n in nodes if n["kind"] == "trial")
+    rec = client.record(trial)
+    rec["data"]["free_text"] = None
+    before = stored_rows(client.db)
+    r = client.post_records(s, [{"node": 1, "data": {"rt": 1.0, "view_history": [{bad: 1}]}}])
+    assert r.status_code == 422 and "control character" in r.json()["error"], r.text[:300]
+    assert stored_rows(client.db) == before
+    r = client.post_records(s, [{"node": 1, "data": {"rt": 1.0, "view_history": [{"page": "tab\there\r\nnew"}]}}])
+    assert r.status_code == 200, r.text[:300]

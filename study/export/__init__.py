@@ -5,7 +5,9 @@
   :func:`raw_records` / :func:`raw_sessions`, the stored rows as JSON-able dicts;
 * :mod:`study.export.columns` -- :data:`COLUMNS`, the data dictionary: every column's type and meaning;
 * :mod:`study.export.psychds` -- :func:`write_dataset`, the Psych-DS folder (``dataset_description.json``,
-  ``data/study-<name>_data.csv``, ``raw_data/*.jsonl``, ``README.md``), written atomically.
+  ``data/study-<name>_data.csv``, ``raw_data/*.jsonl``, ``README.md``), written atomically;
+* :mod:`study.export.spreadsheet` -- :func:`~study.export.spreadsheet.csv_text`, the table as CSV that a
+  spreadsheet opens safely (a text cell that would run as a formula gets a leading apostrophe).
 
 The analysis reads the tidy table (``facsim export -o DIR``, or ``/experimenter/export/trials.csv``), never
 the store::

@@ -16,6 +16,9 @@ The table's columns, in order::
 
 The type of a ``factor.`` or ``demographic.`` column follows its values: all booleans ``Boolean``, all
 integers ``Integer``, all numbers ``Number``, anything else ``Text`` (a list or table as compact JSON).
+
+In the CSV files a ``Text`` cell that begins with ``=``, ``+``, ``-``, ``@``, tab or CR is written with a
+leading apostrophe (:mod:`study.export.spreadsheet`); the table in Python and the raw JSONL are not changed.
 """
 
 from __future__ import annotations

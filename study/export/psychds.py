@@ -39,6 +39,7 @@ from stimuli.versions import facsim_version
 
 from ..clock import SYSTEM, Clock
 from .columns import describe_column, type_word
+from .spreadsheet import csv_text
 from .tidy import Table, _session_dict, records_of
 
 __all__ = ["write_dataset", "ExportError", "SCHEMA_VERSION", "keyword_value", "LAYOUT"]
@@ -134,7 +135,7 @@ def _build(store, folder: Path, studies: list[str], created: _dt.datetime) -> No
         frame = table.frame()
         for column in frame.columns:
             columns.setdefault(column, set()).add(type_word(frame[column].dtype))
-        _write_text(folder / data_name, frame.to_csv(index=False, lineterminator="\n"))
+        _write_text(folder / data_name, csv_text(frame))
         files += [
             {"@type": "DataDownload", "name": name, "contentUrl": data_name, "encodingFormat": "text/csv",
              "description": f"The tidy table of study {name}: one row per face shown "
@@ -180,7 +181,10 @@ def _description(columns: dict[str, set[str]], files: list[dict], studies: list[
         "name": "facsim study records" + (f": {', '.join(studies)}" if studies else ""),
         "description": ("Perception of facial expressions rendered by facsim from FACS action units: one row per "
                         "face shown, with the response, its correctness, timing, ratings, the browser and the "
-                        f"participant's demographic answers. Studies: {what}."),
+                        f"participant's demographic answers. Studies: {what}. In the CSV files a text cell "
+                        "that begins with =, +, -, @, tab or carriage return has a leading apostrophe, so a "
+                        "spreadsheet shows it as text instead of running it as a formula; the raw_data JSONL "
+                        "files keep every text exactly as it was stored."),
         "schemaVersion": SCHEMA_VERSION,
         "dateCreated": created.replace(microsecond=0).isoformat(),
         "keywords": ["facial expression", "emotion recognition", "FACS", "avatar", "facsim"],
@@ -210,6 +214,10 @@ def _readme(studies: list[str], names: dict[str, str], summary: list[str]) -> st
         lines += ["", "The database held no sessions: `data/` and `raw_data/` are empty."]
     else:
         lines += ["", "Studies: " + "; ".join(summary) + "."]
+    lines += ["", "In the CSV files a text cell that begins with `=`, `+`, `-`, `@`, a tab or a carriage return has "
+              "a leading apostrophe (`'=1+2`), so a spreadsheet shows it as text instead of running it as a "
+              "formula; numbers are written as they are, and the `raw_data/` files keep every text exactly as "
+              "it was stored."]
     lines += ["", "Rows with `simulated` true come from simulated participants, not people. The stimulus "
               "factors are repeated from the stimulus set's manifest; join on `stimulus_id` (the manifest's "
               "`id`) for AU and shape weights and the measured colours.", ""]

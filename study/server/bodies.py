@@ -1,6 +1,12 @@
 """The request bodies the participant API accepts, one strict model each: unknown keys, wrong types, NaN and
 oversized values are refused (422) before anything is stored.
 
+Every string a client sends (platform parameters, browser strings, free text, answers, the keys of its maps)
+is refused when it holds a control character other than tab, newline and carriage return (:data:`CONTROLS`:
+U+0000-U+0008, U+000B, U+000C, U+000E-U+001F, U+007F-U+009F): a NUL makes an exported CSV a binary file, and
+no keyboard types the others. They are refused, not stripped, so a stored text is always the text sent (the
+browser client removes them from what a participant types before it records it).
+
 A record's ``data`` is checked twice: here against the model of its node's kind (:data:`RECORD_MODELS`), then
 against the node itself (:func:`check_against_node`: a choice index within the buttons shown, the ratings
 the node asked for, values within their scales).
@@ -9,20 +15,33 @@ the node asked for, values within their scales).
 from __future__ import annotations
 
 import math
+import re
 from typing import Annotated, Any, Literal, NamedTuple, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StrictBool, StrictFloat, StrictInt, StrictStr
 
 from ..plan.nodes import GATES
 
 __all__ = ["SessionBody", "RecordsBody", "RecordBody", "RECORD_MODELS", "NodeSpec", "check_against_node",
-           "MAX_RECORDS"]
+           "MAX_RECORDS", "CONTROLS"]
 
 #: Records in one POST.
 MAX_RECORDS = 100
+#: The characters no text a client sends may hold: the C0 and C1 controls and DEL, but tab, newline and CR.
+CONTROLS = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\x7f-\x9f]")
 
-Short = Annotated[StrictStr, Field(max_length=200)]
-Text = Annotated[StrictStr, Field(max_length=5000)]
+
+def _plain(text: str) -> str:
+    found = CONTROLS.search(text)
+    if found:
+        raise ValueError(f"holds the control character U+{ord(found.group()):04X} at position {found.start()} "
+                         "(only tab, newline and carriage return are accepted)")
+    return text
+
+
+Plain = Annotated[StrictStr, AfterValidator(_plain)]
+Short = Annotated[Plain, Field(max_length=200)]
+Text = Annotated[Plain, Field(max_length=5000)]
 Number = Union[StrictInt, StrictFloat]
 Ms = Optional[Annotated[Number, Field(ge=-1e12, le=1e13)]]
 
@@ -32,7 +51,7 @@ class _Strict(BaseModel):
 
 
 class ClientInfo(_Strict):
-    user_agent: Annotated[StrictStr, Field(max_length=1000)] = ""
+    user_agent: Annotated[Plain, Field(max_length=1000)] = ""
     screen_width: Optional[StrictInt] = None
     screen_height: Optional[StrictInt] = None
     window_width: Optional[StrictInt] = None
@@ -43,14 +62,14 @@ class ClientInfo(_Strict):
 
 
 class Resume(_Strict):
-    session: Annotated[StrictStr, Field(min_length=1, max_length=64)]
-    key: Annotated[StrictStr, Field(min_length=1, max_length=128)]
+    session: Annotated[Plain, Field(min_length=1, max_length=64)]
+    key: Annotated[Plain, Field(min_length=1, max_length=128)]
 
 
 class SessionBody(_Strict):
     """``POST /api/sessions``: the study link's parameters, the browser, and (on a return) the stored key."""
 
-    params: Annotated[dict[Annotated[StrictStr, Field(max_length=64)], Short], Field(max_length=20)]
+    params: Annotated[dict[Annotated[Plain, Field(max_length=64)], Short], Field(max_length=20)]
     client: ClientInfo = Field(default_factory=ClientInfo)
     resume: Optional[Resume] = None
 

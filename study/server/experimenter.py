@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import asyncio
 import html
-import io
 import json
 import time
 from urllib.parse import parse_qs
@@ -162,10 +161,10 @@ class ExperimenterPages:
         name = request.path_params["name"]
         store = self.state.store
         if name == "trials.csv":
-            frame = await asyncio.to_thread(export.tidy_table, store)
-            buf = io.StringIO()
-            frame.to_csv(buf, index=False)
-            return Response(buf.getvalue(), media_type="text/csv; charset=utf-8", headers=_download(name))
+            from study.export.spreadsheet import csv_text
+
+            text = await asyncio.to_thread(lambda: csv_text(export.tidy_table(store)))
+            return Response(text, media_type="text/csv; charset=utf-8", headers=_download(name))
         if name in ("records.jsonl", "sessions.jsonl"):
             lines = await asyncio.to_thread(
                 lambda: [json.dumps(r, sort_keys=True) + "\n" for r in

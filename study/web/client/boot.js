@@ -57,7 +57,7 @@ import { checkObserved, observation } from "./observer.js";
 import { Outbox } from "./outbox.js";
 import { hideWaiting, showExperiment, showOutbox, showScreen, showWaiting } from "./screens.js";
 import { jsonStore } from "./storage.js";
-import { esc, finite, SHORT_MAX, textHtml } from "./util.js";
+import { esc, finite, plainText, SHORT_MAX, textHtml } from "./util.js";
 
 /** The jsPsych plugins the builders use, by the name they go by in `run.plugins` (global: jsPsych + name). */
 const PLUGINS = ["BrowserCheck", "CallFunction", "Fullscreen", "HtmlButtonResponse", "HtmlKeyboardResponse",
@@ -160,14 +160,14 @@ function clientInfo() {
     tz = "";
   }
   return {
-    user_agent: navigator.userAgent.slice(0, 1000),
+    user_agent: plainText(navigator.userAgent, 1000),
     screen_width: Math.round(screen.width),
     screen_height: Math.round(screen.height),
     window_width: Math.round(window.innerWidth),
     window_height: Math.round(window.innerHeight),
     device_pixel_ratio: finite(window.devicePixelRatio),
-    language: (navigator.language || "").slice(0, SHORT_MAX),
-    timezone: tz.slice(0, SHORT_MAX),
+    language: plainText(navigator.language || "", SHORT_MAX),
+    timezone: plainText(tz, SHORT_MAX),
   };
 }
 
@@ -310,7 +310,7 @@ async function main() {
   const params = {};
   for (const name of info.params || []) {
     const v = url.searchParams.get(name);
-    if (v !== null && v !== "") params[name] = v.slice(0, SHORT_MAX);
+    if (v !== null && v !== "") params[name] = plainText(v, SHORT_MAX);
   }
   const pp = info.participant_param;
   if (!params[pp]) {

@@ -196,7 +196,7 @@ function demographicValue(q, raw) {
     const n = Number(raw);
     return Number.isFinite(n) ? n : null;
   }
-  return String(raw).slice(0, SHORT_MAX);
+  return shortText(raw);
 }
 
 function simulatedDemographics(questions) {

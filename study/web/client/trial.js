@@ -4,7 +4,7 @@
 import { finishWith } from "./nodes.js";
 import { simulationData } from "./observer.js";
 import { faceGone, faceTiming, watchClicks, watchFace } from "./timing.js";
-import { BLANK_IMAGE, esc, finite, FREE_TEXT_MAX, round3 } from "./util.js";
+import { BLANK_IMAGE, esc, finite, FREE_TEXT_MAX, plainText, round3 } from "./util.js";
 
 const ms = (description) => ({ type: "number", nullable: true, description });
 
@@ -222,7 +222,7 @@ export const trial = {
         simulation_options: obs ? { data: { response: { free_text: obs.free_text ?? null } } } : undefined,
         on_finish: (data) => {
           const v = data.response ? data.response.free_text : null;
-          t.free_text = v === null || v === undefined ? null : String(v).slice(0, FREE_TEXT_MAX);
+          t.free_text = plainText(v, FREE_TEXT_MAX);
         },
       });
     }

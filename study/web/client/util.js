@@ -32,9 +32,17 @@ export function round3(x) {
   return x === null || x === undefined ? null : Math.round(x * 1000) / 1000;
 }
 
-/** `x` as a string of at most SHORT_MAX characters (null and undefined give null). */
+/** The control characters the server refuses in any text (all but tab, newline and carriage return). */
+export const CONTROLS = /[\u0000-\u0008\u000b\u000c\u000e-\u001f\u007f-\u009f]/g;
+
+/** `x` as a string without CONTROLS, of at most `max` characters (null and undefined give null). */
+export function plainText(x, max) {
+  return x === null || x === undefined ? null : String(x).replace(CONTROLS, "").slice(0, max);
+}
+
+/** `x` as a string of at most SHORT_MAX characters, without CONTROLS (null and undefined give null). */
 export function shortText(x) {
-  return x === null || x === undefined ? null : String(x).slice(0, SHORT_MAX);
+  return plainText(x, SHORT_MAX);
 }
 
 export function median(values) {
