@@ -157,3 +157,30 @@ def test_a_server_killed_mid_session_loses_no_acknowledged_record(study, serve, 
         assert console.errors == []
     finally:
         server.stop()
+
+
+def test_a_server_down_while_the_pictures_load_is_waited_for(study, serve, context, hooks, open_study,
+                                                             check_complete):
+    """``kill -9`` as the participant reaches the preload screen: the page says it is waiting, retries the
+    pictures with backoff and goes on by itself once the server is back; nobody reloads."""
+    server = serve.study(study)
+    try:
+        page, console, h = open_study(context, server)
+        preload = next(n["index"] for n in h["nodes"] if n["kind"] == "preload")
+        driver = hooks.driver(page)
+        driver.until(preload - 1)
+        server.kill()
+        driver.step(stop_at=preload)  # the screen before the pictures, answered with the server down
+        page.wait_for_function("(i) => window.facsim.node === i", arg=preload, timeout=20_000)
+        page.wait_for_function("() => document.body.innerText.includes('Waiting for the study server')",
+                               timeout=20_000)
+        assert "reload" not in page.inner_text("body").lower()
+        assert hooks.read(page)["state"] == "running"
+        server.start()  # the same port and database
+        page.wait_for_function("(i) => window.facsim.node > i", arg=preload, timeout=60_000)
+        assert "reload" not in page.inner_text("body").lower()
+        hooks.driver(page).finish()
+        check_complete(server, page)
+        assert console.errors == []
+    finally:
+        server.stop()

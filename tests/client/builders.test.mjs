@@ -176,4 +176,28 @@ describe("node builders", () => {
     assert.deepEqual((await runNode(NODES[2])).stops, ["excluded"]);
     assert.deepEqual((await runNode(NODES[1])).stops, []);
   });
+
+  test("preloading asks again for the pictures that failed, after a growing wait, until all have come", () => {
+    const waits = [];
+    const run = { plugins, simulate: null, hooks: {}, record: () => {}, stop: () => {}, observation: () => null,
+                  waiting: (what) => waits.push(what) };
+    const node = { index: 0, kind: "preload", record: false, rerun: true, images: ["/a.png", "/b.png", "/a.png"] };
+    const parts = BUILDERS.preload.build(node, run);
+    const [load, pause] = parts;
+    const round = (fails) => {
+      load.on_start();
+      const asked = load.images();
+      for (const src of fails) load.on_error(src);
+      load.on_finish({ success: !fails.length });
+      return asked;
+    };
+    assert.deepEqual(round(["/a.png", "/b.png"]), ["/a.png", "/b.png"], "every picture once");
+    assert.ok(parts.loop() && pause.trial_duration() === 1000 && /Waiting for the study server/.test(pause.stimulus()));
+    assert.match(load.message(), /2 of 2 still to come/);
+    assert.deepEqual(round(["/b.png"]), ["/a.png", "/b.png"]);
+    assert.ok(parts.loop() && pause.trial_duration() === 2000, "the wait doubles");
+    assert.deepEqual(round([]), ["/b.png"], "only what is still missing is asked for again");
+    assert.ok(!parts.loop() && pause.trial_duration() === 0 && pause.stimulus() === "");
+    assert.deepEqual(waits, ["pictures", "pictures", null], "the status line waits, then clears");
+  });
 });

@@ -124,6 +124,10 @@ const run = {
     facsim.state = state;
   },
   observation: (node) => observation(observed, node),
+  waiting(what) {
+    if (what) showWaiting(what);
+    else hideWaiting();
+  },
 };
 
 function loadPlugins() {
@@ -135,7 +139,10 @@ function loadPlugins() {
   return plugins;
 }
 
-/** The node's parts as one timeline: each part updates the hooks as it starts; skipped once stopped. */
+/**
+ * The node's parts as one timeline: each part updates the hooks as it starts; skipped once stopped; run again
+ * while `parts.loop()` says so (preloading until every picture has arrived).
+ */
 function nodeTimeline(node, parts) {
   for (const part of parts) {
     const own = part.on_start;
@@ -146,7 +153,9 @@ function nodeTimeline(node, parts) {
       if (own) own(trial);
     };
   }
-  return { timeline: parts, conditional_function: () => !stopped };
+  const timeline = { timeline: parts, conditional_function: () => !stopped };
+  if (parts.loop) timeline.loop_function = () => !stopped && parts.loop();
+  return timeline;
 }
 
 // ------------------------------------------------------------------ the session

@@ -12,8 +12,11 @@
 // `plugins.HtmlButtonResponse`), `simulate` (null, "data-only" or "visual"), `hooks` (window.facsim),
 // `jsPsych` (the instance, once made: for callbacks only), `record(node, data)`, `stop(state)` (end the
 // timeline after this node, the page's state becoming `state`), `observation(node)` (the observer hook's
-// answer, or null).
+// answer, or null), `waiting(what)` (the status line says the page waits for the server; null: done).
+// The parts may carry `loop`, a function: the node's parts run again while it returns true (jsPsych's
+// loop_function of the node's timeline).
 
+import { Backoff } from "./net.js";
 import { esc, finite, shortText, SHORT_MAX, textHtml } from "./util.js";
 
 /** Make the node's record when its last part finishes: `finish(data)` runs after the part's own on_finish. */
@@ -247,22 +250,56 @@ export const demographics = {
   },
 };
 
+/**
+ * Preloading, until every picture has arrived: the preload plugin loads what is still missing (continuing
+ * after an error), then, while something is missing, a screen that says the page waits for the server stays
+ * up for the backoff's wait (1 s doubling to 15 s) and the missing pictures are asked for again; a server
+ * that was down, restarting or overloaded is waited for, and the study goes on by itself once it answers.
+ */
 export const preload = {
   kind: "preload",
   fields: {}, // records nothing
   build(node, run) {
-    return [
+    const all = [...new Set(node.images || [])];
+    let pending = all; // the pictures not loaded yet
+    let failed = new Set();
+    let tries = 0;
+    const backoff = new Backoff();
+    const waitingHtml = () =>
+      '<div class="facsim-text"><p>Waiting for the study server to send the pictures ' +
+      `(${pending.length} of ${all.length} still to come). This page goes on by itself as soon as they ` +
+      "arrive: your answers so far are saved.</p></div>";
+    const parts = [
       {
         type: run.plugins.Preload,
-        images: node.images || [],
+        images: () => pending,
         show_progress_bar: true,
-        message: '<p class="facsim-quiet">Loading the pictures...</p>',
-        continue_after_error: false,
-        error_message:
-          '<div class="facsim-text"><p>Some pictures could not be loaded. Please check your internet ' +
-          "connection and reload this page: your answers so far are saved.</p></div>",
+        message: () => (tries === 0 ? '<p class="facsim-quiet">Loading the pictures...</p>' : waitingHtml()),
+        continue_after_error: true,
+        on_start: () => {
+          failed = new Set();
+        },
+        on_error: (src) => failed.add(src),
+        on_finish: () => {
+          tries++;
+          pending = pending.filter((src) => failed.has(src));
+          if (pending.length) {
+            if (run.waiting) run.waiting("pictures");
+          } else if (tries > 1 && run.waiting) {
+            run.waiting(null);
+          }
+        },
+      },
+      {
+        // the wait before the next try (none once everything has loaded)
+        type: run.plugins.HtmlKeyboardResponse,
+        stimulus: () => (pending.length ? waitingHtml() : ""),
+        choices: "NO_KEYS",
+        trial_duration: () => (pending.length ? backoff.next() : 0),
       },
     ];
+    parts.loop = () => pending.length > 0;
+    return parts;
   },
 };
 
