@@ -14,6 +14,13 @@ condition. Neither may reach a participant. :meth:`Catalogue.build` therefore
 4. makes a mask for backward masking: the pixels of the set's first neutral face (or of its first image)
    cut into a 16 x 16 grid of blocks and shuffled with a fixed seed, written the same way.
 
+The work of steps 2 to 4 is done once per set: the cache folder keeps an index (:data:`INDEX_NAME`) of what it
+was done for (the manifest's and each image's size and modification time, the mask seed, the served copies'
+digests), and a later build whose set still matches it only checks that the files are where the index says,
+without reading an image; the manifest itself is then read on first use (:attr:`Catalogue.manifest`), not at
+start. A set changed in place (re-rendered, an image replaced) no longer matches, and is checked and copied
+again in full.
+
 A stimulus's URL is ``/stimuli/<sha256>.png``: a content hash, which says nothing about the face but what
 its pixels show. :meth:`Catalogue.path` maps a digest back to the served file, for exact 64-hex digests of
 this catalogue only (so no request can name another file).
@@ -26,6 +33,7 @@ this catalogue only (so no request can name another file).
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import re
 import struct
@@ -44,7 +52,7 @@ from stimuli.sets.manifest import ManifestError, read_manifest
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Catalogue", "CatalogueError", "URL_PREFIX", "KEPT_CHUNKS", "strip_png", "MASK_GRID"]
+__all__ = ["Catalogue", "CatalogueError", "URL_PREFIX", "KEPT_CHUNKS", "strip_png", "MASK_GRID", "INDEX_NAME"]
 
 #: Where the server serves the catalogue's files: ``URL_PREFIX + digest + ".png"``.
 URL_PREFIX = "/stimuli/"
@@ -52,6 +60,10 @@ URL_PREFIX = "/stimuli/"
 KEPT_CHUNKS = frozenset({b"IHDR", b"PLTE", b"IDAT", b"IEND", b"sRGB", b"gAMA", b"cHRM", b"iCCP", b"tRNS"})
 #: The mask cuts the image into MASK_GRID x MASK_GRID blocks and shuffles them.
 MASK_GRID = 16
+#: The cache folder's index of the set its copies were made from (JSON).
+INDEX_NAME = "catalogue-index.json"
+_INDEX_VERSION = 1
+_MANIFEST_FILES = ("manifest.parquet", "manifest.csv")
 
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _DIGEST = re.compile(r"^[0-9a-f]{64}$")
@@ -167,29 +179,102 @@ def _store(folder: Path, data: bytes) -> tuple[str, Path]:
     return digest, path
 
 
+def _stat(path: Path) -> list[int] | None:
+    """``[size, mtime_ns]`` of ``path``, or ``None`` when it is missing."""
+    try:
+        st = path.stat()
+    except OSError:
+        return None
+    return [st.st_size, st.st_mtime_ns]
+
+
+def _set_key(folder: Path, mask_seed: int) -> dict:
+    """What the index is valid for: the manifest files' sizes and times, the mask seed, the layout version."""
+    return {"version": _INDEX_VERSION, "mask_seed": mask_seed,
+            "manifest": {name: _stat(folder / name) for name in _MANIFEST_FILES}}
+
+
+def _from_index(folder: Path, cache: Path, mask_seed: int):
+    """``(protocol_hash, mask digest, {id: digest}, {digest: path})`` from the cache's index when the set and
+    the served copies still match it (sizes and modification times), else ``None``."""
+    try:
+        index = json.loads((cache / INDEX_NAME).read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(index, dict) or index.get("key") != _set_key(folder, mask_seed):
+        return None
+    digests: dict[str, str] = {}
+    files: dict[str, Path] = {}
+    try:
+        for sid, rel, stat, digest, size in index["stimuli"]:
+            served = cache / f"{digest}.png"
+            if _stat(folder / rel) != stat or (_stat(served) or [None])[0] != size:
+                return None
+            digests[sid] = digest
+            files[digest] = served
+        mask_digest, mask_size = index["mask"]
+    except (KeyError, TypeError, ValueError):
+        return None
+    mask = cache / f"{mask_digest}.png"
+    if (_stat(mask) or [None])[0] != mask_size:
+        return None
+    files[mask_digest] = mask
+    return index["protocol_hash"], mask_digest, digests, files
+
+
+def _write_index(folder: Path, cache: Path, mask_seed: int, key: dict, protocol_hash: str, rows: list,
+                 mask_digest: str, files: dict) -> None:
+    index = {"key": key, "protocol_hash": protocol_hash, "mask": [mask_digest, files[mask_digest].stat().st_size],
+             "stimuli": rows}
+    tmp = cache / f".{INDEX_NAME}.{uuid.uuid4().hex}.tmp"
+    try:
+        tmp.write_text(json.dumps(index, separators=(",", ":")), encoding="utf-8")
+        os.replace(tmp, cache / INDEX_NAME)
+    except OSError:  # no index: the next start checks everything again, nothing worse
+        tmp.unlink(missing_ok=True)
+
+
 @dataclass(frozen=True, eq=False)
 class Catalogue:
     """A stimulus set ready to serve (build it with :meth:`build`).
 
-    ``manifest``: the set's manifest (:mod:`stimuli.sets.manifest`), rows in design order; ``protocol_hash``:
-    the protocol it was rendered from; ``mask_url``: the mask image's URL; ``folder``, ``cache_dir``: the set
-    and where the served copies live.
+    :attr:`manifest`: the set's manifest (:mod:`stimuli.sets.manifest`), rows in design order (read on first
+    use when the build came from the index); ``protocol_hash``: the protocol it was rendered from;
+    ``mask_url``: the mask image's URL; ``folder``, ``cache_dir``: the set and where the served copies live;
+    ``from_index``: whether the build trusted the cache's index (no image was read).
     """
 
     folder: Path
     cache_dir: Path
-    manifest: "pd.DataFrame" = field(repr=False)
+    _manifest: list = field(repr=False)  # [the manifest] once read, else []
     protocol_hash: str
     mask_url: str
     _digests: dict = field(repr=False)  # stimulus id -> digest of the served copy
     _files: dict = field(repr=False)    # digest -> served file (the mask's included)
+    from_index: bool = False
+
+    @property
+    def manifest(self) -> "pd.DataFrame":
+        """The set's manifest (read from the set's folder on first use when the build came from the index)."""
+        if not self._manifest:
+            try:
+                self._manifest.append(read_manifest(self.folder))
+            except ManifestError as exc:
+                raise CatalogueError(f"cannot serve the stimulus set {str(self.folder)!r}: {exc}") from exc
+        return self._manifest[0]
 
     @classmethod
     def build(cls, stimuli_dir: "str | os.PathLike", cache_dir: "str | os.PathLike", *,
               mask_seed: int = 0) -> "Catalogue":
         """Check the set in ``stimuli_dir`` against its manifest and write its served copies (and the mask,
-        shuffled with ``mask_seed``) to ``cache_dir`` (made if missing). Raises :class:`CatalogueError`."""
+        shuffled with ``mask_seed``) to ``cache_dir`` (made if missing), or find them there through the cache's
+        index (see the module docstring). Raises :class:`CatalogueError`."""
         folder, cache = Path(stimuli_dir), Path(cache_dir)
+        key = _set_key(folder, mask_seed)
+        found = _from_index(folder, cache, mask_seed) if any(key["manifest"].values()) else None
+        if found is not None:
+            protocol_hash, mask_digest, digests, files = found
+            return cls(folder, cache, [], protocol_hash, URL_PREFIX + mask_digest + ".png", digests, files, True)
         try:
             manifest = read_manifest(folder)
         except ManifestError as exc:
@@ -212,8 +297,10 @@ class Catalogue:
 
         digests: dict[str, str] = {}
         files: dict[str, Path] = {}
+        rows: list = []
         for sid, rel, expected in zip(manifest["id"], manifest["file"], manifest["sha256"]):
             source = folder / rel
+            stat = _stat(source)
             try:
                 data = source.read_bytes()
             except OSError as exc:
@@ -225,10 +312,12 @@ class Catalogue:
             digest, path = _store(cache, strip_png(data, repr(str(source))))
             digests[str(sid)] = digest
             files[digest] = path
+            rows.append([str(sid), str(rel), stat, digest, path.stat().st_size])
 
         mask_digest, mask_path = _store(cache, _mask_bytes(folder, manifest, mask_seed))
         files[mask_digest] = mask_path
-        return cls(folder, cache, manifest, hashes[0], URL_PREFIX + mask_digest + ".png", digests, files)
+        _write_index(folder, cache, mask_seed, key, hashes[0], rows, mask_digest, files)
+        return cls(folder, cache, [manifest], hashes[0], URL_PREFIX + mask_digest + ".png", digests, files)
 
     @property
     def ids(self) -> tuple[str, ...]:

@@ -210,3 +210,26 @@ def test_scramble_and_strip_on_their_own():
         strip_png(b"GIF89a", "x.gif")
     with pytest.raises(CatalogueError, match="truncated"):
         strip_png(b"\x89PNG\r\n\x1a\n\0\0\0\x0dIHDR", "x.png")
+
+
+def test_a_rebuild_of_an_unchanged_set_reads_no_image(rendered, tmp_path, monkeypatch):
+    """The cache's index: a second build of the same set trusts it (no image read, the manifest read on first
+    use) and serves the same URLs; a set changed in place is checked in full again."""
+    from study import catalogue as cat
+
+    folder = tmp_path / "set"
+    shutil.copytree(rendered[1], folder)
+    first = Catalogue.build(folder, tmp_path / "cache")
+    assert not first.from_index and (tmp_path / "cache" / cat.INDEX_NAME).is_file()
+    reads = []
+    real = cat.Path.read_bytes
+    monkeypatch.setattr(cat.Path, "read_bytes", lambda self: reads.append(self) or real(self))
+    again = Catalogue.build(folder, tmp_path / "cache")
+    assert again.from_index and reads == []
+    assert [again.url(i) for i in again.ids] == [first.url(i) for i in first.ids] and again.mask_url == first.mask_url
+    assert again.manifest["id"].tolist() == first.manifest["id"].tolist()
+    monkeypatch.undo()
+    image = folder / first.manifest["file"].iloc[0]
+    image.write_bytes(image.read_bytes() + b"x")  # changed in place: no longer what the manifest says
+    with pytest.raises(CatalogueError, match="has changed since it was rendered"):
+        Catalogue.build(folder, tmp_path / "cache")

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import threading
 from pathlib import Path
 from typing import Awaitable, Callable, Optional
 from urllib.parse import parse_qs
@@ -70,9 +71,33 @@ class DesignerRoutes:
     """The designer for one rig; ``guard(request)`` returns a response to refuse a request (or ``None``)."""
 
     def __init__(self, rig, guard: Guard | None = None):
-        self.rig = rig
+        # ``rig`` may be a function that returns it: then the rig is loaded, and its render process started,
+        # by the first request (a study server that may never show the designer starts without them)
+        self._rig = rig
         self.guard = guard
-        self.frames = FrameMaker(rig)
+        self._frames: FrameMaker | None = None
+        self._lock = threading.Lock()
+
+    @property
+    def rig(self):
+        if callable(self._rig):
+            with self._lock:
+                if callable(self._rig):
+                    self._rig = self._rig()
+        return self._rig
+
+    @property
+    def frames(self) -> FrameMaker:
+        with self._lock:
+            if self._frames is None:
+                rig = self._rig
+            else:
+                return self._frames
+        rig = self.rig if callable(rig) else rig
+        with self._lock:
+            if self._frames is None:
+                self._frames = FrameMaker(rig)
+            return self._frames
 
     def routes(self, prefix: str = "") -> list[Route]:
         p = prefix.rstrip("/")
@@ -95,7 +120,8 @@ class DesignerRoutes:
         return endpoint
 
     def close(self) -> None:
-        self.frames.close()
+        if self._frames is not None:
+            self._frames.close()
 
     # ------------------------------------------------------------------ handlers
     async def to_page(self, request: Request) -> Response:

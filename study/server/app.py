@@ -22,10 +22,10 @@ from starlette.responses import RedirectResponse, Response
 from starlette.routing import Route
 
 from stimuli.errors import FacsimError
-from stimuli.protocol import load_protocol
 from stimuli.rig import FaceRig
 
 from ..catalogue import Catalogue
+from ..checked import load_checked
 from ..clock import SYSTEM, Clock
 from ..designer.routes import DesignerRoutes
 from ..plan import build_plan, choose_condition, conditions
@@ -129,10 +129,16 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     ``cache_dir`` holds the metadata-free copies of the images (default ``STIMULI_DIR/.served``); ``store``
     (a :class:`study.store.Store`) is opened from ``db_url`` when not given; the experimenter token comes from
     :func:`resolve_token` unless ``token_hash_value`` is given; ``clock`` (:mod:`study.clock`) times the
-    session cache and the store opened here."""
-    protocol = load_protocol(protocol_path)
+    session cache and the store opened here.
+
+    What is slow is done once, not at every start: the protocol is checked in full once per file
+    (:mod:`study.checked`), the images are checked and copied once per set (the catalogue's index), the
+    manifest is read once the server listens, and the designer's rig and render process start with its first
+    request; ``bench/serve_start.py`` measures the start."""
     stimuli_dir = Path(stimuli_dir)
-    catalogue = Catalogue.build(stimuli_dir, Path(cache_dir) if cache_dir else stimuli_dir / ".served")
+    cache = Path(cache_dir) if cache_dir else stimuli_dir / ".served"
+    protocol = load_checked(protocol_path, cache)  # checked in full once per file, then parsed (study.checked)
+    catalogue = Catalogue.build(stimuli_dir, cache)
     if catalogue.protocol_hash != protocol.hash:
         raise ServerSetupError(
             f"the stimulus set in {stimuli_dir} was made from protocol {catalogue.protocol_hash[:12]}, not from "
@@ -149,7 +155,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
                        conditions=conditions(protocol))
     api = ParticipantAPI(state, clock=clock)
     pages = ExperimenterPages(state, clock=clock)
-    designer = DesignerRoutes(FaceRig.default(), guard=pages.refusal)
+    designer = DesignerRoutes(FaceRig.default, guard=pages.refusal)  # the rig and its renderer: on first use
 
     async def stimulus(request: Request) -> Response:
         return await stimulus_file(request, catalogue)
@@ -190,7 +196,10 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
     @contextlib.asynccontextmanager
     async def lifespan(app):
         refresher = asyncio.create_task(api.keep_fresh(), name="facsim-session-refresher")
+        # the manifest (and pandas) for the first new participant's plan: read once the server is up
+        warm = asyncio.create_task(asyncio.to_thread(lambda: catalogue.manifest), name="facsim-manifest")
         yield
+        warm.cancel()
         refresher.cancel()
         with contextlib.suppress(asyncio.CancelledError):
             await refresher
