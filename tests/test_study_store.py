@@ -481,3 +481,36 @@ def test_url_forms_and_repr(tmp_path, monkeypatch, pg_url):
 def test_the_store_error_is_a_facsim_error_and_the_statuses_and_version_are_fixed():
     assert issubclass(StoreError, FacsimError)
     assert study.store.STATUSES == ("active", "complete", "declined") and study.store.STORE_VERSION == 1
+
+
+def test_a_strict_submit_refuses_a_differing_resubmission_and_stores_nothing_of_it(db_url):
+    """``strict=True``: a record that differs from the stored one of its node, or from another of its node in
+    the same call, raises RecordConflict naming the node, and nothing of that call is stored; ``status`` is set
+    in the same transaction, and not when the call is refused."""
+    from study.store import RecordConflict
+
+    with Store(db_url) as store:
+        row, _, _ = open_sync(store, "p1")
+        assert store.submit_sync(row.id, [rec(1, {"answer": "anger"})], protocol_hash=H, strict=True) == [1]
+        assert store.submit_sync(row.id, [rec(1, {"answer": "anger"}), rec(2)], protocol_hash=H, strict=True) == [1, 2]
+        with pytest.raises(RecordConflict, match="node 1 ") as info:
+            store.submit_sync(row.id, [rec(4, kind="survey", phase=None), rec(1, {"answer": "fear"})],
+                              protocol_hash=H, strict=True, status="declined")
+        assert info.value.node == 1
+        with pytest.raises(RecordConflict) as info:
+            store.submit_sync(row.id, [rec(4, {"a": 1}), rec(4, {"a": 2})], protocol_hash=H, strict=True)
+        assert info.value.node == 4
+        assert store.recorded_nodes_sync(row.id) == [1, 2] and store.get_session_sync(row.id).status == "active"
+
+        async def together():  # queued together: one batch, the conflicting submission fails alone
+            return await asyncio.gather(
+                store.submit(row.id, [rec(4, kind="survey", phase=None)], protocol_hash=H, strict=True),
+                store.submit(row.id, [rec(2, {"other": True})], protocol_hash=H, strict=True),
+                return_exceptions=True)
+
+        ok, refused = asyncio.run(together())
+        assert ok == [4] and isinstance(refused, RecordConflict) and refused.node == 2
+        assert store.submit_sync(row.id, [rec(1, {"answer": "anger"})], protocol_hash=H, strict=True,
+                                 status="declined") == [1]
+        assert store.get_session_sync(row.id).status == "declined"
+        assert store.payloads_sync(row.id, [1, 3]) == {1: {"answer": "anger"}}
