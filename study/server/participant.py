@@ -83,10 +83,11 @@ class _Cached:
     was last used. Every change of ``row`` assigns a new row (rows are frozen), which is how a refresh knows that
     a request changed the session while it was reading."""
 
-    __slots__ = ("row", "specs", "until", "recorded", "used", "gates")
+    __slots__ = ("row", "specs", "until", "recorded", "used", "gates", "gate_specs")
 
     def __init__(self, row, recorded: set[int] | None, now: float):
         self.specs = tuple(NodeSpec.of(node) for node in row.plan)
+        self.gate_specs = tuple(spec for spec in self.specs if spec.gate is not None)
         self.gates: dict[int, bool] = {}  # gate node -> whether its stored record lets the participant through
         self.row = dataclasses.replace(row, plan=[])
         self.used, self.until = now, now + CACHE_S
@@ -253,7 +254,7 @@ class ParticipantAPI:
         are read from the store, once: a stored record never changes."""
         specs = entry.specs
         last = max(r.node_index for r in ins)
-        gates = [spec for spec in specs[:last] if spec.gate is not None]
+        gates = [g for g in entry.gate_specs if g.index < last]
         if not gates:
             return None
         sent: dict[int, dict] = {}
