@@ -80,6 +80,7 @@ class DesignerRoutes:
 
     @property
     def rig(self):
+        """The rig (loaded by the first call when a function was given)."""
         if callable(self._rig):
             with self._lock:
                 if callable(self._rig):
@@ -88,16 +89,13 @@ class DesignerRoutes:
 
     @property
     def frames(self) -> FrameMaker:
-        with self._lock:
-            if self._frames is None:
-                rig = self._rig
-            else:
-                return self._frames
-        rig = self.rig if callable(rig) else rig
-        with self._lock:
-            if self._frames is None:
-                self._frames = FrameMaker(rig)
-            return self._frames
+        """The frame maker (and its render process), made by the first call."""
+        if self._frames is None:
+            rig = self.rig
+            with self._lock:
+                if self._frames is None:
+                    self._frames = FrameMaker(rig)
+        return self._frames
 
     def routes(self, prefix: str = "") -> list[Route]:
         p = prefix.rstrip("/")
