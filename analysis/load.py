@@ -53,6 +53,7 @@ from stimuli.protocol.analysis import DEFAULT_EFFECT_FACTORS
 from stimuli.sets.manifest import CSV_NAME, PARQUET_NAME, read_manifest
 from study.export.columns import describe_column
 from study.export.psychds import keyword_value
+from study.export.spreadsheet import restore_column
 from study.plan import OTHER_LABEL, conditions, labels
 from study.plan.conditions import blocks_shown
 from study.plan.errors import PlanError
@@ -160,9 +161,9 @@ def _convert(values: pd.Series, dtype: "str | None", path: Path, column: str) ->
                 whole = (numbers == np.round(numbers)).all() and not text.str.contains(r"[.eE]").any()
                 dtype = "Int64" if whole else "Float64"
             else:
-                return values
+                return restore_column(values)
     if dtype == "string":
-        return values
+        return restore_column(values)  # the export's CSV quotes text a spreadsheet would run
     if dtype == "boolean":
         mapped = values.map({"True": True, "False": False, "true": True, "false": False}, na_action="ignore")
         bad = present & mapped.isna()
@@ -186,7 +187,8 @@ def read_trials(path: "str | Path", *, needed: Sequence[str] = (*REQUIRED_COLUMN
     """The tidy table in the CSV at ``path`` (a ``facsim export`` data file), with the export's dtypes: those
     its ``dataset_description.json`` declares, else those of :mod:`study.export.columns` (factor and
     demographic columns: booleans, whole numbers, numbers or text, as their values are). Only an empty cell
-    is missing (a label ``none`` or ``NA`` stays text).
+    is missing (a label ``none`` or ``NA`` stays text). Text cells the export quoted for spreadsheets (a
+    leading apostrophe, :mod:`study.export.spreadsheet`) are read back as they were stored.
 
     :class:`AnalysisError` naming the file when it cannot be read, lacks one of ``needed`` (with the closest
     column it has) or holds a value of the wrong type in a column (named, with the line)."""

@@ -304,3 +304,185 @@ def test_a_whole_session_on_postgresql_is_stored_and_exported(study, study_app, 
         assert len(table) == len(trials)
         assert table["response_label"].tolist() == [n["choices"][1]["label"] for n in trials]
         assert set(table["participant"]) == {"p-pg"} and set(table["status"]) == {"complete"}
+
+
+# ------------------------------------------------------------------------------- records on both back ends
+@pytest.fixture(params=["sqlite", pytest.param("postgresql", marks=pytest.mark.postgres)])
+def client_on(request, study, study_app):
+    """A client of the study app on a SQLite file, or on a PostgreSQL schema of its own; ``client.store`` is
+    a store beside the app's on the same database, to read what was stored."""
+    from study.store import Store
+
+    if request.param == "sqlite":
+        with study_app(study) as c:
+            with Store(f"sqlite:///{c.db}") as store:
+                c.store = store
+                yield c
+        return
+    with Store(request.getfixturevalue("pg_db")) as store:
+        with study_app(study, store=store) as c:
+            c.store = store
+            yield c
+
+
+def status_of(client, session):
+    return client.store.get_session_sync(session["session"]).status
+
+
+def payloads(client, session):
+    return {r["node_index"]: r["payload"] for r in client.store.iter_records(session["session"])}
+
+
+def complete(client, session):
+    return client.post(f"/api/sessions/{session['session']}/complete", headers={"X-Write-Key": session["key"]})
+
+
+def test_a_resent_record_that_differs_is_refused_and_changes_nothing(client_on):
+    c = client_on
+    s = c.open_session("p-resend")
+    nodes = c.recording(s)
+    assert c.post_records(s, [{"node": 0, "data": {"consent": True}}]).status_code == 200
+    r = c.post_records(s, [{"node": 0, "data": {"consent": False}}])
+    assert r.status_code == 409 and r.json()["node"] == 0 and "node 0" in r.json()["error"], r.text
+    assert status_of(c, s) == "active" and payloads(c, s) == {0: {"consent": True}}
+    again = c.post_records(s, [{"node": 0, "data": {"consent": True}}])  # the same record again: acknowledged
+    assert again.status_code == 200 and again.json()["stored"] == [0]
+    trial = next(n for n in nodes if n["kind"] == "trial")
+    assert c.post_records(s, [c.record(n) for n in nodes[1:] if n["index"] <= trial["index"]]).status_code == 200
+    r = c.post_records(s, [c.record(nodes[-1]), c.record(trial, choice=1)])  # one differs: nothing is stored
+    assert r.status_code == 409 and r.json()["node"] == trial["index"], r.text
+    assert nodes[-1]["index"] not in payloads(c, s)
+    r = c.post_records(s, [c.record(nodes[-1]), c.record(nodes[-1], choice=1)])  # differing twice in one request
+    assert r.status_code == 409 and r.json()["node"] == nodes[-1]["index"]
+    assert c.post_records(s, [c.record(n) for n in nodes]).status_code == 200
+    r = complete(c, s)
+    assert r.status_code == 200 and r.json()["code"] == "FACSIMOK"
+    assert status_of(c, s) == "complete" and payloads(c, s)[0] == {"consent": True}
+
+
+def test_records_out_of_order_are_refused_until_their_gates_are_stored(client_on):
+    c = client_on
+    s = c.open_session("p-order")
+    nodes = c.recording(s)
+    trial = next(n for n in nodes if n["kind"] == "trial")
+    r = c.post_records(s, [c.record(trial)])  # a scripted client: a trial before any consent
+    assert r.status_code == 409 and r.json()["node"] == trial["index"] and "node 0" in r.json()["error"], r.text
+    assert payloads(c, s) == {}
+    assert c.post_records(s, [{"node": 0, "data": {"consent": False}}]).status_code == 200
+    assert status_of(c, s) == "declined"
+    r = c.post_records(s, [c.record(trial)])
+    assert r.status_code == 409 and payloads(c, s) == {0: {"consent": False}}
+    assert complete(c, s).status_code == 409
+    from study.export import raw_records
+
+    assert [(r["session"], r["node_index"]) for r in raw_records(c.store)] == [(s["session"], 0)]
+    # consent and what follows it in one request: the gate is passed within the request
+    t = c.open_session("p-in-order")
+    assert c.post_records(t, [c.record(n) for n in nodes[:3]]).status_code == 200
+    assert sorted(payloads(c, t)) == [n["index"] for n in nodes[:3]]
+    # a declining consent and a later node in one request: neither is stored
+    u = c.open_session("p-decline-and-go-on")
+    r = c.post_records(u, [{"node": 0, "data": {"consent": False}}, c.record(nodes[1])])
+    assert r.status_code == 409 and r.json()["node"] == nodes[1]["index"]
+    assert payloads(c, u) == {} and status_of(c, u) == "active"
+
+
+def test_a_failed_browser_check_gates_what_follows_it(make_study, study_app):
+    """The plan marks the browser check as a gate (its ``passed``): after a failed check nothing more is stored."""
+    with study_app(make_study("rich")) as c:
+        s = c.open_session("p-small-window")
+        check = next(n for n in s["nodes"] if n["kind"] == "browser-check")
+        assert check["gate"] == "passed" and s["nodes"][0]["gate"] == "consent"
+        later = next(n for n in c.recording(s) if n["index"] > check["index"])
+        assert c.post_records(s, [{"node": 0, "data": {"consent": True}}]).status_code == 200
+        r = c.post_records(s, [{"node": check["index"], "data": {"passed": False}}, c.record(later)])
+        assert r.status_code == 409 and r.json()["node"] == later["index"]
+        assert c.post_records(s, [{"node": check["index"], "data": {"passed": False}}]).status_code == 200
+        r = c.post_records(s, [c.record(later)])
+        assert r.status_code == 409 and f"node {check['index']}" in r.json()["error"]
+        assert [row[1] for row in stored_rows(c.db)] == [0, check["index"]]
+
+
+def test_an_oversized_chunked_body_gets_413_from_the_real_server(study, serve):
+    """``facsim serve`` under uvicorn: a body over the limit sent with ``Transfer-Encoding: chunked`` (no
+    Content-Length to check first) is refused while it streams in, as JSON with the headers of every 4xx."""
+    import http.client
+    from urllib.parse import urlsplit
+
+    server = serve.study(study)
+    where = urlsplit(server.url)
+
+    def post(path, body, headers):
+        conn = http.client.HTTPConnection(where.hostname, where.port, timeout=30)
+        try:
+            conn.request("POST", path, body=body, headers=headers, encode_chunked=True)
+            r = conn.getresponse()
+            return r.status, dict(r.getheaders()), r.read()
+        finally:
+            conn.close()
+
+    status, _, text = post("/api/sessions", iter([json.dumps({"params": {"participant": "p-chunked"}}).encode()]),
+                           {"Content-Type": "application/json", "Transfer-Encoding": "chunked"})
+    assert status == 200, text  # a chunked body within the limit is read as any other
+    s = json.loads(text)
+    small = json.dumps({"records": [{"node": 0, "data": {"consent": "yes"}}]}).encode()
+    status, reference, _ = post(f"/api/sessions/{s['session']}/records", small,
+                                {"Content-Type": "application/json", "X-Write-Key": s["key"]})
+    assert status == 422
+    big = json.dumps({"records": [{"node": 0, "data": {"consent": True}}], "pad": "x" * 300_000}).encode()
+    chunks = iter([big[i:i + 16_384] for i in range(0, len(big), 16_384)])
+    status, headers, text = post(f"/api/sessions/{s['session']}/records", chunks,
+                                 {"Content-Type": "application/json", "X-Write-Key": s["key"],
+                                  "Transfer-Encoding": "chunked"})
+    assert status == 413, text
+    assert set(json.loads(text)) == {"error"} and "limit" in json.loads(text)["error"]
+    drop = {"date", "content-length", "server"}
+    assert {k.lower(): v for k, v in headers.items() if k.lower() not in drop} == {
+        k.lower(): v for k, v in reference.items() if k.lower() not in drop}
+    assert server.stored(s["session"]) == []
+
+
+def test_wrong_experimenter_tokens_from_one_address_are_slowed_down(study, study_app, clock, caplog):
+    """After a few wrong tokens an address waits (429, ``Retry-After``, doubling): even the right token is not
+    checked meanwhile; a log line names the address; other addresses are not held up."""
+    from starlette.testclient import TestClient
+
+    caplog.set_level("WARNING", logger="facsim.study")
+    with study_app(study, clock=clock) as c:
+        statuses = [c.post("/experimenter/login", data={"token": f"wrong-token-{i}"}).status_code for i in range(30)]
+        assert statuses[:5] == [401] * 5 and set(statuses[5:]) == {429}, statuses
+        r = c.post("/experimenter/login", data={"token": c.token}, follow_redirects=False)
+        assert r.status_code == 429 and int(r.headers["retry-after"]) >= 1
+        bearer = c.get("/experimenter/api/summary", headers={"Authorization": f"Bearer {c.token}"})
+        assert bearer.status_code == 429 and "error" in bearer.json() and bearer.headers["retry-after"]
+        assert bearer.headers["content-security-policy"] == CSP
+        elsewhere = TestClient(c.app, client=("192.0.2.7", 50000))
+        assert elsewhere.get("/experimenter/api/summary",
+                             headers={"Authorization": f"Bearer {c.token}"}).status_code == 200
+        clock.advance(int(r.headers["retry-after"]))
+        assert c.post("/experimenter/login", data={"token": c.token}, follow_redirects=False).status_code == 303
+        assert c.post("/experimenter/login", data={"token": "wrong-again"}).status_code == 401  # a success resets
+    held = [rec.getMessage() for rec in caplog.records if "experimenter token" in rec.getMessage()]
+    assert held and "testclient" in held[0], [rec.getMessage() for rec in caplog.records]
+
+
+@pytest.mark.parametrize("bad", ["a\x00b", "\x1b[31m", "x\x7f", "\x0bv"])
+def test_control_characters_are_refused_at_input(client, bad):
+    """NUL and the other control characters but tab, newline and CR are refused (422, nothing stored) in every
+    text a client sends: free text, platform parameters, browser strings; tab and newlines pass."""
+    r = client.post("/api/sessions", json={"params": {"participant": "p-ctl", "STUDY_ID": bad}, "client": {}})
+    assert r.status_code == 422 and "control character" in r.json()["error"], r.text[:300]
+    r = client.post("/api/sessions", json={"params": {"participant": "p-ctl"}, "client": {"user_agent": bad}})
+    assert r.status_code == 422 and "control character" in r.json()["error"], r.text[:300]
+    s = client.open_session("p-ctl")
+    nodes = client.recording(s)
+    assert client.post_records(s, [client.record(n) for n in nodes[:1]]).status_code == 200
+    trial = next(n for n in nodes if n["kind"] == "trial")
+    rec = client.record(trial)
+    rec["data"]["free_text"] = None
+    before = stored_rows(client.db)
+    r = client.post_records(s, [{"node": 1, "data": {"rt": 1.0, "view_history": [{bad: 1}]}}])
+    assert r.status_code == 422 and "control character" in r.json()["error"], r.text[:300]
+    assert stored_rows(client.db) == before
+    r = client.post_records(s, [{"node": 1, "data": {"rt": 1.0, "view_history": [{"page": "tab\there\r\nnew"}]}}])
+    assert r.status_code == 200, r.text[:300]

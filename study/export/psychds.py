@@ -31,13 +31,13 @@ import re
 import shutil
 from pathlib import Path
 
-from stimuli.output.files import check_replaceable, csv_text, fsync_dir, partial_folder, replace_folder
-
 from stimuli.errors import FacsimError
+from stimuli.output.files import check_replaceable, fsync_dir, partial_folder, replace_folder
 from stimuli.versions import facsim_version
 
 from ..clock import SYSTEM, Clock
 from .columns import describe_column, type_word
+from .spreadsheet import spreadsheet_csv
 from .tidy import Table, _session_dict, records_of
 
 __all__ = ["write_dataset", "ExportError", "SCHEMA_VERSION", "keyword_value", "LAYOUT"]
@@ -132,7 +132,7 @@ def _build(store, folder: Path, studies: list[str], created: _dt.datetime) -> No
         frame = table.frame()
         for column in frame.columns:
             columns.setdefault(column, set()).add(type_word(frame[column].dtype))
-        _write_text(folder / data_name, csv_text(frame))
+        _write_text(folder / data_name, spreadsheet_csv(frame))
         files += [
             {"@type": "DataDownload", "name": name, "contentUrl": data_name, "encodingFormat": "text/csv",
              "description": f"The tidy table of study {name}: one row per face shown "
@@ -178,7 +178,11 @@ def _description(columns: dict[str, set[str]], files: list[dict], studies: list[
         "name": "facsim study records" + (f": {', '.join(studies)}" if studies else ""),
         "description": ("Perception of facial expressions rendered by facsim from FACS action units: one row per "
                         "face shown, with the response, its correctness, timing, ratings, the browser and the "
-                        f"participant's demographic answers. Studies: {what}."),
+                        f"participant's demographic answers. Studies: {what}. In the CSV files a text cell "
+                        "that begins with =, +, -, @, tab, carriage return or an apostrophe has a leading "
+                        "apostrophe, so a spreadsheet shows it as text instead of running it as a formula "
+                        "(drop one leading apostrophe to read the stored text); the raw_data JSONL files keep "
+                        "every text exactly as it was stored."),
         "schemaVersion": SCHEMA_VERSION,
         "dateCreated": created.replace(microsecond=0).isoformat(),
         "keywords": ["facial expression", "emotion recognition", "FACS", "avatar", "facsim"],
@@ -208,6 +212,11 @@ def _readme(studies: list[str], names: dict[str, str], summary: list[str]) -> st
         lines += ["", "The database held no sessions: `data/` and `raw_data/` are empty."]
     else:
         lines += ["", "Studies: " + "; ".join(summary) + "."]
+    lines += ["", "In the CSV files a text cell that begins with `=`, `+`, `-`, `@`, a tab, a carriage return or an "
+              "apostrophe has a leading apostrophe (`'=1+2`), so a spreadsheet shows it as text instead of "
+              "running it as a formula (drop one leading apostrophe to read the stored text); numbers are "
+              "written as they are, and the `raw_data/` files keep every text exactly as "
+              "it was stored."]
     lines += ["", "Rows with `simulated` true come from simulated participants, not people. The stimulus "
               "factors are repeated from the stimulus set's manifest; join on `stimulus_id` (the manifest's "
               "`id`) for AU and shape weights and the measured colours.", ""]
