@@ -58,6 +58,12 @@ def add_face_options(p: argparse.ArgumentParser) -> None:
                    help="a domain-control-map point (Algorithm 1): x,y in -1..1 (+y happy, -y anger, +x sad, -x fear)")
     g.add_argument("--morph", type=argument_type(parse_morph, "--morph"), metavar="A,B,T",
                    help="a point on the morph continuum from expression A to B (Eq. 1), T in 0..1")
+    add_face_source_options(g)
+
+
+def add_face_source_options(g) -> None:
+    """The face options ``render`` and ``animate`` share: the map's poles, the rig, the identity and its
+    intensity calibration (``--recipes`` is added with the expression options)."""
     g.add_argument("--poles", type=argument_type(parse_poles, "--poles"), metavar="E1,E2,E3,E4",
                    help="the map's pole expressions at +y, -y, +x, -x (default happiness,anger,sadness,fear)")
     g.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
@@ -245,12 +251,7 @@ def add_animate_command(sub) -> None:
                    help="expression A -> B along the morph continuum: rise A to B, apex at B, offset back to A")
     g.add_argument("--path", type=argument_type(parse_path, "--path"), metavar="X,Y@MS;...",
                    help="a path over the domain control map: points (x,y in -1..1) and the ms they are reached")
-    g.add_argument("--poles", type=argument_type(parse_poles, "--poles"), metavar="E1,E2,E3,E4",
-                   help="the map's pole expressions at +y, -y, +x, -x (default happiness,anger,sadness,fear)")
-    g.add_argument("--rig", type=Path, metavar="PATH", help="a rig .npz file (default: the packaged CC0 head)")
-    g.add_argument("--identity", metavar="NAME", default="base", help="a face identity (default base)")
-    g.add_argument("--calibrate-intensity", action="store_true",
-                   help="scale AU weights per identity as 'facsim render --calibrate-intensity' does")
+    add_face_source_options(g)
     g = p.add_argument_group("timing (ms)")
     g.add_argument("--rise", type=argument_type(_ms, "--rise"), default=500, metavar="MS",
                    help="onset: neutral to apex (default 500)")
