@@ -145,7 +145,8 @@ class FaceRenderer:
     def _build(self) -> None:
         ctx, rig, n = self.ctx, self.rig, self.rig.n_vertices
         self.prog = self._keep(_program(ctx, "face.frag.glsl"))
-        self.part_progs: dict = {}
+        self.part_progs: dict = {}  # the parts' programs by draw range, below
+        self.part_vaos: dict = {}
         self.region_prog = self.region_lean = None  # built on the first measured frame
         self._parts = None  # the part pass, built on its first use
         # one render vertex per distinct (rig vertex, UV): per-rig-vertex arrays are gathered onto them
@@ -178,7 +179,6 @@ class FaceRenderer:
         self.vao = self._keep(ctx.vertex_array(self.prog, self._layout, index_buffer=self.ibo, index_element_size=4,
                                                skip_errors=True))
         # the parts' programs, one per range of the draw order (each shades only its own parts)
-        self.part_progs, self.part_vaos = {}, {}
         for part in ("eyes", "mouth", "lashes"):
             prog = self._keep(_program(ctx, "face.frag.glsl", defines=("PARTS", part.upper())))
             self.part_progs[part] = prog
