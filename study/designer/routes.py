@@ -6,15 +6,21 @@ route (under the prefix)    answer
 ``/``                       the page (``web/designer.html``)
 ``/static/{name}``          the page's own modules (``boot.js``, ``designer.js``) and style
 ``/api/options``            JSON: recipe sets and expressions, action units the rig can show (FACS names, sides,
-                            intensity letters), views, lights, skin presets, named tints, default poles
+                            intensity letters), views, lights, skin presets, named tints, default poles, the
+                            timeline's easings and frame rates
 ``/api/state?QUERY``        JSON: the state's canonical fields and query, the ``facsim render`` command and the
-                            protocol item; 400 ``{"error", "key"}`` for a bad value
+                            protocol item; for a dynamic state also the ``facsim animate`` command
+                            (``animate_command``) and the frame grid (``timeline``: ``frames``, ``end_ms``,
+                            ``last_ms``, ``apex_onset_ms``, ``apex_end_ms``); 400 ``{"error", "key"}`` for a bad value
 ``/api/frame?QUERY``        the frame (``x-facsim-size`` wide and high) as the raw RGBA bytes of the rectangle
                             ``x-facsim-rect: x,y,w,h`` that holds the face; every other pixel is the background,
                             ``x-facsim-fill: r,g,b,a``; headers ``x-facsim-page``
                             and ``x-facsim-seq`` (a page id and a rising counter) let a newer request from the same
                             page make an older, not yet started one answer 204 (dropped); ``x-facsim-quality:
-                            preview`` asks for the frame without multisampling (default ``exact``); 400 as above
+                            preview`` asks for the frame without multisampling (default ``exact``); a dynamic
+                            state's ``frame=K`` is the timeline's face at ``1000 K / fps`` ms
+                            (:meth:`Timeline.face_at <stimuli.motion.Timeline.face_at>`), answered with
+                            ``x-facsim-frame: K`` and ``x-facsim-time-ms``; 400 as above
 ``/api/image.png?QUERY``    the picture as ``facsim render`` writes it, metadata embedded, as a download
 ==========================  ==========================================================================================
 
@@ -44,6 +50,7 @@ from stimuli.facs.mapping import AUMapping
 from stimuli.facs.notation import DEFAULT_SCALE
 from stimuli.facs.recipes import expression_names, recipe_set_names
 from stimuli.identity import identities
+from stimuli.motion import EASINGS, FPS_RANGE
 from stimuli.render.camera import VIEWS
 from stimuli.render.lights import LIGHTS
 
@@ -146,8 +153,11 @@ class DesignerRoutes:
             s = await asyncio.to_thread(self._state, request)
         except StateError as exc:
             return _bad_state(exc)
-        return _json({"fields": s.fields(), "query": s.query(), "command": s.render_command(),
-                      "protocol_item": s.protocol_item()})
+        out = {"fields": s.fields(), "query": s.query(), "command": s.render_command(),
+               "protocol_item": s.protocol_item()}
+        if s.motion is not None:
+            out |= {"animate_command": s.animate_command(), "timeline": s.timeline_fields()}
+        return _json(out)
 
     async def frame(self, request: Request) -> Response:
         try:
@@ -167,8 +177,10 @@ class DesignerRoutes:
             return _json({"error": str(exc), "key": "skin"}, 400)
         if frame is None:
             return Response(status_code=204, headers={**_NO_STORE, "x-facsim-seq": str(seq)})
+        timing = {} if s.frame is None else {"x-facsim-frame": str(s.frame),
+                                             "x-facsim-time-ms": repr(float(s.time_ms()))}
         return Response(frame.rgba, media_type="application/octet-stream",
-                        headers={**_NO_STORE, "x-facsim-size": str(frame.size), "x-facsim-seq": str(seq),
+                        headers={**_NO_STORE, **timing, "x-facsim-size": str(frame.size), "x-facsim-seq": str(seq),
                                  "x-facsim-rect": ",".join(map(str, frame.rect)),
                                  "x-facsim-fill": ",".join(map(str, frame.fill)),
                                  "x-facsim-quality": "exact" if frame.exact else "preview",
@@ -204,5 +216,7 @@ def design_options(rig) -> dict:
         "skins": {name: {"ita": round(float(p.ita), 1)} for name, p in SKIN_PRESETS.items()},
         "tints": list(tint_names()),
         "identities": {name: i.description for name, i in identities().items()},
+        "easings": {name: text for name, text in EASINGS.items()},
+        "fps": list(FPS_RANGE),
         "sizes": [s for s in (128, 256, 384, 512, 768, 1024) if SIZE_RANGE[0] <= s <= SIZE_RANGE[1]],
     }

@@ -21,7 +21,19 @@ key            value
 ``tint``       a regional tint (``anger-flush:0.6``, ``cheeks:da=+8``), repeatable
 ``size``       image side in pixels, 64..1024 (default 512); ``background`` grey 0..255 or ``#RRGGBB``
                (default 188); ``mask`` ``1`` for the oval mask
+``motion``     ``static`` (default) or ``dynamic``: the face moves over a timeline (:class:`Motion`); given any
+               of the timeline keys below, ``dynamic`` unless ``motion`` says otherwise
+``rise``       the timeline's onset, apex hold and offset, whole ms (``facsim animate``'s defaults 500, 1000,
+``apex``       500); ``easing`` ``natural``, ``linear``, ``smoothstep`` or ``sigmoid:SLOPE``; ``fps`` frames a
+``offset``     second, 1..120 (default 30); ``delays`` per-AU delays ``CODE:MS,CODE:MS`` (``6:150``)
+``frame``      the frame shown, an index of the frame grid ``t_k = 1000 k / fps`` ms; none: the still face
 =============  ===================================================================================================
+
+A dynamic state's :meth:`DesignState.timeline` is the :class:`~stimuli.motion.Timeline` that ``facsim animate``
+makes of :meth:`DesignState.animate_command`: an expression (or AUs) rises from neutral, a map point moves from
+the map's centre (neutral) to the point and back along a path (:meth:`Timeline.path
+<stimuli.motion.Timeline.path>`, the point times the envelope). Frames are drawn from
+:meth:`Timeline.face_at <stimuli.motion.Timeline.face_at>`: the easing is computed here, never in the page.
 
 :meth:`DesignState.from_query` checks every value with the same parsers as the command line and the protocol
 loader, and raises :class:`StateError` naming the key and the value, so a bad link gives a clear message.
@@ -31,24 +43,29 @@ from __future__ import annotations
 
 import shlex
 from dataclasses import dataclass, replace
+from fractions import Fraction
 from typing import Mapping, Sequence
 from urllib.parse import urlencode
 
 from stimuli.blend.domain_map import DEFAULT_POLES
 from stimuli.errors import FacsimError
 from stimuli.face import Expression, FaceSpec, parse_map_point, parse_poles, resolve
+from stimuli.facs.au_table import AU_TABLE
 from stimuli.facs.notation import canonical_token, parse_au
 from stimuli.facs.recipes import expression_names, recipe_set_names
 from stimuli.identity import get_identity, identity_rig
 from stimuli.identity.calibration import calibration_factors
+from stimuli.motion import FPS_RANGE, Easing, Phases, Timeline, parse_easing
 from stimuli.picture.options import RenderOptions, parse_background
 from stimuli.protocol._base import did_you_mean
 from stimuli.rig import FaceRig
 
-__all__ = ["DesignState", "StateError", "KEYS", "SIZE_RANGE"]
+__all__ = ["DesignState", "Motion", "StateError", "KEYS", "TIMELINE_KEYS", "SIZE_RANGE"]
 
+#: The timeline's keys (a dynamic state's; ``frame`` is the frame shown, not part of the stimulus).
+TIMELINE_KEYS = ("motion", "rise", "apex", "offset", "easing", "fps", "delays", "frame")
 KEYS = ("recipes", "map", "poles", "expression", "au", "identity", "calibrate", "view", "light", "skin", "tint",
-        "size", "background", "mask")
+        "size", "background", "mask") + TIMELINE_KEYS
 _REPEATED = ("au", "tint")
 SIZE_RANGE = (64, 1024)
 _DEFAULT_BACKGROUND = "188"
@@ -74,10 +91,110 @@ def _number_text(x: float) -> str:
     return text[:-2] if text.endswith(".0") else text
 
 
+def _whole_ms(key: str, text: str) -> int:
+    try:
+        value = int(text.strip())
+    except ValueError:
+        raise StateError(key, f"must be a whole number of ms, got {text!r}") from None
+    if not 0 <= value <= 60000:
+        raise StateError(key, f"must lie in 0..60000 ms, got {value}")
+    return value
+
+
+@dataclass(frozen=True)
+class Motion:
+    """A dynamic face's timing, as ``facsim animate`` takes it and a protocol's timeline keys hold it.
+
+    Attributes
+    ----------
+    rise, apex, offset : int
+        Onset, apex hold and offset in whole ms (``facsim animate``'s ``--rise``, ``--apex``, ``--offset``).
+    easing : Easing
+    fps : int
+        Frames a second in :data:`~stimuli.motion.FPS_RANGE`.
+    delays : tuple of (int, int)
+        Per-AU start delays ``(FACS code, ms)``, by code (``--au-timing CODE:delay=MS``).
+    """
+
+    rise: int = 500
+    apex: int = 1000
+    offset: int = 500
+    easing: Easing = Easing()
+    fps: int = 30
+    delays: tuple = ()
+
+    @classmethod
+    def from_query(cls, params: Mapping[str, Sequence[str]]) -> "Motion | None":
+        """The timing of a parsed query, or ``None`` for a still face (see the module docstring)."""
+        motion = _one(params, "motion")
+        given = [k for k in TIMELINE_KEYS[1:] if k in params]
+        if motion not in (None, "static", "dynamic"):
+            raise StateError("motion", f"must be static or dynamic, got {motion!r}")
+        if motion == "static":
+            if given:
+                raise StateError(given[0], "a static face has no timeline; leave it out or give motion=dynamic")
+            return None
+        if motion is None and not given:
+            return None
+        kw = {}
+        for key in ("rise", "apex", "offset"):
+            text = _one(params, key)
+            if text is not None:
+                kw[key] = _whole_ms(key, text)
+        easing = _one(params, "easing")
+        if easing is not None:
+            try:
+                kw["easing"] = parse_easing(easing)
+            except (FacsimError, ValueError) as exc:
+                raise StateError("easing", str(exc)) from None
+        fps = _one(params, "fps")
+        if fps is not None:
+            lo, hi = FPS_RANGE
+            if not fps.strip().isdigit() or not lo <= int(fps) <= hi:
+                raise StateError("fps", f"must be a whole number of frames a second in {lo}..{hi}, got {fps!r}")
+            kw["fps"] = int(fps)
+        delays = _one(params, "delays")
+        if delays is not None:
+            kw["delays"] = _parse_delays(delays)
+        return cls(**kw)
+
+    @property
+    def phases(self) -> Phases:
+        """The main envelope."""
+        return Phases(rise=self.rise, apex=self.apex, offset=self.offset, easing=self.easing)
+
+    def au_phases(self) -> dict:
+        """The delayed AUs' envelopes by FACS code (the main envelope, later)."""
+        return {code: self.phases.replace(delay=ms) for code, ms in self.delays}
+
+    def delays_text(self) -> str:
+        """``CODE:MS,...`` as the query holds it."""
+        return ",".join(f"{code}:{ms}" for code, ms in self.delays)
+
+
+def _parse_delays(text: str) -> tuple:
+    out = {}
+    for item in filter(None, (t.strip() for t in text.split(","))):
+        code, sep, ms = item.partition(":")
+        try:
+            n = int(code.strip().upper().removeprefix("AU"))
+        except ValueError:
+            n = None
+        if not sep or n is None:
+            raise StateError("delays", f"expected CODE:MS,CODE:MS (e.g. 6:150), got {item!r}")
+        if n not in AU_TABLE:
+            raise StateError("delays", f"unknown AU code {n} in {item!r}")
+        if n in out:
+            raise StateError("delays", f"AU{n} is delayed twice")
+        out[n] = _whole_ms("delays", ms)
+    return tuple(sorted(out.items()))
+
+
 @dataclass(frozen=True)
 class DesignState:
     """One face on the designer page: what to draw (:class:`~stimuli.face.FaceSpec`), how (the render options),
-    and the spellings it was given in (the expression with its intensity as typed, ``background`` as typed)."""
+    and the spellings it was given in (the expression with its intensity as typed, ``background`` as typed);
+    for a dynamic face its timing (``motion``) and the frame shown (``frame``, an index of the frame grid)."""
 
     face: FaceSpec
     options: RenderOptions
@@ -85,6 +202,8 @@ class DesignState:
     identity: str = "base"
     calibrate: bool = False
     expression_text: str | None = None
+    motion: Motion | None = None
+    frame: int | None = None
 
     # ------------------------------------------------------------------ reading
     @classmethod
@@ -147,10 +266,71 @@ class DesignState:
         calibrate = _one(params, "calibrate")
         if calibrate not in (None, "0", "1"):
             raise StateError("calibrate", f"must be 0 or 1, got {calibrate!r}")
+        motion = Motion.from_query(params)
+        frame = _one(params, "frame")
+        if frame is not None:
+            if not frame.strip().isdigit():
+                raise StateError("frame", f"must be a frame index 0, 1, 2, ..., got {frame!r}")
+            frame = int(frame)
         state = cls(face, options, _one(params, "background") or _DEFAULT_BACKGROUND, identity, calibrate == "1",
-                    expression_text)
+                    expression_text, motion, frame)
         state.check(rig)
         return state
+
+    # ------------------------------------------------------------------ the timeline
+    def timeline(self) -> Timeline:
+        """The dynamic face's :class:`~stimuli.motion.Timeline` (what :meth:`animate_command` makes).
+
+        Raises
+        ------
+        StateError
+            A static state, or a delay for an AU the face does not move (key ``delays``).
+        """
+        if self.motion is None:
+            raise StateError("motion", "a static face has no timeline")
+        m, f = self.motion, self.face
+        try:
+            if f.expression is not None or (f.map_point is None and f.aus):
+                return Timeline.expression(f, m.phases, au_phases=m.au_phases())
+            return Timeline.path(self.path_points(), easing=m.easing, recipes=f.recipes, poles=f.poles, aus=f.aus,
+                                 phases=m.phases, au_phases=m.au_phases())
+        except FacsimError as exc:
+            raise StateError("delays" if m.delays and "own timing" in str(exc) else "motion", str(exc)) from None
+
+    def path_points(self) -> tuple:
+        """A map point's movement: from the map's centre at 0 ms to the point at the rise's end, held over the
+        apex, back to the centre over the offset (a zero-length phase leaves its point out); ``(x, y, ms)``."""
+        m = self.motion
+        x, y = self.face.map_point or (0.0, 0.0)
+        points = [(0.0, 0.0, 0), (x, y, m.rise), (x, y, m.rise + m.apex)]
+        if m.offset:
+            points.append((0.0, 0.0, m.rise + m.apex + m.offset))
+        out = []
+        for p in points:
+            if out and out[-1][2] == p[2]:
+                out[-1] = p  # the later point wins at the same time
+            else:
+                out.append(p)
+        return tuple(out)
+
+    def frame_times(self) -> list[Fraction]:
+        """The frame grid (ms, exact): ``1000 k / fps`` up to the clip's end."""
+        return self.timeline().frame_times(self.motion.fps)
+
+    def time_ms(self) -> Fraction | None:
+        """The time of the frame shown (ms, exact), or ``None`` for the still face."""
+        return None if self.frame is None else Fraction(1000 * self.frame, self.motion.fps)
+
+    def timeline_fields(self) -> dict | None:
+        """What the page's timeline controls show: the frame grid's length, its last time, and when the
+        apex is reached and left (ms); ``None`` for a static state."""
+        if self.motion is None:
+            return None
+        timeline = self.timeline()
+        times = timeline.frame_times(self.motion.fps)
+        onset = max([self.motion.rise] + [d + self.motion.rise for _, d in self.motion.delays])
+        return {"frames": len(times), "end_ms": float(timeline.end_ms), "last_ms": float(times[-1]),
+                "apex_onset_ms": float(onset), "apex_end_ms": float(onset + self.motion.apex)}
 
     def rig_for(self, rig=None):
         """The rig this state's face is drawn on: ``rig`` (default: the packaged head) with the identity."""
@@ -158,9 +338,12 @@ class DesignState:
 
     def resolve(self, rig=None):
         """``(rig, resolved face)``: the face resolved on :meth:`rig_for` with the identity's intensity
-        calibration when asked for."""
+        calibration when asked for; for a dynamic state with a ``frame``, the timeline's face at its time."""
         base = rig or FaceRig.default()
         calibration = calibration_factors(base, self.identity) if self.calibrate else None
+        if self.frame is not None:  # the frame as `facsim animate` draws it (stimuli.commands.face_rig's rig)
+            faced = self.rig_for(base)
+            return faced, self.timeline().face_at(self.time_ms(), faced, calibration=calibration)
         return self.rig_for(base), resolve(self.face, base, calibration=calibration)
 
     @staticmethod
@@ -217,6 +400,11 @@ class DesignState:
             self.resolve(rig)
         except FacsimError as exc:
             raise StateError("au" if self.face.aus else "expression", str(exc)) from None
+        if self.motion is not None:
+            n = len(self.frame_times())
+            if self.frame is not None and self.frame >= n:
+                raise StateError("frame", f"the clip has frames 0..{n - 1} at {self.motion.fps} frames a second, "
+                                          f"got {self.frame}")
 
     # ------------------------------------------------------------------ writing
     def fields(self) -> dict:
@@ -227,7 +415,16 @@ class DesignState:
                 "expression": self.expression_text, "au": [canonical_token(a) for a in f.aus],
                 "identity": self.identity,
                 "calibrate": self.calibrate, "view": o.view, "light": o.light, "skin": o.skin,
-                "tint": list(o.tints), "size": o.size, "background": self.background_text, "mask": o.mask}
+                "tint": list(o.tints), "size": o.size, "background": self.background_text, "mask": o.mask,
+                **self._motion_fields()}
+
+    def _motion_fields(self) -> dict:
+        m = self.motion
+        if m is None:
+            return {"motion": "static", "rise": None, "apex": None, "offset": None, "easing": None, "fps": None,
+                    "delays": {}, "frame": None}
+        return {"motion": "dynamic", "rise": m.rise, "apex": m.apex, "offset": m.offset, "easing": m.easing.token(),
+                "fps": m.fps, "delays": {str(c): ms for c, ms in m.delays}, "frame": self.frame}
 
     def pairs(self) -> list[tuple[str, str]]:
         """The query's ``(key, value)`` pairs in :data:`KEYS` order, defaults left out."""
@@ -259,6 +456,21 @@ class DesignState:
             out.append(("background", self.background_text))
         if o.mask:
             out.append(("mask", "1"))
+        m = self.motion
+        if m is not None:
+            out.append(("motion", "dynamic"))
+            defaults = Motion()
+            for key in ("rise", "apex", "offset"):
+                if getattr(m, key) != getattr(defaults, key):
+                    out.append((key, str(getattr(m, key))))
+            if m.easing != defaults.easing:
+                out.append(("easing", m.easing.token()))
+            if m.fps != defaults.fps:
+                out.append(("fps", str(m.fps)))
+            if m.delays:
+                out.append(("delays", m.delays_text()))
+            if self.frame is not None:
+                out.append(("frame", str(self.frame)))
         return out
 
     def query(self) -> str:
@@ -266,20 +478,42 @@ class DesignState:
         return urlencode(self.pairs(), safe=",:;=")
 
     def render_command(self, output: str = "face.png") -> str:
-        """The ``facsim render`` command line that draws the same pixels."""
-        args = ["facsim", "render"]
-        pairs = self.pairs()
+        """The ``facsim render`` command line that draws the same pixels (of the still face: a dynamic
+        state's apex)."""
+        return shlex.join(["facsim", "render", *self._face_args(still=True), "-o", output])
+
+    def _face_args(self, still: bool) -> list[str]:
+        args = []
+        pairs = [(k, v) for k, v in self.pairs() if k not in TIMELINE_KEYS]
         if not any(key == "background" for key, _ in pairs):
             # the page's default grey is the protocol's (#bcbcbc); `facsim render`'s own default is linear 0.5
             pairs.append(("background", self.background_text))
         for key, value in pairs:
+            if key == "map" and not still:
+                continue  # the path, with the timing
             # one word per option: a value may start with "-" (map=-0.4,0.6); mask and calibrate are flags
             flag = {"mask": "--mask", "calibrate": "--calibrate-intensity"}.get(key)
             args.append(flag or f"--{key}={value}")
+        return args
+
+    def animate_command(self, output: str = "clip.webm") -> str:
+        """The ``facsim animate`` command line that makes this dynamic face's clip (every frame the pixels
+        the designer draws for it); a map point moves along ``--path`` (:meth:`path_points`)."""
+        m = self.motion
+        if m is None:
+            raise StateError("motion", "a static face has no clip; give motion=dynamic")
+        args = ["facsim", "animate", *self._face_args(still=False)]
+        if self.timeline().kind == "path":
+            args.append("--path=" + ";".join(f"{_number_text(x)},{_number_text(y)}@{t}"
+                                             for x, y, t in self.path_points()))
+        args += [f"--rise={m.rise}", f"--apex={m.apex}", f"--offset={m.offset}", f"--easing={m.easing.token()}"]
+        args += [f"--au-timing={code}:delay={ms}" for code, ms in m.delays]
+        args.append(f"--fps={m.fps}")
         return shlex.join(args + ["-o", output])
 
     def protocol_item(self) -> str:
-        """A ``[[stimuli.blocks.items]]`` table (TOML) for a ``design = "list"`` block."""
+        """A ``[[stimuli.blocks.items]]`` table (TOML) for a ``design = "list"`` block; a dynamic face adds the
+        timeline keys (``motion = "dynamic"``, ``rise``, ``apex``, ``offset``, ``easing``, ``fps``, ``delays``)."""
         f, o = self.face, self.options
 
         def q(text: str) -> str:
@@ -304,6 +538,12 @@ class DesignState:
             lines.append(f"skin = {q(o.skin)}")
         if o.tints:
             lines.append(f"tints = [{', '.join(q(t) for t in o.tints)}]")
+        m = self.motion
+        if m is not None:  # the timeline keys of issue 21's protocol, one level each
+            lines += ['motion = "dynamic"', f"rise = {m.rise}", f"apex = {m.apex}", f"offset = {m.offset}",
+                      f"easing = {q(m.easing.token())}", f"fps = {m.fps}"]
+            if m.delays:
+                lines.append("delays = { " + ", ".join(f'"{c}" = {ms}' for c, ms in m.delays) + " }")
         text = "\n".join(lines) + "\n"
         if self.calibrate:  # a setting of the whole stimulus set, not of one item
             text = "# with calibrate_intensity = true in [stimuli]\n" + text

@@ -11,6 +11,12 @@
 // picture without multisampling, cheaper to draw. REST_MS after the last input it asks for the exact frame,
 // the pixels `facsim render` writes; the label beside the face says which one is shown.
 //
+// A dynamic face (the Timeline box) moves over a timeline the server computes (stimuli.motion's
+// Timeline.face_at: no easing maths here): the page sends the timing and a frame index of the frame grid
+// (t_k = 1000 k / fps ms), the scrub slider moves over those indices, and Play asks for the frame due at each
+// moment, so playback keeps wall-clock time at whatever rate the server draws (frames it cannot draw in time
+// are skipped; the stats record which were shown).
+//
 // This module only defines the page; boot.js starts it with the defaults. The options are for comparing
 // designs (bench/designer_speed.py serves its own boot): `maxInflight` (default 3), `exactOnly` (exact
 // frames throughout), `queue` (every input gets its own exact frame, in order: the naive design this page
@@ -33,7 +39,11 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
   let options = null;
   const state = { recipes: DEFAULT_RECIPES, mode: "map", map: [0, 0], poles: null, expression: null, intensity: 1,
     aus: new Map(), identity: "base", calibrate: false, view: "frontal", light: "neutral", skin: "", skinCustom: "", tints: "", size: 512,
-    background: DEFAULT_BACKGROUND, mask: false };
+    background: DEFAULT_BACKGROUND, mask: false,
+    motion: false, rise: 500, apex: 1000, offset: 500, easing: "natural", slope: 10, fps: 30, delays: "", frame: null };
+  const TIMING_DEFAULTS = { rise: 500, apex: 1000, offset: 500, fps: 30 };
+  let timeline = null;              // the server's frame grid: {frames, end_ms, last_ms, apex_onset_ms, apex_end_ms}
+  const play = { on: false, startedAt: 0, shown: [], requested: 0 };
 
   const page = Math.random().toString(36).slice(2, 12);
   let seq = 0, inflight = 0, dirty = false, lastDrawn = 0, urlTimer = null;
@@ -44,7 +54,8 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     latencies: [], settle: [], renderMs: [], frameTimes: [], timeline: [] };
   const api = { stats, ready: false, lastSeq: () => lastDrawn, query: () => buildQuery(), message: () =>
     ($("message").hidden ? "" : $("message").textContent),
-    exact: () => lastQuality === "exact" && !dirty && inflight === 0 && pendingInputs.length === 0 };
+    exact: () => lastQuality === "exact" && !dirty && inflight === 0 && pendingInputs.length === 0,
+    play, timeline: () => timeline, shownFrame: () => shownFrame };
   window.facsimDesigner = api;
 
   // ------------------------------------------------------------------ the query (the page's state)
@@ -63,7 +74,15 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     return state.tints.split(";").map((t) => t.trim()).filter((t) => t);
   }
 
-  function buildQuery() {
+  function easingToken() {
+    return state.easing === "sigmoid" ? `sigmoid:${Number(state.slope)}` : state.easing;
+  }
+
+  function delaysText() {
+    return state.delays.split(/[\s,;]+/).map((t) => t.trim()).filter((t) => t).join(",");
+  }
+
+  function buildQuery({ frame = true } = {}) {
     const p = [];
     if (state.recipes !== DEFAULT_RECIPES) p.push(["recipes", state.recipes]);
     if (state.mode === "map" && (state.map[0] !== 0 || state.map[1] !== 0)) p.push(["map", state.map.map(num).join(",")]);
@@ -82,6 +101,14 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     if (state.size !== 512) p.push(["size", String(state.size)]);
     if (state.background.trim() !== DEFAULT_BACKGROUND) p.push(["background", state.background.trim()]);
     if (state.mask) p.push(["mask", "1"]);
+    if (state.motion) {
+      p.push(["motion", "dynamic"]);
+      for (const key of ["rise", "apex", "offset"]) if (state[key] !== TIMING_DEFAULTS[key]) p.push([key, String(state[key])]);
+      if (easingToken() !== "natural") p.push(["easing", easingToken()]);
+      if (state.fps !== TIMING_DEFAULTS.fps) p.push(["fps", String(state.fps)]);
+      if (delaysText()) p.push(["delays", delaysText()]);
+      if (frame && state.frame !== null) p.push(["frame", String(state.frame)]);
+    }
     return p.map(([k, v]) => `${k}=${enc(v)}`).join("&");
   }
 
@@ -140,6 +167,7 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
           r.headers.get("x-facsim-fill"), buf);
         const first = lastDrawn === 0;
         lastDrawn = my;
+        showTime(r.headers.get("x-facsim-frame"), r.headers.get("x-facsim-time-ms"));
         lastQuality = r.headers.get("x-facsim-quality");
         stats.frames++;
         if (lastQuality === "exact") stats.exactFrames++;
@@ -232,6 +260,138 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     const dropped = stats.inputs - stats.frames;
     $("stats").textContent = `${recent.toFixed(1)} frames/s · input→image p95 ${isNaN(p95) ? "–" : p95.toFixed(0)} ms` +
       ` · ${stats.frames} frames · ${Math.max(0, dropped)} inputs folded`;
+  }
+
+  // ------------------------------------------------------------------ the timeline
+  let shownFrame = null;  // the frame index on the canvas (null: the still face)
+  const fmtMs = (t) => (Math.abs(t - Math.round(t)) < 1e-6 ? String(Math.round(t)) : t.toFixed(1));
+
+  function frameMs(k) { return (1000 * k) / state.fps; }
+
+  function showTime(frameHeader, timeHeader) {
+    shownFrame = frameHeader === null ? null : Number(frameHeader);
+    if (!state.motion || !timeline) return;
+    if (shownFrame === null) { $("time-out").textContent = "the still face (apex)"; return; }
+    const t = Number(timeHeader);
+    const phase = t < timeline.apex_onset_ms ? "rise" : t <= timeline.apex_end_ms ? "apex" : "offset";
+    $("time-out").textContent = `t = ${fmtMs(t)} ms of ${fmtMs(timeline.last_ms)} · frame ${shownFrame} of ` +
+      `${timeline.frames - 1} · ${phase}`;
+    if (play.on) play.shown.push(shownFrame);
+  }
+
+  function showTimelineControls() {
+    $("timeline-box").hidden = !state.motion;
+    $("player").hidden = !state.motion;
+    $("slope-box").hidden = state.easing !== "sigmoid";
+  }
+
+  // The frame grid comes from the server (its end depends on the delays); the scrub slider covers it.
+  async function refreshTimeline() {
+    if (!state.motion) { timeline = null; showTimelineControls(); return true; }
+    const r = await fetch(`api/state?${buildQuery({ frame: false })}`, { cache: "no-store" });
+    const body = await r.json();
+    if (!r.ok) { showMessage(body.error, true); return false; }
+    timeline = body.timeline;
+    const last = timeline.frames - 1;
+    $("scrub").max = String(last);
+    if (state.frame === null) state.frame = Math.min(last, Math.ceil((timeline.apex_onset_ms * state.fps) / 1000 - 1e-9));
+    state.frame = Math.min(state.frame, last);
+    $("scrub").value = String(state.frame);
+    $("timeline-about").textContent = `${timeline.frames} frames over ${fmtMs(timeline.end_ms)} ms; apex from ` +
+      `${fmtMs(timeline.apex_onset_ms)} to ${fmtMs(timeline.apex_end_ms)} ms`;
+    showTimelineControls();
+    return true;
+  }
+
+  async function timelineChanged() {
+    stopPlay();
+    if (await refreshTimeline()) changed();
+  }
+
+  function setFrame(k) {
+    state.frame = k;
+    $("scrub").value = String(k);
+    changed();
+  }
+
+  function startPlay() {
+    if (!timeline) return;
+    const last = timeline.frames - 1;
+    if (state.frame === null || state.frame >= last) setFrame(0);
+    play.on = true;
+    play.shown = [];
+    play.requested = 0;
+    play.startedAt = performance.now() - frameMs(state.frame);
+    $("play").textContent = "❚❚ Pause";
+    $("play").setAttribute("aria-label", "pause");
+    requestAnimationFrame(tick);
+  }
+
+  function tick() {
+    if (!play.on) return;
+    const last = timeline.frames - 1;
+    // the frame due now (the nearest on the grid): late frames are skipped, so the clip keeps its duration
+    const k = Math.min(last, Math.round(((performance.now() - play.startedAt) * state.fps) / 1000));
+    if (k !== state.frame) { play.requested++; setFrame(k); }
+    if (k >= last) { stopPlay(); return; }
+    requestAnimationFrame(tick);
+  }
+
+  function stopPlay() {
+    if (!play.on) return;
+    play.on = false;
+    $("play").textContent = "▶ Play";
+    $("play").setAttribute("aria-label", "play the timeline");
+    // the last frame's answer may still be on its way: count it once shown
+    setTimeout(() => {
+      const distinct = new Set(play.shown).size;
+      if (timeline) $("play-note").textContent = `Last play: ${distinct} of ${timeline.frames} frames drawn in time ` +
+        "(the server's speed); the others were skipped so the clip kept its real duration. The clip itself has every frame.";
+    }, 300);
+  }
+
+  function buildTimelineControls() {
+    fill($("easing"), Object.keys(options.easings), Object.keys(options.easings));
+    [...$("easing").options].forEach((o) => { o.title = options.easings[o.value]; });
+    $("fps").min = String(options.fps[0]); $("fps").max = String(options.fps[1]);
+    $("motion").addEventListener("change", () => {
+      state.motion = $("motion").checked;
+      if (!state.motion) { stopPlay(); state.frame = null; }
+      timelineChanged();
+    });
+    for (const key of ["rise", "apex", "offset", "fps"]) {
+      $(key).addEventListener("change", () => {
+        const v = Math.round(Number($(key).value));
+        if (!Number.isFinite(v)) return;
+        // another frame rate keeps the time shown: the nearest frame of the new grid
+        if (key === "fps" && state.frame !== null) state.frame = Math.round((frameMs(state.frame) * v) / 1000);
+        state[key] = v;
+        $(key).value = String(v);
+        timelineChanged();
+      });
+    }
+    $("easing").addEventListener("change", () => { state.easing = $("easing").value; timelineChanged(); });
+    $("slope").addEventListener("change", () => { state.slope = Number($("slope").value); timelineChanged(); });
+    $("delays").addEventListener("change", () => { state.delays = $("delays").value; timelineChanged(); });
+    $("scrub").addEventListener("input", () => { stopPlay(); setFrame(Number($("scrub").value)); });
+    $("play").addEventListener("click", () => { if (play.on) stopPlay(); else startPlay(); });
+  }
+
+  function applyTimeline(f) {
+    state.motion = f.motion === "dynamic";
+    $("motion").checked = state.motion;
+    if (state.motion) {
+      for (const key of ["rise", "apex", "offset", "fps"]) { state[key] = f[key]; $(key).value = String(f[key]); }
+      const [name, slope] = f.easing.split(":");
+      state.easing = name; $("easing").value = name;
+      if (slope) { state.slope = Number(slope); $("slope").value = slope; }
+      state.delays = Object.entries(f.delays).map(([c, ms]) => `${c}:${ms}`).join(", ");
+      $("delays").value = state.delays;
+      state.frame = f.frame;
+    } else {
+      state.frame = null;
+    }
+    showTimelineControls();
   }
 
   // ------------------------------------------------------------------ the domain control map
@@ -429,6 +589,7 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     }
     $("size").addEventListener("change", () => { state.size = Number($("size").value); changed(); });
     $("mask").addEventListener("change", () => { state.mask = $("mask").checked; changed(); });
+    buildTimelineControls();
     $("save-button").addEventListener("click", save);
     $("link-button").addEventListener("click", () => {
       const q = buildQuery();
@@ -449,7 +610,12 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     if (!r.ok) { showMessage(body.error, false); return; }
     $("protocol-item").value = body.protocol_item;
     $("command").value = body.command;
-    $("download").href = `api/image.png?${q}`;
+    const dynamic = Boolean(body.animate_command);
+    $("command-label").textContent = dynamic ? "The apex as a still picture from the command line:"
+      : "The same picture from the command line:";
+    $("clip-box").hidden = !dynamic;
+    $("clip-command").value = body.animate_command || "";
+    $("download").href = `api/image.png?${buildQuery({ frame: false })}`;
     $("saved").hidden = false;
   }
 
@@ -495,6 +661,7 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     $("size").value = String(f.size);
     state.background = f.background; $("background").value = f.background;
     state.mask = f.mask; $("mask").checked = f.mask;
+    applyTimeline(f);
     drawPad();
   }
 
@@ -519,6 +686,7 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     }
     if (problems.length) showMessage(`${problems.join(" ")} It was left out; the rest of the link is shown.`, false);
     applyFields(body.fields);
+    await refreshTimeline();
     api.ready = true;
     setInterval(showStats, 500);
     changed();
