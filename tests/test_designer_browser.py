@@ -245,3 +245,62 @@ def test_facsim_serve_offers_the_designer_after_the_experimenter_logs_in(web_cli
         settle(page)
         assert shown(page).shape == (512, 512, 4)
         assert [e for e in console.errors if "status of 401" not in e] == []  # only the page before the login
+
+
+def served_frame(server: str, query: str) -> np.ndarray:
+    """The whole frame ``/api/frame`` draws for ``query``."""
+    with urllib.request.urlopen(f"{server}/api/frame?{query}") as r:
+        size = int(r.headers["x-facsim-size"])
+        x, y, w, h = (int(v) for v in r.headers["x-facsim-rect"].split(","))
+        fill = np.array([int(v) for v in r.headers["x-facsim-fill"].split(",")], np.uint8)
+        body = r.read()
+    out = np.tile(fill, (size, size, 1))
+    out[y:y + h, x:x + w] = np.frombuffer(body, np.uint8).reshape(h, w, 4)
+    return out
+
+
+def test_a_timeline_is_scrubbed_played_and_saved(page, server):
+    """Set a timeline, scrub to a frame (the canvas holds the server's frame at that time), play it (the face
+    moves through several frames, the readout follows), save it (the item's timeline keys, facsim animate)."""
+    open_page(page, server, "size=128&expression=happiness:D&au=4:0.3")
+    assert page.locator("#player").is_hidden()
+    page.check("#motion")
+    page.wait_for_selector("#player:not([hidden])")
+    for key, value in (("rise", "600"), ("apex", "300"), ("offset", "300"), ("fps", "10"), ("delays", "4:100")):
+        page.fill(f"#{key}", value)
+        page.press(f"#{key}", "Enter")
+    page.select_option("#easing", "sigmoid")
+    page.wait_for_selector("#slope-box:not([hidden])")
+    page.wait_for_function("() => location.search.includes('delays=4:100') && location.search.includes('easing=')")
+    assert "14 frames over 1300 ms" in page.locator("#timeline-about").inner_text()
+    page.locator("#scrub").fill("3")
+    page.wait_for_function("() => location.search.includes('frame=3')")
+    settle(page)
+    np.testing.assert_array_equal(shown(page), served_frame(server, urlparse(page.url).query))
+    assert page.locator("#time-out").inner_text().startswith("t = 300 / 1300 ms · frame 3 of 13 · rise")
+    rising = shown(page)
+
+    page.click("#play")
+    page.wait_for_function("() => !window.facsimDesigner.play.on", timeout=30_000)
+    settle(page)
+    play = page.evaluate("() => window.facsimDesigner.play")
+    assert len(set(play["shown"])) >= 3 and play["shown"] == sorted(play["shown"])  # forward in time, frames skipped
+    assert page.locator("#time-out").inner_text().startswith("t = 1300 / 1300 ms · frame 13 of 13 · offset")
+    assert url_state(page)["frame"] == ["13"]
+    assert (shown(page) != rising).any()
+    page.wait_for_function("() => document.getElementById('play-note').textContent.startsWith('Last play')")
+
+    page.click("#save-button")
+    page.wait_for_selector("#clip-box:not([hidden])")
+    item = page.locator("#protocol-item").input_value()
+    for line in ('motion = "dynamic"', "rise = 600", "apex = 300", "offset = 300", 'easing = "sigmoid:10.0"',
+                 "fps = 10", 'delays = { "4" = 100 }', 'expression = "happiness"'):
+        assert line in item.splitlines(), line
+    clip = shlex.split(page.locator("#clip-command").input_value())
+    assert clip[:2] == ["facsim", "animate"] and clip[-2:] == ["-o", "clip.webm"]
+    for arg in ("--expression=happiness:0.80", "--rise=600", "--apex=300", "--offset=300", "--easing=sigmoid:10.0",
+                "--au-timing=4:delay=100", "--fps=10", "--size=128"):
+        assert arg in clip, arg
+    assert page.locator("#command").input_value().startswith("facsim render --expression=happiness:0.80")
+    assert "frame=" not in page.locator("#download").get_attribute("href")
+    assert page.console.errors == []

@@ -274,7 +274,7 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     if (shownFrame === null) { $("time-out").textContent = "the still face (apex)"; return; }
     const t = Number(timeHeader);
     const phase = t < timeline.apex_onset_ms ? "rise" : t <= timeline.apex_end_ms ? "apex" : "offset";
-    $("time-out").textContent = `t = ${fmtMs(t)} ms of ${fmtMs(timeline.last_ms)} · frame ${shownFrame} of ` +
+    $("time-out").textContent = `t = ${fmtMs(t)} / ${fmtMs(timeline.last_ms)} ms · frame ${shownFrame} of ` +
       `${timeline.frames - 1} · ${phase}`;
     if (play.on) play.shown.push(shownFrame);
   }
@@ -297,6 +297,11 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     if (state.frame === null) state.frame = Math.min(last, Math.ceil((timeline.apex_onset_ms * state.fps) / 1000 - 1e-9));
     state.frame = Math.min(state.frame, last);
     $("scrub").value = String(state.frame);
+    // tick marks where the apex starts and ends
+    const mark = (ms) => Math.min(last, Math.round((ms * state.fps) / 1000));
+    $("scrub-marks").replaceChildren(...[0, mark(timeline.apex_onset_ms), mark(timeline.apex_end_ms), last].map((k) => {
+      const o = document.createElement("option"); o.value = String(k); return o;
+    }));
     $("timeline-about").textContent = `${timeline.frames} frames over ${fmtMs(timeline.end_ms)} ms; apex from ` +
       `${fmtMs(timeline.apex_onset_ms)} to ${fmtMs(timeline.apex_end_ms)} ms`;
     showTimelineControls();
@@ -609,6 +614,7 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     const body = await r.json();
     if (!r.ok) { showMessage(body.error, false); return; }
     $("protocol-item").value = body.protocol_item;
+    $("protocol-item").rows = Math.min(20, body.protocol_item.split("\n").length);
     $("command").value = body.command;
     const dynamic = Boolean(body.animate_command);
     $("command-label").textContent = dynamic ? "The apex as a still picture from the command line:"
