@@ -277,7 +277,7 @@ def test_a_timeline_is_scrubbed_played_and_saved(page, server):
     page.wait_for_function("() => location.search.includes('frame=3')")
     settle(page)
     np.testing.assert_array_equal(shown(page), served_frame(server, urlparse(page.url).query))
-    assert page.locator("#time-out").inner_text().startswith("t = 300 / 1300 ms · frame 3 of 13 · rise")
+    assert page.locator("#time-out").inner_text().startswith("t = 300 / 1300 ms · frame 4 of 14 · rise")
     rising = shown(page)
 
     page.click("#play")
@@ -285,7 +285,7 @@ def test_a_timeline_is_scrubbed_played_and_saved(page, server):
     settle(page)
     play = page.evaluate("() => window.facsimDesigner.play")
     assert len(set(play["shown"])) >= 3 and play["shown"] == sorted(play["shown"])  # forward in time, frames skipped
-    assert page.locator("#time-out").inner_text().startswith("t = 1300 / 1300 ms · frame 13 of 13 · offset")
+    assert page.locator("#time-out").inner_text().startswith("t = 1300 / 1300 ms · frame 14 of 14 · offset")
     assert url_state(page)["frame"] == ["13"]
     assert (shown(page) != rising).any()
     page.wait_for_function("() => document.getElementById('play-note').textContent.startsWith('Last play')")

@@ -274,8 +274,8 @@ export function startDesigner({ maxInflight = 3, exactOnly = false, queue = fals
     if (shownFrame === null) { $("time-out").textContent = "the still face (apex)"; return; }
     const t = Number(timeHeader);
     const phase = t < timeline.apex_onset_ms ? "rise" : t <= timeline.apex_end_ms ? "apex" : "offset";
-    $("time-out").textContent = `t = ${fmtMs(t)} / ${fmtMs(timeline.last_ms)} ms · frame ${shownFrame} of ` +
-      `${timeline.frames - 1} · ${phase}`;
+    $("time-out").textContent = `t = ${fmtMs(t)} / ${fmtMs(timeline.last_ms)} ms · frame ${shownFrame + 1} of ` +
+      `${timeline.frames} · ${phase}`;
     if (play.on) play.shown.push(shownFrame);
   }
 
