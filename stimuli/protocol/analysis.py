@@ -23,8 +23,8 @@ from pydantic import AfterValidator, Field, PlainValidator, model_validator
 
 from ._base import Model, did_you_mean, name_text
 
-__all__ = ["AnalysisSection", "ExclusionsSection", "EFFECT_FACTORS", "DEFAULT_EFFECT_FACTORS", "SPLITS",
-           "TABLE_NAMES", "FUNCTIONS", "EFFECT_METHODS", "MEASURES", "TESTS", "ALTERNATIVES"]
+__all__ = ["AnalysisSection", "ExclusionsSection", "SESSION_FLAGS", "EFFECT_FACTORS", "DEFAULT_EFFECT_FACTORS",
+           "SPLITS", "TABLE_NAMES", "FUNCTIONS", "EFFECT_METHODS", "MEASURES", "TESTS", "ALTERNATIVES"]
 
 #: Psychometric function shapes (:data:`analysis.models.functions.FUNCTIONS`).
 FUNCTIONS = ("logistic", "weibull")
@@ -49,6 +49,24 @@ EFFECT_FACTORS = ("skin", "tints", "recipes", "view", "light", "size", "backgrou
 DEFAULT_EFFECT_FACTORS = ("skin", "tints", "recipes", "view", "identity")
 #: What ``split_by`` can name besides a factor: the between-participant condition.
 SPLITS = ("condition",)
+#: The plausibility flags the study server sets on a session (:mod:`study.server.plausibility`), name ->
+#: what it says; the export writes each as a ``flag_<name>`` column, and ``[analysis.exclusions] flags`` names
+#: them. Here, below the study app, so that a protocol's exclusions are checked without loading it.
+SESSION_FLAGS = {
+    "too_fast_session": "the session was completed sooner after it opened than the plan's fixed durations "
+                        "(fixation, masked faces, feedback) allow",
+    "burst_submit": "a record reached the server sooner after the session opened than the fixed durations of "
+                    "the plan up to its node allow (records posted all at once)",
+    "clock_mismatch": "the client's record times cannot be right: records sent together span more time than "
+                      "the session had existed on the server, or are closer together than the plan's fixed "
+                      "durations between them",
+    "rt_too_short": "response times no person produces: a masked trial answered before its buttons were "
+                    "shown, or at least 10% of the trials answered within 100 ms of the face's onset",
+    "display_mismatch": "at least 10% of the trials shown for a set time have no measured duration, or one "
+                        "that does not match the time the plan asked for",
+    "duplicate_fingerprint": "another session of the study, with another participant id, came from a browser "
+                             "with the same fingerprint (user agent, screen, pixel ratio, time zone, language)",
+}
 
 
 def _effect_factor(value: object) -> str:
@@ -96,6 +114,16 @@ def _pair(values: list) -> list:
     return values
 
 
+def _flag_name(value: object) -> str:
+    name = name_text(value, "a flag name").lower()
+    if name.startswith("flag_"):
+        name = name[len("flag_"):]
+    if name not in SESSION_FLAGS:
+        raise ValueError(f"unknown flag {name!r}; {did_you_mean(name, SESSION_FLAGS)}valid values: "
+                         f"{', '.join(SESSION_FLAGS)}")
+    return name
+
+
 FactorName = Annotated[str, AfterValidator(_effect_factor)]
 TableName = Literal[TABLE_NAMES]
 
@@ -116,6 +144,10 @@ class ExclusionsSection(Model):
     rt_min_ms             leave out test trials answered faster than this (ms; 0: none)  150
     rt_max_ms             leave out test trials answered slower than this (ms; 0: no     30000
                           upper limit)
+    flagged               leave out participants whose session has any plausibility      false
+                          flag (a ``flag_<name>`` column true; :data:`SESSION_FLAGS`)
+    flags                 leave out participants whose session has one of these flags,   ``[]``
+                          e.g. ``["too_fast_session", "burst_submit"]``
     ===================== ============================================================== ==========
 
     Practice trials are never scored, nor are attention-check trials scored as recognition; the report counts
@@ -129,6 +161,9 @@ class ExclusionsSection(Model):
     min_attention_pass: Annotated[float, Field(ge=0.0, le=1.0)] = 1.0
     rt_min_ms: Annotated[float, Field(ge=0.0, le=60_000.0)] = 150.0
     rt_max_ms: Annotated[float, Field(ge=0.0, le=3_600_000.0)] = 30_000.0
+    flagged: bool = False
+    flags: Annotated[list[Annotated[str, AfterValidator(_flag_name)]], AfterValidator(_unique)] = Field(
+        default_factory=list)
 
     @model_validator(mode="after")
     def _limits(self) -> "ExclusionsSection":

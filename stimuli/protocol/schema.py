@@ -583,12 +583,16 @@ def _study_name(value: object) -> str:
 
 class StudySection(_Model):
     """``[study]``: ``name`` (required; 1-64 ASCII letters, digits, ``.``, ``_``, ``-``: it may name output
-    folders), ``title``, ``description`` and ``authors``. The study app's issue may add keys."""
+    folders), ``title``, ``description`` and ``authors``; ``code_when_flagged`` (default true): whether a
+    session with a plausibility flag (:data:`stimuli.protocol.analysis.SESSION_FLAGS`) still gets the
+    completion code; false: its answers are kept and the participant is told that the session is under
+    review."""
 
     name: Annotated[str, PlainValidator(_study_name)]
     title: str = ""
     description: str = ""
     authors: list[str] = Field(default_factory=list)
+    code_when_flagged: bool = True
 
 
 class ProtocolModel(_Model):
@@ -619,9 +623,11 @@ class ProtocolModel(_Model):
         """The JSON-able dict that the protocol hash covers: every field, defaults filled, keys as in the file.
 
         Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
-        intensity calibration) are left out, so a protocol that uses none has the hash it had before they
-        existed."""
+        intensity calibration), and the plausibility keys at theirs (``code_when_flagged`` true, no flag
+        exclusions), are left out, so a protocol that uses none has the hash it had before they existed."""
         out = self.model_dump(mode="json", by_alias=True)
+        _drop(out["study"], code_when_flagged=True)
+        _drop(out["analysis"]["exclusions"], flagged=False, flags=[])
         stimuli = out["stimuli"]
         _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False)
         for block in stimuli["blocks"]:
