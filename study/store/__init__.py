@@ -6,7 +6,9 @@
   queued together in one transaction, answering each caller only once its write is durable;
 * :mod:`study.store.store` -- :class:`Store`, the sessions and records API (async for the server, ``_sync``
   for tests, the command line and the export), :class:`SessionRow`, :class:`RecordIn` and
-  :class:`StoreError` (and its :class:`RecordConflict`: a strict resubmission that differs).
+  :class:`StoreError` (and its :class:`RecordConflict`: a strict resubmission that differs);
+* :mod:`study.store.flags` -- the sessions' plausibility flags and browser fingerprints (the store's
+  :class:`~study.store.flags.FlagStore` methods).
 """
 
 from .store import (BACKENDS, COMMIT_MODES, Chooser, RecordConflict, RecordIn, SessionRow, SessionState, Store,

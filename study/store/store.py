@@ -63,6 +63,7 @@ from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 from stimuli.errors import FacsimError
 
 from ..clock import SYSTEM, Clock
+from .flags import FlagStore
 from .tables import STATUSES, STORE_VERSION, meta, metadata, plans, records, sessions
 from .writer import Writer, WriterClosed
 
@@ -181,8 +182,9 @@ def _mask(url: str) -> str:
         return re.sub(r"(://[^:/@]*:)[^@]*@", r"\1***@", url)
 
 
-class Store:
-    """The sessions and records of every study, in one SQLite file or PostgreSQL database.
+class Store(FlagStore):
+    """The sessions and records of every study, in one SQLite file or PostgreSQL database (their plausibility
+    flags: :class:`study.store.flags.FlagStore`).
 
     ``url``: the database (see the module docstring), default ``sqlite:///facsim-study.db``; a SQLite file's
     folder is made if missing. ``commit``: ``group`` (default) or ``each`` (:data:`COMMIT_MODES`).

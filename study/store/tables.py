@@ -44,15 +44,32 @@ once, and a resubmission changes nothing (the first write wins):
 ``protocol_hash``   text        the protocol the record was made under
 ==================  ==========  ================================================================================
 
+``flags``, one row per plausibility flag a session has (:mod:`study.store.flags`), PRIMARY KEY
+(``session_id``, ``flag``):
+
+==================  ==========  ================================================================================
+``session_id``      text, FK    ``sessions.id``
+``flag``            text        the flag's name (:data:`stimuli.protocol.analysis.SESSION_FLAGS`)
+``reason``          text        why, in words (the numbers and nodes that failed, the other session)
+``created_at``      float       epoch seconds the flag was set (or its reason last changed)
+==================  ==========  ================================================================================
+
+``fingerprints``, one row per session whose browser said what it is, PRIMARY KEY ``session_id``, indexed on
+(``study``, ``fingerprint``): ``fingerprint`` is the SHA-256 (hex) of the browser's user agent, screen size,
+pixel ratio, time zone and language, as the session stored them in ``client``.
+
 ``meta``: ``key``/``value`` text; ``store_version`` is :data:`STORE_VERSION`.
+
+The ``flags`` and ``fingerprints`` tables came after version 1's first layout; opening a store made before
+them creates them (tables are created when missing), so the layout version stays 1.
 """
 
 from __future__ import annotations
 
-from sqlalchemy import (BigInteger, Column, Float, ForeignKey, Integer, MetaData, PrimaryKeyConstraint, Table,
-                        Text, UniqueConstraint)
+from sqlalchemy import (BigInteger, Column, Float, ForeignKey, Index, Integer, MetaData, PrimaryKeyConstraint,
+                        Table, Text, UniqueConstraint)
 
-__all__ = ["metadata", "sessions", "records", "meta", "STATUSES", "STORE_VERSION"]
+__all__ = ["metadata", "sessions", "records", "flags", "fingerprints", "meta", "STATUSES", "STORE_VERSION"]
 
 STORE_VERSION = 1
 """The layout version written to ``meta.store_version``; a store of another version is refused."""
@@ -101,6 +118,23 @@ records = Table(
     Column("server_time", Float, nullable=False),
     Column("protocol_hash", Text, nullable=False),
     PrimaryKeyConstraint("session_id", "node_index", name="records_pkey"),
+)
+
+flags = Table(
+    "flags", metadata,
+    Column("session_id", Text, ForeignKey("sessions.id", name="flags_session_fkey"), nullable=False),
+    Column("flag", Text, nullable=False),
+    Column("reason", Text, nullable=False),
+    Column("created_at", Float, nullable=False),
+    PrimaryKeyConstraint("session_id", "flag", name="flags_pkey"),
+)
+
+fingerprints = Table(
+    "fingerprints", metadata,
+    Column("session_id", Text, ForeignKey("sessions.id", name="fingerprints_session_fkey"), primary_key=True),
+    Column("study", Text, nullable=False),
+    Column("fingerprint", Text, nullable=False),
+    Index("fingerprints_study_idx", "study", "fingerprint"),
 )
 
 meta = Table(
