@@ -22,6 +22,12 @@ accepted only when every gate before it is stored, or comes earlier in the same 
 lets the participant through; otherwise the request is refused (409 naming the node) and nothing of it is
 stored. How a gate was answered never changes once stored, so each process caches it. The session's status
 follows what is stored: a declining consent is stored and sets ``declined`` in one transaction.
+
+A session's timing is checked when it completes (:mod:`study.server.plausibility`), and its browser's
+fingerprint when it opens and again when it completes (:meth:`study.store.flags.FlagStore.note_fingerprint`;
+not on platform ``lab``, whose participants share the lab's computers). What they find is stored as the
+session's flags; with the protocol's ``[study] code_when_flagged = false`` a flagged session gets no code:
+its answer says ``review``, everything it sent is kept, and the experimenter decides.
 """
 
 from __future__ import annotations
@@ -44,8 +50,9 @@ from stimuli.protocol.presentation import PLATFORM_PARAMETERS
 from ..clock import SYSTEM, Clock
 from ..store import RecordConflict
 from .bodies import RECORD_MODELS, NodeSpec, RecordsBody, SessionBody, check_against_node
+from .plausibility import CHECKED, check_session
 
-__all__ = ["ParticipantAPI", "PROLIFIC_REDIRECT"]
+__all__ = ["ParticipantAPI", "PROLIFIC_REDIRECT", "REVIEW_MESSAGE"]
 
 PROLIFIC_REDIRECT = "https://app.prolific.com/submissions/complete?cc={code}"
 _PARTICIPANT = re.compile(r"^[A-Za-z0-9_.:@-]{1,64}$")
@@ -57,6 +64,11 @@ CACHE_S = 2.0
 #: again by their next request.
 ACTIVE_S = 60.0
 log = logging.getLogger("facsim.study")
+#: What a flagged session is told instead of its code when the protocol withholds it (``code_when_flagged``).
+REVIEW_MESSAGE = ("Your answers are saved. Your session is being reviewed by the researcher, who will contact "
+                  "you through the recruitment platform.")
+#: The platforms whose participants share computers: their browsers' fingerprints say nothing.
+_SHARED_COMPUTERS = ("lab",)
 
 
 def _json(data: Any, status: int = 200) -> Response:
@@ -192,6 +204,8 @@ class ParticipantAPI:
             if not created:  # the same participant from another browser or device: a new key, the old one stops
                 key = await st.store.rotate_key(row.id)
                 row = await st.store.get_session(row.id)
+            else:
+                await self._note_fingerprint(row)
         recorded = await st.store.recorded_nodes(row.id)
         self._cache[row.id] = _Cached(row, set(recorded), self.clock.monotonic())
         return _json({"session": row.id, "key": key, "status": row.status, "title": st.title,
@@ -295,9 +309,35 @@ class ParticipantAPI:
         if missing:
             return _json({"error": "records missing", "missing": missing}, 409)
         if row.status != "complete":
-            row = await st.store.set_status(row.id, "complete")
+            row = await self._check_and_complete(row.id)
+            if row is None:
+                return _error(404, "no such session")
             got.row = row
+        if not st.protocol.model.study.code_when_flagged and await st.store.session_flags(row.id):
+            return _json({"complete": True, "review": True, "code": "", "redirect": "", "message": REVIEW_MESSAGE})
         return _json({"complete": True, "code": st.completion_code, "redirect": st.redirect_for(row)})
+
+    async def _check_and_complete(self, session_id: str):
+        """Check the session's timing and fingerprint (module docstring), then set it ``complete`` with what the
+        checks found, in one transaction; returns the completed row (None for a session no longer stored)."""
+        store = self.state.store
+        session = await store.get_session(session_id)
+        if session is None:  # gone since the request began
+            return None
+        recs = await asyncio.to_thread(lambda: list(store.iter_records(session_id)))
+        found = check_session(session.plan, recs, created_at=session.created_at, completed_at=store.clock.time())
+        await self._note_fingerprint(session)
+        if found:
+            log.info("session %s is flagged: %s", session_id, ", ".join(found))
+        return await store.complete_checked(session_id, found, CHECKED)
+
+    async def _note_fingerprint(self, row) -> None:
+        if self.state.protocol.model.recruitment.platform in _SHARED_COMPUTERS:
+            return
+        try:
+            await self.state.store.note_fingerprint(row)
+        except Exception as exc:  # noqa: BLE001 - the session goes on; its completion notes it again
+            log.warning("could not note the browser fingerprint of session %s (%s)", row.id, exc)
 
     # -- helpers --------------------------------------------------------------------------------------------------
 

@@ -31,7 +31,8 @@
  *
  * Hooks for tests and for the curious, on `window.facsim`:
  *   state          "loading" | "connecting" | "running" | "saving" | "complete" | "already-complete" |
- *                  "declined" | "excluded" | "full" | "error"
+ *                  "review" | "declined" | "excluded" | "full" | "error" ("review": complete, but the server
+ *                  withholds the code of a session it flagged: the protocol's code_when_flagged = false)
  *   done           true once nothing is left to do: the completion was acknowledged (complete,
  *                  already-complete), or a declined / excluded participant's records are all stored
  *   study, platform, participant, session, simulate, status (the session status the server first reported)
@@ -43,6 +44,8 @@
  *   acknowledged   indices the server has acknowledged during this page load
  *   rejected       records the server refused (400/409/413/422) and that were set aside; should stay empty
  *   code, redirect the completion code and redirect URL, once released
+ *   review         true when the server holds the session for review instead of releasing its code;
+ *                  reviewMessage: what the server said to show then
  *   error          the message shown when state is "error" or "full"
  *   outboxSize()   records waiting in the outbox
  *   flush()        send now; resolves when the outbox is empty
@@ -86,6 +89,8 @@ const facsim = {
   rejected: [],
   code: null,
   redirect: null,
+  review: false,
+  reviewMessage: "",
   error: null,
   fullscreenExits: 0,
   observed: false,
@@ -237,6 +242,8 @@ async function complete(already) {
     if (res && res.ok && res.json && res.json.complete) {
       facsim.code = res.json.code || "";
       facsim.redirect = res.json.redirect || "";
+      facsim.review = res.json.review === true;
+      facsim.reviewMessage = facsim.review && typeof res.json.message === "string" ? res.json.message : "";
       break;
     }
     if (res && res.status === 409 && res.json && res.json.error === "declined") {
@@ -272,10 +279,12 @@ async function complete(already) {
     ? '<p class="facsim-code-line">Your completion code: <strong id="facsim-code" class="facsim-code">' +
       `${esc(facsim.code)}</strong></p>`
     : "";
+  const review = facsim.reviewMessage || "Your answers are saved; your session is under review.";
+  const reviewHtml = facsim.review ? `<p id="facsim-review" class="facsim-quiet">${esc(review)}</p>` : "";
   const redirect = /^https?:\/\//i.test(facsim.redirect || "") ? facsim.redirect : "";
-  showScreen(`<div class="facsim-text">${text}${codeHtml}` +
+  showScreen(`<div class="facsim-text">${text}${codeHtml}${reviewHtml}` +
     `${redirect ? '<p class="facsim-quiet">Taking you back in a moment...</p>' : ""}</div>`);
-  facsim.state = already ? "already-complete" : "complete";
+  facsim.state = facsim.review ? "review" : already ? "already-complete" : "complete";
   facsim.done = true;
   if (redirect && !facsim.simulate) setTimeout(() => window.location.assign(redirect), 1500);
 }
