@@ -26,6 +26,8 @@ The steps, each usable on its own:
   3. incomplete sessions (``status`` not ``complete``), with ``exclude_incomplete``;
   4. failed attention checks: participants whose share of attention checks passed is below
      ``min_attention_pass`` (an unanswered check counts as failed; participants without checks are kept);
+  4b. flagged sessions: participants whose session has a plausibility flag (a ``flag_<name>`` column true),
+     any of them with ``flagged``, those named with ``flags`` (an export without the columns is an error);
   5. practice trials (never scored) and 6. attention-check trials (not scored as recognition);
   7. test trials faster than ``rt_min_ms`` and 8. slower than ``rt_max_ms`` (0: no limit); a time-out (no
      response, no RT) is kept and counted by the scores as a trial without a response.
@@ -49,7 +51,7 @@ import numpy as np
 import pandas as pd
 
 from stimuli.protocol import protocol_model
-from stimuli.protocol.analysis import DEFAULT_EFFECT_FACTORS
+from stimuli.protocol.analysis import DEFAULT_EFFECT_FACTORS, SESSION_FLAGS
 from stimuli.sets.manifest import CSV_NAME, PARQUET_NAME, read_manifest
 from study.export.columns import describe_column
 from study.export.psychds import keyword_value
@@ -254,9 +256,11 @@ def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | 
     min_pass = float(_rule(rules, "min_attention_pass", 1.0))
     rt_min = float(_rule(rules, "rt_min_ms", 150.0))
     rt_max = float(_rule(rules, "rt_max_ms", 30_000.0))
+    by_flags = _flag_rule(_rule(rules, "flagged", False), _rule(rules, "flags", ()))
     needed = ["participant", "phase", "protocol_hash", "stimulus_id"]
     needed += ["simulated"] * exclude_simulated + ["status"] * exclude_incomplete
     needed += ["attention_passed"] * (min_pass > 0) + ["rt_ms"] * (rt_min > 0 or rt_max > 0)
+    needed += [f"flag_{name}" for name in by_flags]
     try:
         require_columns(trials, needed, "the exclusions")
     except AnalysisError as exc:
@@ -363,6 +367,16 @@ def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | 
                join_notes(f"{without} participant(s) without attention checks kept" if without else "",
                           "an unanswered check counts as failed" if is_att.any() else ""))
 
+    # 4b. plausibility flags
+    if by_flags:
+        hit = {name: flag(frame[f"flag_{name}"].astype("boolean")) for name in by_flags}
+        any_hit = np.logical_or.reduce(list(hit.values()))
+        for p in set(pid[any_hit]):
+            met[p].append("flagged " + ", ".join(name for name in by_flags if hit[name][pid == p].any()))
+        counts = ", ".join(f"{name} {len(set(pid[hit[name]]))}" for name in by_flags if hit[name].any())
+        remove("flagged sessions", "participants", "a flag_ column is true: " + ", ".join(by_flags),
+               per_participant(any_hit & alive), counts or "no session has these flags")
+
     # 5.-6. rows that are never scored as recognition
     remove("practice trials", "trials", "phase is 'practice' (never scored)", phase == "practice")
     remove("attention-check trials", "trials", "phase is 'attention' (scored as attention, not recognition)", is_att)
@@ -405,6 +419,21 @@ def apply_exclusions(trials: pd.DataFrame, rules=None, *, protocol_hash: "str | 
         raise AnalysisError(f"{source}: no test trials are left after the exclusions "
                             f"({'; '.join(cut) or 'the table has no test rows'}){hint}", column="phase")
     return Exclusions(trials=kept, flow=flow, participants=participants, excluded=excluded)
+
+
+def _flag_rule(flagged: bool, names: Iterable[str]) -> list[str]:
+    """The flags whose sessions are left out: every flag with ``flagged``, else ``names`` (validated: an unknown
+    name is an :class:`AnalysisError` listing the flags)."""
+    if flagged:
+        return list(SESSION_FLAGS)
+    out = []
+    for name in names:
+        key = str(name).lower().removeprefix("flag_")
+        if key not in SESSION_FLAGS:
+            raise AnalysisError(f"[analysis.exclusions] flags: unknown flag {name!r}; valid values: "
+                                f"{', '.join(SESSION_FLAGS)}")
+        out.append(key)
+    return list(dict.fromkeys(out))
 
 
 def _participants(frame, pid, is_test, is_att, passed, fast, slow, alive, simulated, status, met, first):

@@ -250,7 +250,9 @@ def test_column_order_and_dtypes(store):
                      "rating.valence", "rating.valence.start", "rating.valence.moved", "rating.valence.rt_ms",
                      "free_text", "attention_passed", "browser", "browser_version", "os", "mobile", "screen_width",
                      "screen_height", "window_width", "window_height", "fullscreen_exits", "fullscreen_exits_total",
-                     "simulated", "client_time_us", "server_time_us", "demographic.age", "demographic.gender"]
+                     "simulated", "client_time_us", "server_time_us", "flag_too_fast_session", "flag_burst_submit",
+                     "flag_clock_mismatch", "flag_rt_too_short", "flag_display_mismatch", "flag_duplicate_fingerprint",
+                     "flag_reasons", "demographic.age", "demographic.gender"]
     dtypes = {c: str(t[c].dtype) for c in cols}
     assert dtypes["seed"] == dtypes["node_index"] == dtypes["button_position"] == dtypes["n_buttons"] == "Int64"
     assert dtypes["correct"] == dtypes["attention_passed"] == dtypes["simulated"] == dtypes["mobile"] == "boolean"
@@ -323,7 +325,8 @@ def test_raw_records_and_sessions_round_trip_through_jsonl(store, tmp_path):
     assert [s["id"] for s in sessions] == [a.id, b.id]
     assert set(sessions[0]) == {"id", "study", "protocol_hash", "participant", "platform", "params", "condition",
                                 "seed", "status", "client", "created_at", "updated_at", "completed_at",
-                                "n_expected", "plan"}
+                                "n_expected", "plan", "flags"}
+    assert sessions[0]["flags"] == {}  # the sessions' plausibility flags: name -> reason
     assert sessions[0]["plan"] == plan and sessions[0]["n_expected"] == 8 and sessions[0]["client"] == CLIENT
     for items in (recs, sessions):
         path = tmp_path / "x.jsonl"

@@ -12,7 +12,7 @@ question a study has (:func:`describe_column` resolves a concrete name such as `
 The table's columns, in order::
 
     SESSION + TRIAL columns, factor.<name>..., RESPONSE columns, rating.<name>... (four per rating),
-    free_text ... server_time_us (AFTER), demographic.<name>...
+    free_text ... server_time_us (AFTER), flag_<name>... flag_reasons (FLAGS), demographic.<name>...
 
 The type of a ``factor.`` or ``demographic.`` column follows its values: all booleans ``Boolean``, all
 integers ``Integer``, all numbers ``Number``, anything else ``Text`` (a list or table as compact JSON).
@@ -26,7 +26,9 @@ from __future__ import annotations
 
 import re
 
-__all__ = ["COLUMNS", "DTYPES", "UNITS", "LEADING", "RESPONSE", "RATING_PARTS", "TRAILING", "FAMILIES",
+from stimuli.protocol.analysis import SESSION_FLAGS
+
+__all__ = ["COLUMNS", "DTYPES", "UNITS", "LEADING", "RESPONSE", "RATING_PARTS", "TRAILING", "FLAGS", "FAMILIES",
            "describe_column", "type_word"]
 
 _CLOCK = "the browser's requestAnimationFrame timestamp (ms since the page's time origin, performance.now)"
@@ -123,6 +125,17 @@ TRAILING: dict[str, tuple[str, str]] = {
                                   "microseconds since the epoch."),
 }
 
+#: The session's plausibility flags (:mod:`study.server.plausibility`), after :data:`TRAILING`: one Boolean
+#: ``flag_<name>`` per flag of :data:`stimuli.protocol.analysis.SESSION_FLAGS`, then their reasons.
+FLAGS: dict[str, tuple[str, str]] = {
+    **{f"flag_{name}": ("Boolean", f"True when the study server flagged the session: {text}. The timing checks "
+                                   "run when a session completes (false for an unfinished one); the same on every "
+                                   "row of a session.")
+       for name, text in SESSION_FLAGS.items()},
+    "flag_reasons": ("Text", "The session's flags with the reason of each, 'name: reason' joined by ' | '; empty "
+                             "when it has none."),
+}
+
 #: Families of columns named after a factor, rating or question: template -> (type, description).
 FAMILIES: dict[str, tuple[str, str]] = {
     "factor.<name>": ("Text", "The level of the stimulus factor <name> for the face shown, from the stimulus "
@@ -140,6 +153,7 @@ COLUMNS: dict[str, tuple[str, str]] = {
     **RESPONSE,
     **{f"rating.<name>{part}": FAMILIES[f"rating.<name>{part}"] for part in RATING_PARTS},
     **TRAILING,
+    **FLAGS,
     "demographic.<name>": FAMILIES["demographic.<name>"],
 }
 

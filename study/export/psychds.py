@@ -38,7 +38,7 @@ from stimuli.versions import facsim_version
 from ..clock import SYSTEM, Clock
 from .columns import describe_column, type_word
 from .spreadsheet import spreadsheet_csv
-from .tidy import Table, _session_dict, records_of
+from .tidy import Table, _session_dict, records_of, session_flags
 
 __all__ = ["write_dataset", "ExportError", "SCHEMA_VERSION", "keyword_value", "LAYOUT"]
 
@@ -120,12 +120,13 @@ def _build(store, folder: Path, studies: list[str], created: _dt.datetime) -> No
         table = Table()
         hashes: set[str] = set()
         n_sessions = n_records = 0
+        flagged = session_flags(store, name)
         with _Lines(folder / records_name) as rec_file, _Lines(folder / sessions_name) as ses_file:
             for session in store.iter_sessions(name):  # one session (and its plan) at a time
                 recs = records_of(store, session.id)
-                table.add(session, recs)
+                table.add(session, recs, flagged.get(session.id))
                 rec_file.write_all(recs)
-                ses_file.write_all([_session_dict(session)])
+                ses_file.write_all([{**_session_dict(session), "flags": flagged.get(session.id, {})}])
                 hashes.add(session.protocol_hash)
                 n_sessions += 1
                 n_records += len(recs)

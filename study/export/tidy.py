@@ -5,7 +5,8 @@ answers, which the server stored with the session: the browser sends only the in
 so the label chosen is decoded here from the button order in the plan, and the correct label, the stimulus
 id and the factors come from the node's private part, which the browser never saw. Session-level facts (the
 browser check, the screen, the demographic answers, the fullscreen exits of the whole session) are repeated
-on every row of the session. Columns and their meaning: :mod:`study.export.columns`.
+on every row of the session, and so are its plausibility flags (``flag_<name>``, from the store's ``flags``
+table). Columns and their meaning: :mod:`study.export.columns`.
 
 :func:`raw_records` and :func:`raw_sessions` give the stored rows as they are, JSON-able, for the raw JSONL
 files of the export: the button index as the browser sent it, nothing derived, nothing dropped but the
@@ -20,9 +21,9 @@ from typing import Any
 
 import pandas as pd
 
-from .columns import DTYPES, LEADING, RATING_PARTS, RESPONSE, TRAILING
+from .columns import DTYPES, FLAGS, LEADING, RATING_PARTS, RESPONSE, TRAILING
 
-__all__ = ["tidy_table", "raw_records", "raw_sessions", "records_of", "Table", "TRIAL_KIND"]
+__all__ = ["tidy_table", "raw_records", "raw_sessions", "records_of", "session_flags", "Table", "TRIAL_KIND"]
 
 #: The kind of the plan nodes (and records) that become rows of the tidy table.
 TRIAL_KIND = "trial"
@@ -35,9 +36,11 @@ _SESSION_FIELDS = ("id", "study", "protocol_hash", "participant", "platform", "p
 def raw_sessions(store) -> Iterator[dict]:
     """Every session of ``store`` (a :class:`study.store.Store`) by creation time, as a JSON-able dict:
     ``id, study, protocol_hash, participant, platform, params, condition, seed, status, client, created_at,
-    updated_at, completed_at, n_expected, plan`` (the full plan, private parts included)."""
+    updated_at, completed_at, n_expected, plan`` (the full plan, private parts included) and ``flags`` (its
+    plausibility flags: name -> reason)."""
+    flagged = session_flags(store)
     for row in store.iter_sessions():
-        yield _session_dict(row)
+        yield {**_session_dict(row), "flags": flagged.get(row.id, {})}
 
 
 def raw_records(store) -> Iterator[dict]:
@@ -83,15 +86,23 @@ def tidy_table(store, study: str | None = None) -> pd.DataFrame:
         rating.<name> rating.<name>.start rating.<name>.moved rating.<name>.rt_ms ...  free_text
         attention_passed browser browser_version os mobile screen_width screen_height window_width
         window_height fullscreen_exits fullscreen_exits_total simulated client_time_us server_time_us
-        demographic.<name>...
+        flag_<name>... flag_reasons demographic.<name>...
 
     ``factor.``, ``rating.`` and ``demographic.`` columns are the union over the rows, in order of first
     appearance (missing where a row lacks them). Dtypes are pandas' nullable ones (``string``, ``Int64``,
     ``Float64``, ``boolean``), the same for an empty table."""
     table = Table()
+    flagged = session_flags(store, study)
     for session in store.iter_sessions() if study is None else store.iter_sessions(study):
-        table.add(session, records_of(store, session.id))
+        table.add(session, records_of(store, session.id), flagged.get(session.id))
     return table.frame()
+
+
+def session_flags(store, study: str | None = None) -> dict[str, dict[str, str]]:
+    """The plausibility flags of ``store``'s sessions (of ``study``, if given): session id -> {flag: reason}
+    (:meth:`study.store.flags.FlagStore.flags_by_session`; empty for a store without flags)."""
+    reader = getattr(store, "flags_by_session", None)
+    return reader(study) if reader is not None else {}
 
 
 class Table:
@@ -105,14 +116,25 @@ class Table:
         self._ratings: dict[str, None] = {}
         self._demographics: dict[str, None] = {}
 
-    def add(self, session, records: list[dict]) -> None:
-        """Add the trial rows of ``session`` (a :class:`study.store.SessionRow`) from its ``records``."""
+    def add(self, session, records: list[dict], flags: Mapping[str, str] | None = None) -> None:
+        """Add the trial rows of ``session`` (a :class:`study.store.SessionRow`) from its ``records``, with its
+        plausibility ``flags`` (flag name -> reason; None: none)."""
         recs = sorted(records, key=lambda r: r["node_index"])
-        self.rows.extend(_session_rows(session, recs, self._factors, self._ratings, self._demographics))
+        flag_part = _flag_part(flags or {})
+        for row in _session_rows(session, recs, self._factors, self._ratings, self._demographics):
+            row.update(flag_part)
+            self.rows.append(row)
 
     def frame(self) -> pd.DataFrame:
         """The table so far, with the columns and dtypes of :func:`tidy_table`."""
         return _frame(self.rows, list(self._factors), list(self._ratings), list(self._demographics))
+
+
+def _flag_part(flags: Mapping[str, str]) -> dict:
+    """The ``flag_`` cells of a session's rows."""
+    part: dict[str, Any] = {name: name[len("flag_"):] in flags for name in FLAGS if name != "flag_reasons"}
+    part["flag_reasons"] = " | ".join(f"{name}: {reason}" for name, reason in sorted(flags.items())) or None
+    return part
 
 
 def _node(plan: list, index: int) -> dict:
@@ -239,6 +261,7 @@ def _frame(rows: list[dict], factors: list[str], ratings: list[str], demographic
     typed += [(name, DTYPES[kind]) for name, (kind, _) in RESPONSE.items()]
     typed += [(f"rating.{name}{part}", DTYPES[kind]) for name in ratings for part, (kind, _) in RATING_PARTS.items()]
     typed += [(name, DTYPES[kind]) for name, (kind, _) in TRAILING.items()]
+    typed += [(name, DTYPES[kind]) for name, (kind, _) in FLAGS.items()]
     typed += [(f"demographic.{name}", None) for name in demographics]
     data = {}
     for name, dtype in typed:

@@ -1,5 +1,6 @@
 """The experimenter's pages, behind the token: the dashboard (participants started, completed, declined and
-abandoned per condition; live record counts; export links) and the exports themselves.
+abandoned per condition; live record counts; the flagged sessions with their reasons; export links) and the
+exports themselves.
 
 The token is given as ``Authorization: Bearer TOKEN`` (scripts) or typed once into the login form, which sets
 an HttpOnly, SameSite=Strict cookie scoped to ``/experimenter``. Without it every page here answers 401. A
@@ -135,12 +136,14 @@ class ExperimenterPages:
         target = st.protocol.model.recruitment.target
         other = (f'<p class="muted">The database also holds {sum(int(r["started"]) for r in others)} sessions of '
                  f'other protocol versions; the export includes them.</p>' if others else "")
+        flagged = await asyncio.to_thread(st.store.flagged_sessions, st.protocol.name)
         body = (f"<h1>{html.escape(st.title)}</h1>"
                 f'<p class="muted">study <b>{html.escape(st.protocol.name)}</b> &middot; protocol '
                 f"{st.protocol.hash[:12]} &middot; platform {html.escape(st.protocol.model.recruitment.platform)}"
                 f" &middot; {f'target {target} per condition' if target else 'no target'} &middot; updated "
                 f"{time.strftime('%H:%M:%S')} (refreshes every 10 s)</p>"
                 f"<table><tr>{head}</tr>{trs}</table>{other}"
+                f"{_flagged_html(flagged, st.protocol.model.study.code_when_flagged)}"
                 "<h2>Export</h2><ul>"
                 '<li><a href="/experimenter/export/trials.csv">trials.csv</a>: the tidy table, one row per face shown</li>'
                 '<li><a href="/experimenter/export/records.jsonl">records.jsonl</a>: every raw record</li>'
@@ -171,6 +174,30 @@ class ExperimenterPages:
                          (export.raw_records(store) if name == "records.jsonl" else export.raw_sessions(store))])
             return StreamingResponse(iter(lines), media_type="application/x-ndjson", headers=_download(name))
         return Response('{"error":"not found"}', status_code=404, media_type="application/json")
+
+
+_FLAGGED_SHOWN = 200  # flagged sessions listed on the dashboard; the export has every one
+
+
+def _flagged_html(flagged: list[dict], code_when_flagged: bool) -> str:
+    """The dashboard's section of flagged sessions (:mod:`study.server.plausibility`), newest first."""
+    what = ("a flagged session still gets its completion code" if code_when_flagged else
+            "a flagged session gets no code: it is told that it is under review")
+    if not flagged:
+        return "<h2>Flagged sessions</h2><p class=\"muted\">None so far.</p>"
+    # the flags first: the page's first column is the left-aligned one
+    rows = "".join(
+        "<tr><td>" + "<br>".join(f"<b>{html.escape(name)}</b>: {html.escape(reason)}"
+                                 for name, reason in f["flags"].items())
+        + f"</td><td><code>{html.escape(f['session'])}</code></td><td>{html.escape(f['participant'])}</td>"
+        f"<td>{html.escape(f['status'])}</td></tr>" for f in flagged[:_FLAGGED_SHOWN])
+    more = (f'<p class="muted">and {len(flagged) - _FLAGGED_SHOWN} more (see the export\'s flag_ columns).</p>'
+            if len(flagged) > _FLAGGED_SHOWN else "")
+    return (f"<h2>Flagged sessions ({len(flagged)})</h2><p class=\"muted\">Sessions whose timing or browser is "
+            f"implausible for a person (the README's plausibility flags); {what}. The export's flag_ columns "
+            "hold them, and [analysis.exclusions] can leave them out.</p>"
+            "<table><tr><th>flags</th><th>session</th><th>participant</th><th>status</th></tr>"
+            f"{rows}</table>{more}")
 
 
 def _download(name: str) -> dict:
