@@ -297,3 +297,55 @@ def test_a_visual_simulation_of_brief_masked_faces_is_not_flagged(timed, new_pag
     assert h["state"] == "complete"
     assert flags_in(timed, h["session"]) == {}  # each face measured on screen as long as asked, rt after it
     assert console.errors == []
+
+
+def test_a_protocol_with_an_unknown_flag_names_the_key_and_line(tmp_path):
+    from stimuli.protocol import ProtocolError, load_protocol
+
+    path = tmp_path / "p.toml"
+    path.write_text(FLAGS_STUDY + '[analysis.exclusions]\nflags = ["burst_submit", "too_slow"]\n')
+    with pytest.raises(ProtocolError) as info:
+        load_protocol(path)
+    text = str(info.value)
+    assert "analysis.exclusions.flags" in text and "'too_slow'" in text and "too_fast_session" in text
+    assert f"{path}:" in text
+
+
+def test_a_store_made_before_the_flags_gets_their_tables(tmp_path):
+    from study.store import Store
+
+    db = tmp_path / "old.db"
+    with Store(f"sqlite:///{db}"):
+        pass
+    with sqlite3.connect(db) as con:  # the layout before the flags
+        con.execute("DROP TABLE flags")
+        con.execute("DROP TABLE fingerprints")
+    with Store(f"sqlite:///{db}") as store:
+        assert store.flags_by_session() == {} and store.flagged_sessions() == []
+    with sqlite3.connect(db) as con:
+        names = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+    assert {"flags", "fingerprints", "sessions", "records"} <= names
+
+
+def test_the_flag_columns_survive_the_export_and_the_analysis_reads_them(client_on, tmp_path):
+    from analysis.load import read_trials
+    from study.export import write_dataset
+
+    c = client_on
+    s = c.open_session("p-script")
+    c.post_records(s, [c.record(n) for n in c.recording(s)])
+    complete(c, s)
+    write_dataset(c.store, tmp_path / "out")
+    trials = read_trials(tmp_path / "out" / "data" / "study-flagstest_data.csv")
+    assert str(trials["flag_burst_submit"].dtype) == "boolean" and trials["flag_burst_submit"].all()
+    assert not trials["flag_duplicate_fingerprint"].any()
+    assert trials["flag_reasons"].str.startswith("burst_submit: ").all()
+
+
+def test_lab_participants_share_computers_and_are_not_flagged_for_it(make_study, study_app):
+    from study.store import Store
+
+    with study_app(make_study("lab")) as c:
+        a, b = open_with(c, "L-001", BROWSER), open_with(c, "L-002", BROWSER)
+        with Store(f"sqlite:///{c.db}") as store:
+            assert store.session_flags_sync(a["session"]) == store.session_flags_sync(b["session"]) == {}

@@ -100,8 +100,6 @@ class FlagStore:
         fingerprint = fingerprint_of(row.client)
 
         def op(conn: Connection) -> list[str]:
-            if fingerprint is None:
-                return []
             if self.backend == "postgresql":
                 conn.execute(select(func.pg_advisory_xact_lock(_lock_key(row.study, fingerprint))))
             dialect = sqlite_dialect if self.backend == "sqlite" else pg_dialect
@@ -129,11 +127,16 @@ class FlagStore:
     async def note_fingerprint(self, row) -> list[str]:
         """Keep the browser fingerprint of the session ``row`` (a :class:`~study.store.SessionRow`) and flag
         ``duplicate_fingerprint`` on every session of its study with that fingerprint when they have more than
-        one participant id among them. Returns the ids of the sessions of other participants it matches."""
+        one participant id among them. Returns the ids of the sessions of other participants it matches; a
+        session whose browser sent no user agent has no fingerprint (nothing is written)."""
+        if fingerprint_of(row.client) is None:
+            return []
         return await self._write(self._note_fingerprint_op(row))
 
     def note_fingerprint_sync(self, row) -> list[str]:
         """:meth:`note_fingerprint`, blocking."""
+        if fingerprint_of(row.client) is None:
+            return []
         return self._write_sync(self._note_fingerprint_op(row))
 
     # -- reading ------------------------------------------------------------------------------------------------
