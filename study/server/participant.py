@@ -65,8 +65,8 @@ CACHE_S = 2.0
 ACTIVE_S = 60.0
 log = logging.getLogger("facsim.study")
 #: What a flagged session is told instead of its code when the protocol withholds it (``code_when_flagged``).
-REVIEW_MESSAGE = ("Your answers are saved. Your session is being reviewed by the researcher, who will contact "
-                  "you through the recruitment platform.")
+REVIEW_MESSAGE = ("Your answers are saved. The researcher reviews your session before confirming it; you may "
+                  "close this page.")
 #: The platforms whose participants share computers: their browsers' fingerprints say nothing.
 _SHARED_COMPUTERS = ("lab",)
 
