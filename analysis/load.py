@@ -452,27 +452,35 @@ def _participants(frame, pid, is_test, is_att, passed, fast, slow, alive, simula
 
 # ------------------------------------------------------------------------------------------------ the config
 def _levels(block, plural: str, singular: str) -> set:
-    """The levels a block shows of a factor: a list block's items' own values, any other block's list."""
+    """The levels a block shows of a factor: a list block's items' own values, any other block's list (a block
+    without the key, such as a timeline key in a block of pictures, shows none)."""
     if block.design == "list":
-        values = [getattr(item, singular) for item in block.items]
+        values = [getattr(item, singular) for item in block.items if hasattr(item, singular)]
     else:
-        values = getattr(block, plural)
+        values = getattr(block, plural, None) or []
     return {tuple(v) if isinstance(v, list) else v for v in values}
+
+
+#: Each default effects factor's block key (a list of levels) and a list item's key.
+_BLOCK_KEYS = {"skin": ("skins", "skin"), "tints": ("tints", "tints"), "recipes": ("recipes", "recipes"),
+               "view": ("views", "view"), "identity": ("identities", "identity"), "motion": ("motion", "motion"),
+               "rise_ms": ("rise", "rise")}
 
 
 def default_factors(protocol) -> list[str]:
     """The effects factors of a protocol without ``[analysis] factors``: those of
     :data:`~stimuli.protocol.analysis.DEFAULT_EFFECT_FACTORS` that the blocks some condition shows cross
-    at two or more levels (skins, tint combinations, recipe sets, views), in that order."""
+    at two or more levels (skins, tint combinations, recipe sets, views, identities, static and dynamic
+    motion, rise times), in that order."""
     model = protocol_model(protocol)
     shown = set(blocks_shown(model))
     blocks = [b for b in model.stimuli.blocks if b.name in shown]
-    plural = {"skin": "skins", "tints": "tints", "recipes": "recipes", "view": "views", "identity": "identities"}
     out = []
     for name in DEFAULT_EFFECT_FACTORS:
+        plural, singular = _BLOCK_KEYS[name]
         levels: set = set()
         for block in blocks:
-            levels |= _levels(block, plural[name], name)
+            levels |= _levels(block, plural, singular)
         if len(levels) >= 2:
             out.append(name)
     return out

@@ -41,9 +41,16 @@ from .scores.hits import hit_rates
 from .scores.ratings import rating_means
 from .scores.stimuli import MEASURES, stimulus_table
 from .scores.unbiased import TESTS, unbiased_hit_rate_tests, unbiased_hit_rates
+from .timing import (rise_points, rise_psychometric, rise_reason, timeline_reason, timing_confusion, timing_ratings,
+                     timing_recognition, timing_rt, timing_unbiased)
 from .trials import Trials, numeric_column, prepare_trials, rating_names, require_columns
 
-__all__ = ["AnalysisConfig", "AnalysisResults", "Table", "TABLES", "analyse"]
+__all__ = ["AnalysisConfig", "AnalysisResults", "Table", "TABLES", "PSYCHOMETRIC_OVER", "analyse"]
+
+#: The factors a psychometric function may run over (``psychometric_over``) -> the tables it makes.
+PSYCHOMETRIC_OVER = {"intensity": ("psychometric_fits", "psychometric_points"),
+                     "rise_ms": ("psychometric_fits_by_rise", "psychometric_points_by_rise")}
+_OVER_ALIASES = {"rise": "rise_ms", "factor.rise_ms": "rise_ms", "factor.intensity": "intensity"}
 
 
 @dataclass(frozen=True)
@@ -51,7 +58,8 @@ class AnalysisConfig:
     """Every setting of an analysis, checked on creation (:class:`~analysis.errors.AnalysisError` names the
     bad one). Defaults: 95 % intervals, 2,000 participant resamples from seed 0, screening at recognition
     0.5, a logistic psychometric function fitted the Bayesian way (psignifit 4's priors) with a free lapse
-    rate up to 0.1, GEE factor effects."""
+    rate up to 0.1, over intensity and over rise time (``psychometric_over``: each where the data cross it),
+    GEE factor effects."""
 
     alpha: float = 0.05
     n_boot: int = 2000
@@ -64,6 +72,7 @@ class AnalysisConfig:
     alternative: str = "greater"
     psychometric_function: str = "logistic"
     psychometric_method: str = "bayes"
+    psychometric_over: "tuple[str, ...]" = tuple(PSYCHOMETRIC_OVER)
     lapse: "str | float" = "free"
     max_lapse: float = 0.1
     effects_method: str = "gee"
@@ -98,6 +107,12 @@ class AnalysisConfig:
                 if isinstance(value, str):
                     raise AnalysisError(f"{name} must be a list of names, got the string {value!r}")
                 set_(self, name, tuple(str(v) for v in value))
+        if isinstance(self.psychometric_over, str):
+            raise AnalysisError(f"psychometric_over must be a list of factors, got the string "
+                                f"{self.psychometric_over!r}")
+        set_(self, "psychometric_over", tuple(
+            choose("psychometric_over", _OVER_ALIASES.get(str(v).lower(), str(v)), tuple(PSYCHOMETRIC_OVER))
+            for v in self.psychometric_over))
         set_(self, "interactions", tuple(tuple(p) for p in self.interactions))
         for pair in self.interactions:
             if len(pair) != 2:
@@ -163,6 +178,10 @@ def _has_ratings(t: Trials) -> str:
     return "" if rating_names(t.frame) else "the trial table has no rating.<name> columns"
 
 
+def _has_rt(t: Trials) -> str:
+    return "" if "rt_ms" in t.frame.columns or "rt" in t.frame.columns else "the trial table has no rt_ms column"
+
+
 def _has_map(t: Trials) -> str:
     if "factor.map_x" not in t.frame.columns or "factor.map_y" not in t.frame.columns:
         return "the trial table has no factor.map_x / factor.map_y columns"
@@ -211,7 +230,33 @@ TABLES: dict[str, Table] = {
                             "choice proportions per domain-map point"),
     "domain_recognition": Table(lambda t, c: domain_recognition(t, alpha=c.alpha), _has_map,
                                 "dominant-pole recognition per domain-map point"),
+    "timing_recognition": Table(lambda t, c: timing_recognition(t, alpha=c.alpha), timeline_reason,
+                                "raw hit rate per emotion, motion and rise time"),
+    "timing_unbiased": Table(lambda t, c: timing_unbiased(t, alpha=c.alpha, n_boot=c.n_boot, seed=c.seed),
+                             timeline_reason, "Wagner's Hu per motion and rise time"),
+    "timing_confusion": Table(lambda t, c: timing_confusion(t), timeline_reason,
+                              "confusion matrix per motion and rise time"),
+    "timing_ratings": Table(lambda t, c: timing_ratings(t, alpha=c.alpha),
+                            lambda t: timeline_reason(t) or _has_ratings(t),
+                            "mean ratings per emotion, motion and rise time"),
+    "timing_rt": Table(lambda t, c: timing_rt(t), lambda t: timeline_reason(t) or _has_rt(t),
+                       "response times from onset and from apex per emotion, motion and rise time"),
+    "psychometric_fits_by_rise": Table(lambda t, c: rise_psychometric(t, method=c.psychometric_method,
+                                                                      function=c.psychometric_function, lapse=c.lapse,
+                                                                      max_lapse=c.max_lapse, alpha=c.alpha,
+                                                                      n_boot=c.n_boot, seed=c.seed),
+                                       rise_reason, "psychometric functions of rise time"),
+    "psychometric_points_by_rise": Table(lambda t, c: rise_points(t, alpha=c.alpha), rise_reason,
+                                         "observed recognition per emotion and rise time"),
 }
+
+
+def _over_reason(name: str, config: "AnalysisConfig") -> str:
+    """Why a psychometric table is not made under ``config.psychometric_over`` (``""`` when it may be)."""
+    for factor, names in PSYCHOMETRIC_OVER.items():
+        if name in names and factor not in config.psychometric_over:
+            return f"[analysis] psychometric_over does not list {factor}"
+    return ""
 
 
 @dataclass
@@ -257,7 +302,7 @@ def analyse(trials: pd.DataFrame, *, manifest=None, config: "AnalysisConfig | Ma
     skipped: dict[str, str] = {}
     if config.split_by is None:
         for name in names:
-            reason = TABLES[name].applies(t)
+            reason = _over_reason(name, config) or TABLES[name].applies(t)
             if reason:
                 skipped[name] = reason
             else:
@@ -289,7 +334,7 @@ def _split(t: Trials, config: AnalysisConfig, names: Sequence[str]):
                     f"no test trials in {column} {level!r}")}])
             else:
                 sub = prepare_trials(t.frame[rows], labels=t.labels)
-                reason = TABLES[name].applies(sub)
+                reason = _over_reason(name, config) or TABLES[name].applies(sub)
                 if reason:
                     skipped[f"{name} [{column}={level}]"] = reason
                     continue

@@ -407,8 +407,10 @@ def test_the_report_folder_holds_every_table_as_csv_and_json(mixed):
     assert sorted(p.name for p in out.iterdir()) == ["figures", "report.html", "results.json", "tables"]
     names = {p.stem for p in (out / "tables").glob("*.csv")}
     assert names == {p.stem for p in (out / "tables").glob("*.json")}
-    assert set(TABLES) | {"settings", "exclusions", "participants", "excluded_rows", "psychometric_curves",
-                          "skipped"} == names
+    # the timing tables need clips (tests/test_analysis_timing.py): a study of pictures skips them
+    timing = {n for n in TABLES if n.startswith("timing_") or n.endswith("_by_rise")}
+    assert set(TABLES) - timing | {"settings", "exclusions", "participants", "excluded_rows", "psychometric_curves",
+                                   "skipped"} == names
     for name in names:
         csv = pd.read_csv(out / "tables" / f"{name}.csv", keep_default_na=False)
         table = from_jsonable(json.loads((out / "tables" / f"{name}.json").read_text()))

@@ -7,7 +7,9 @@ The model of a correct label on a face (scored test rows)::
 
 ``cell`` is one intercept per emotion and intensity level (nuisance: recognition differs by emotion and
 intensity, and the factors are crossed with them); each factor is treatment-coded against its reference
-level (given, else the first in sorted order: the empty tint ``""`` comes first), so ``estimate`` is the
+level (given, else the first in sorted order: the empty tint ``""`` comes first; a numeric factor such as
+``factor.rise_ms`` sorts in numeric order with its empty cells, the static faces, last; ``factor.motion``'s
+reference is ``static``), so ``estimate`` is the
 log odds ratio of a level against the reference and ``odds_ratio`` its exponential. Methods
 (:data:`METHODS`, by name):
 
@@ -63,7 +65,8 @@ METHODS = {
 }
 
 #: The factors modelled by default, when the table has them with two or more levels.
-DEFAULT_FACTORS = ("factor.skin", "factor.tints", "factor.recipes", "factor.view", "factor.identity")
+DEFAULT_FACTORS = ("factor.skin", "factor.tints", "factor.recipes", "factor.view", "factor.identity",
+                   "factor.motion", "factor.rise_ms")
 
 _COLUMNS = ["term", "level", "reference", "kind", "estimate", "se", "ci_low", "ci_high", "odds_ratio",
             "or_ci_low", "or_ci_high", "statistic", "df", "p", "n", "n_participants", "method", "estimable", "note"]
@@ -93,7 +96,19 @@ def _resolve(frame: pd.DataFrame, name: str) -> str:
 def _level_codes(values: pd.Series) -> tuple[np.ndarray, list[str]]:
     """Per row the index of its level in the sorted list of the column's levels as text (numbers and
     booleans too); and that list. An empty cell is the level ``""`` (a CSV cannot tell an empty text, such as
-    the tint of an untinted face, from a missing value)."""
+    the tint of an untinted face, from a missing value). Text levels sort as text, ``""`` first; a column of
+    numbers (a timeline factor such as ``factor.rise_ms``) sorts in numeric order, ``200`` before ``1000``,
+    each level written ``%g``-style, and its empty cells (the static faces of a dynamic design) come last."""
+    numeric = _numeric_levels(values)
+    if numeric is not None:
+        finite = np.isfinite(numeric)
+        levels = np.unique(numeric[finite])
+        text = [f"{v:g}" for v in levels]
+        codes = np.searchsorted(levels, np.where(finite, numeric, levels[0] if len(levels) else 0.0))
+        if (~finite).any():
+            text.append("")
+            codes = np.where(finite, codes, len(text) - 1)
+        return codes.astype(np.int64), text
     codes, uniques = pd.factorize(values, use_na_sentinel=True)
     text = [str(u) for u in uniques]
     if (codes < 0).any():
@@ -104,6 +119,20 @@ def _level_codes(values: pd.Series) -> tuple[np.ndarray, list[str]]:
     remap = np.empty(len(text), dtype=np.int64)
     remap[order] = np.arange(len(text))
     return np.where(codes >= 0, remap[np.clip(codes, 0, None)] if len(text) else -1, -1), [text[i] for i in order]
+
+
+def _numeric_levels(values: pd.Series) -> "np.ndarray | None":
+    """The column as float (NaN where empty) when every non-empty cell is a number (not a boolean), else None."""
+    if pd.api.types.is_bool_dtype(values.dtype):
+        return None
+    if pd.api.types.is_numeric_dtype(values.dtype):
+        return values.to_numpy(dtype=float, na_value=np.nan)
+    present = values.dropna()
+    # an object column of Python numbers (a trial list built by hand); text that looks like a number stays text
+    if not len(present) or not all(isinstance(v, (int, float, np.number)) and not isinstance(v, (bool, np.bool_))
+                                   for v in present):
+        return None
+    return pd.to_numeric(values, errors="coerce").to_numpy(dtype=float, na_value=np.nan)
 
 
 def factor_effects(trials: "pd.DataFrame | Trials", *, factors: "Sequence[str] | None" = None,
@@ -264,7 +293,9 @@ def _fitted_levels(t: Trials, factors: Sequence[str], reference: Mapping[str, st
     fitted: dict[str, list[str]] = {}
     for f in factors:
         present = [levels[f][c] for c in np.unique(codes[f][keep])]
-        ref = reference.get(f, present[0] if present else None)
+        # the still is what a dynamic advantage is measured against
+        first = "static" if f == "factor.motion" and "static" in present else (present[0] if present else None)
+        ref = reference.get(f, first)
         if ref is not None and ref not in present:
             raise AnalysisError(f"reference level {ref!r} of {f} is not among its levels "
                                 f"({', '.join(map(repr, present))})", column=f)

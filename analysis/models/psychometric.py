@@ -188,9 +188,11 @@ def _ml(kk, nn, k_p, n_p, levels, guess, function, lapse, max_lapse, alpha, n_bo
 
 def psychometric_fits(trials: "pd.DataFrame | Trials", *, method: str = "bayes", function: str = "logistic",
                       lapse="free", max_lapse: float = 0.5, labels: "Sequence[str] | None" = None,
-                      alpha: float = 0.05, n_boot: int = 2000, seed: "int | None" = 0) -> pd.DataFrame:
-    """Psychometric function of recognition against ``factor.intensity`` per emotion, with an interval for
-    every free parameter.
+                      alpha: float = 0.05, n_boot: int = 2000, seed: "int | None" = 0,
+                      over: str = "factor.intensity") -> pd.DataFrame:
+    """Psychometric function of recognition against ``factor.intensity`` (or the numeric factor ``over``, e.g.
+    ``factor.rise_ms``: rows where it is empty are left out) per emotion, with an interval for every free
+    parameter.
 
     Input: the trial table's scoring columns and ``factor.intensity`` (numbers; neutral faces have 0).
     ``method``: one of :data:`METHODS`; ``function``: ``logistic`` or ``weibull``; ``lapse``: ``"free"``
@@ -216,7 +218,8 @@ def psychometric_fits(trials: "pd.DataFrame | Trials", *, method: str = "bayes",
     if not 0.0 < max_lapse < 1.0:
         raise AnalysisError(f"max_lapse must lie in (0, 1), got {max_lapse}")
     t = prepare_trials(trials, labels=labels)
-    intensity = numeric_column(t.frame, "factor.intensity", "psychometric_fits")
+    intensity = numeric_column(t.frame, over, "psychometric_fits")
+    what = "intensity" if over == "factor.intensity" else over
     guess = 1.0 / t.k
     if guess + max_lapse >= 1.0:
         raise AnalysisError(f"max_lapse ({max_lapse:g}) plus the guess rate 1/k ({guess:g}) must stay below 1")
@@ -245,7 +248,7 @@ def psychometric_fits(trials: "pd.DataFrame | Trials", *, method: str = "bayes",
                      "identified": "fixed", "bound": "", "fitted": guess, "estimable": True,
                      "note": "fixed at 1/k: no interval"}
         if len(levels) < n_free or (function == "weibull" and levels.max() <= 0):
-            reason = not_estimable(f"{len(levels)} intensity level(s) ({', '.join(f'{v:g}' for v in levels)}); "
+            reason = not_estimable(f"{len(levels)} {what} level(s) ({', '.join(f'{v:g}' for v in levels)}); "
                                    f"the fit needs at least {n_free}" if len(levels) < n_free
                                    else "every intensity is 0 (a Weibull function needs x > 0)")
             for par in PARAMETERS[:3]:
@@ -278,11 +281,13 @@ def psychometric_fits(trials: "pd.DataFrame | Trials", *, method: str = "bayes",
 
 
 def psychometric_points(trials: "pd.DataFrame | Trials", *, labels: "Sequence[str] | None" = None,
-                        alpha: float = 0.05) -> pd.DataFrame:
+                        alpha: float = 0.05, over: str = "factor.intensity") -> pd.DataFrame:
     """The observed proportions a psychometric plot shows as points: per emotion and intensity, ``emotion,
-    intensity, n, hits, proportion, ci_low, ci_high (Wilson), n_participants, estimable, note``."""
+    intensity, n, hits, proportion, ci_low, ci_high (Wilson), n_participants, estimable, note``. With ``over``
+    (a numeric factor column such as ``factor.rise_ms``) the points are at its levels, still in the column
+    ``intensity`` (the plot's x), and rows where it is empty are left out."""
     t = prepare_trials(trials, labels=labels)
-    intensity = numeric_column(t.frame, "factor.intensity", "psychometric_points")
+    intensity = numeric_column(t.frame, over, "psychometric_points")
     parts = []
     for e_name in t.emotions:
         e = t.labels.index(e_name)

@@ -126,8 +126,8 @@ def run_analysis(study: StudyData) -> AnalysisResults:
     if config.factors == () and (config.tables is None or "factor_effects" in config.tables):
         config = dataclasses.replace(config, tables=tuple(t for t in (config.tables or TABLES)
                                                           if t != "factor_effects"))
-        extra_skipped["factor_effects"] = ("the design crosses none of skin, tints, recipes, view or identity at "
-                                           "two or more levels, and [analysis] names no factors")
+        extra_skipped["factor_effects"] = ("the design crosses none of skin, tints, recipes, view, identity, motion "
+                                           "or rise time at two or more levels, and [analysis] names no factors")
     source = study.files.get("data", "the trial table")
     try:
         results = analyse(study.trials, manifest=study.manifest, config=config)

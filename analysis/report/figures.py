@@ -23,7 +23,7 @@ from ..errors import AnalysisError
 
 __all__ = ["OKABE_ITO", "MARKERS", "HEATMAP", "colour_of", "png", "confusion_figure", "recognition_figure",
            "psychometric_figure", "effects_figure", "domain_recognition_figure", "domain_choice_figure",
-           "stimuli_figure", "ratings_figure"]
+           "stimuli_figure", "ratings_figure", "timing_recognition_figure", "motion_figure", "timing_rt_figure"]
 
 #: Okabe & Ito's eight colours, in the order the report gives them to series (yellow last: little contrast
 #: on white).
@@ -214,7 +214,8 @@ def _interval_bar(ax, lo: float, hi: float, y: float, x_lim: tuple[float, float]
 
 
 def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.DataFrame, emotions: Sequence[str],
-                        colours: dict, title: str = ""):
+                        colours: dict, title: str = "",
+                        xlabel: str = "Expression intensity (the recipe's blend weight; the tested range)"):
     """One panel per emotion with a fitted function, over the tested intensities (5 % margin): the observed
     proportions correct per intensity (Wilson intervals), the fitted curve over the tested range only (dashed
     where the data do not identify its threshold), the guess rate 1/k, and the threshold's interval, clipped
@@ -280,7 +281,7 @@ def psychometric_figure(points: pd.DataFrame, fits: pd.DataFrame, curves: pd.Dat
             Line2D([], [], color="black", marker=">", markersize=6, linestyle="none",
                    label="interval runs past the axis")]
     fig.legend(handles=keys, loc="outside upper center", ncol=2 if ncols < 3 else 3, fontsize=8.5, frameon=False)
-    fig.supxlabel("Expression intensity (the recipe's blend weight; the tested range)", fontsize=10)
+    fig.supxlabel(xlabel, fontsize=10)
     fig.supylabel("Proportion correct (0 to 1)", fontsize=10)
     if title:
         fig.suptitle(title, fontsize=10)
@@ -485,6 +486,127 @@ def ratings_figure(ratings: pd.DataFrame, colours: dict, title: str = "", scales
     for ax in axes[len(names):]:
         ax.set_visible(False)
     _legend_below(fig, axes[:len(names)], ncol=6)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------------ timing
+def _rise_axis(ax, rises: Sequence[float], static: bool) -> float:
+    """Ticks at the rise times tested (ms) and, when there are stills, a tick ``static`` left of them at the
+    returned x."""
+    rises = sorted(rises)
+    span = (rises[-1] - rises[0]) if len(rises) > 1 else max(rises[0], 100.0) if rises else 100.0
+    x_static = (rises[0] if rises else 0.0) - 0.25 * span
+    ticks = ([x_static] if static else []) + list(rises)
+    ax.set_xticks(ticks, (["static"] if static else []) + [f"{r:g}" for r in rises])
+    if static and rises:
+        ax.axvline((x_static + rises[0]) / 2, color="#cccccc", linewidth=0.8)
+    return x_static
+
+
+def timing_recognition_figure(recognition: pd.DataFrame, colours: dict, title: str = ""):
+    """Raw hit rate per emotion against the clip's rise time (ms; Wilson intervals, a line per emotion), the
+    stills at their own tick ``static`` left of the rise times, and chance 1/k."""
+    fig = _figure(8.0, 4.8)
+    ax = fig.subplots()
+    rows = recognition[recognition["emotion"] != "(all)"]
+    dyn = rows[(rows["motion"] == "dynamic") & rows["rise_ms"].notna()]
+    rises = sorted(set(dyn["rise_ms"].astype(float)))
+    static = rows[rows["motion"] == "static"]
+    x_static = _rise_axis(ax, rises, len(static) > 0)
+    emotions = list(dict.fromkeys(rows["emotion"]))
+    span = (rises[-1] - rises[0]) if len(rises) > 1 else 100.0
+    for i, emotion in enumerate(emotions):
+        colour, marker = colours.get(emotion, colour_of(i))
+        shift = (i - (len(emotions) - 1) / 2) * 0.008 * span  # a little apart, so the intervals do not hide
+        d = dyn[dyn["emotion"] == emotion].sort_values("rise_ms")
+        est = d["estimate"].to_numpy(float)
+        ax.errorbar(d["rise_ms"].to_numpy(float) + shift, est, yerr=_yerr(est, d["ci_low"].to_numpy(float),
+                    d["ci_high"].to_numpy(float)), fmt=f"{marker}-", color=colour, ecolor=colour, capsize=3,
+                    markersize=6, linewidth=1.4, label=emotion)
+        st = static[static["emotion"] == emotion]
+        if len(st):
+            e = st["estimate"].to_numpy(float)
+            ax.errorbar(np.full(len(st), x_static + shift), e, yerr=_yerr(e, st["ci_low"].to_numpy(float),
+                        st["ci_high"].to_numpy(float)), fmt=marker, color=colour, ecolor=colour, capsize=3,
+                        markersize=6, markerfacecolor="white")
+    chance = float(rows["chance"].iloc[0]) if len(rows) else math.nan
+    if np.isfinite(chance):
+        ax.axhline(chance, color=_GREY, linestyle="--", linewidth=1.0, label=f"chance 1/k = {chance:.2f}")
+    ax.set_xlabel("Rise time of the clip (ms, neutral to apex); static: the apex frame as a still")
+    ax.set_ylabel("Raw hit rate H (0 to 1)")
+    ax.set_ylim(0, 1.02)
+    ax.grid(color="#e4e4e4", linewidth=0.6)
+    _legend_below(fig, [ax], ncol=4)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def motion_figure(recognition: pd.DataFrame, title: str = "", alpha: float = 0.05):
+    """Raw hit rate per emotion of the stills beside the clips (every rise time pooled: hits and faces summed
+    over the rise levels of ``recognition``), with Wilson intervals, and chance 1/k."""
+    from .._stats import wilson
+
+    fig = _figure(8.0, 4.6)
+    ax = fig.subplots()
+    rows = recognition[recognition["emotion"] != "(all)"]
+    emotions = list(dict.fromkeys(rows["emotion"]))
+    x = np.arange(len(emotions))
+    for i, (motion, offset) in enumerate((("static", -0.14), ("dynamic", 0.14))):
+        part = rows[rows["motion"] == motion].groupby("emotion", sort=False)[["hits", "n"]].sum().reindex(emotions)
+        hits, n = part["hits"].to_numpy(float), part["n"].to_numpy(float)
+        if not np.nansum(n):
+            continue
+        est = np.where(n > 0, hits / np.where(n > 0, n, 1.0), np.nan)
+        lo, hi = wilson(np.nan_to_num(hits), np.nan_to_num(n), alpha)
+        colour, marker = colour_of(i)
+        ax.errorbar(x + offset, est, yerr=_yerr(est, lo, hi), fmt=marker, color=colour, ecolor=colour, capsize=4,
+                    markersize=7, label=f"{motion} ({'every rise time pooled' if motion == 'dynamic' else 'still'})")
+    chance = float(rows["chance"].iloc[0]) if len(rows) else math.nan
+    if np.isfinite(chance):
+        ax.axhline(chance, color=_GREY, linestyle="--", linewidth=1.0, label=f"chance 1/k = {chance:.2f}")
+    ax.set_xticks(x, emotions, rotation=30, ha="right")
+    ax.set_xlabel("Emotion shown")
+    ax.set_ylabel("Raw hit rate H (0 to 1)")
+    ax.set_ylim(0, 1.02)
+    ax.grid(axis="y", color="#dddddd", linewidth=0.6)
+    _legend_below(fig, [ax], ncol=3)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    return fig
+
+
+def timing_rt_figure(rt: pd.DataFrame, colours: dict, title: str = ""):
+    """Median response time per emotion against rise time: from the clip's onset (left; the stills at their own
+    tick) and from its apex (right; answers before the apex have no time from it)."""
+    fig = _figure(10.0, 4.6)
+    left, right = fig.subplots(1, 2, sharey=True)
+    rows = rt[rt["emotion"] != "(all)"]
+    dyn = rows[(rows["motion"] == "dynamic") & rows["rise_ms"].notna()]
+    rises = sorted(set(dyn["rise_ms"].astype(float)))
+    static = rows[rows["motion"] == "static"]
+    x_static = _rise_axis(left, rises, len(static) > 0)
+    _rise_axis(right, rises, False)
+    for i, emotion in enumerate(dict.fromkeys(rows["emotion"])):
+        colour, marker = colours.get(emotion, colour_of(i))
+        d = dyn[dyn["emotion"] == emotion].sort_values("rise_ms")
+        left.plot(d["rise_ms"], d["rt_onset_median"], f"{marker}-", color=colour, markersize=6, linewidth=1.4,
+                  label=emotion)
+        right.plot(d["rise_ms"], d["rt_apex_median"], f"{marker}-", color=colour, markersize=6, linewidth=1.4)
+        st = static[static["emotion"] == emotion]
+        if len(st):
+            left.plot(np.full(len(st), x_static), st["rt_onset_median"], marker, color=colour, markersize=6,
+                      markerfacecolor="white")
+    left.set_title("From the onset (first frame)", fontsize=10)
+    right.set_title("From the apex (first frame at the apex)", fontsize=10)
+    left.set_ylabel("Median response time (ms)")
+    for ax in (left, right):
+        ax.set_xlabel("Rise time of the clip (ms)")
+        ax.grid(color="#e4e4e4", linewidth=0.6)
+    left.set_ylim(bottom=0)
+    _legend_below(fig, [left], ncol=4)
     if title:
         fig.suptitle(title, fontsize=10)
     return fig

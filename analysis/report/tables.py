@@ -28,11 +28,11 @@ def split_parts(table: pd.DataFrame, split: "str | None") -> Iterator[tuple[obje
         yield level, table[table[split] == level]
 
 
-def _curves(results: AnalysisResults, split: "str | None") -> pd.DataFrame:
-    """The fitted psychometric curves the page draws (:func:`~analysis.models.psychometric_curve`), per level
-    of ``split``; empty without fits."""
-    fits = results.tables.get("psychometric_fits")
-    if fits is None:
+def _curves(results: AnalysisResults, split: "str | None", name: str = "psychometric_fits") -> pd.DataFrame:
+    """The fitted psychometric curves the page draws (:func:`~analysis.models.psychometric_curve`) of the fits'
+    table ``name``, per level of ``split``; empty without fits."""
+    fits = results.tables.get(name)
+    if fits is None or "emotion" not in fits.columns:  # none, or only a split's empty level
         return pd.DataFrame()
     parts = []
     for level, rows in split_parts(fits, split):
@@ -110,8 +110,8 @@ def report_tables(results: AnalysisResults, study: StudyData) -> dict[str, pd.Da
     -------
     dict of str to DataFrame
         ``settings``, ``exclusions`` (the flow), ``participants``, ``excluded_rows``, the analysis's tables in
-        the order of :data:`analysis.run.TABLES`, ``psychometric_curves`` (the fitted curves drawn, when there
-        are fits) and ``skipped`` (the tables that did not apply, with the reason), in that order.
+        the order of :data:`analysis.run.TABLES`, ``psychometric_curves`` and ``psychometric_curves_by_rise``
+        (the fitted curves drawn, when there are fits; the latter's x is ``rise_s``, seconds) and ``skipped`` (the tables that did not apply, with the reason), in that order.
     """
     split = results.config.get("split_by")
     excl = study.exclusions
@@ -125,6 +125,9 @@ def report_tables(results: AnalysisResults, study: StudyData) -> dict[str, pd.Da
     curves = _curves(results, split)
     if len(curves):
         out["psychometric_curves"] = curves
+    rise_curves = _curves(results, split, "psychometric_fits_by_rise")
+    if len(rise_curves):
+        out["psychometric_curves_by_rise"] = rise_curves.rename(columns={"intensity": "rise_s"})
     out["skipped"] = pd.DataFrame({"table": list(results.skipped), "reason": list(results.skipped.values()),
                                    "estimable": [False] * len(results.skipped),
                                    "note": [f"not made: {r}" for r in results.skipped.values()]},

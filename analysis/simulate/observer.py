@@ -12,7 +12,12 @@ known exactly:
 * optional per-participant variation (threshold shift, log-slope shift, a logit offset), per-stimulus logit
   offsets, and factor effects: log-odds added to the probability of a correct label for a factor level
   (``effects={"factor.tints": {"anger-flush:1@expression": 0.8}}``);
-* optional ratings (:class:`Rating`): value = intercept + slope * intensity + offset of the emotion + noise.
+* optional ratings (:class:`Rating`): value = intercept + slope * intensity + offset of the emotion + noise;
+* an optional dependence on a clip's timing (:class:`Timing`): log-odds added to the probability of a correct
+  label of a dynamic face (``factor.motion == "dynamic"``), per emotion linear in its rise time
+  (``factor.rise_ms``), plus a dynamic advantage over the stills; and response times that wait for the
+  clip (from onset: the base time plus a share of the time to the apex; from the apex: that minus the apex's
+  onset, empty when the answer came before it).
 
 Faces without a single intended label: a domain-map point (``factor.map_x``, ``factor.map_y``) is seen as pole
 e with probability w_e / sum w (Algorithm 1's weights, poles from ``factor.poles``), then answered as pole e
@@ -47,7 +52,8 @@ from ..errors import AnalysisError
 from ..models.functions import psi, validate_function
 from .rows import Drawn, tidy_rows
 
-__all__ = ["Observer", "Psychometric", "Rating", "factorial_trials", "map_trials", "DEFAULT_POLES"]
+__all__ = ["Observer", "Psychometric", "Rating", "Timing", "factorial_trials", "map_trials", "DEFAULT_POLES",
+           "DEFAULT_RISE_LOGITS"]
 # also public, for Observer.draw_participant and Observer.sample: ParticipantEffects, Answers
 
 #: Algorithm 1's default poles: +y, -y, +x, -x (as in :mod:`stimuli.blend.domain_map`).
@@ -87,6 +93,71 @@ class Rating:
     def mean(self, emotion: str, intensity: float) -> float:
         """The expected rating before rounding and clipping."""
         return self.intercept + self.slope * intensity + float(self.by_emotion.get(emotion, 0.0))
+
+
+#: :class:`Timing`'s default log-odds per second of rise time: sadness recognised better in slow clips, disgust
+#: (and, in Kamachi et al. 2001, happiness and surprise) in fast ones. Illustrative sizes, for the tests to
+#: recover, not estimates from a study.
+DEFAULT_RISE_LOGITS = {"sadness": 1.5, "disgust": -1.5}
+
+
+@dataclass(frozen=True)
+class Timing:
+    """How recognition and response times depend on a clip's timeline (dynamic faces only; a still, and a
+    face of a table without timeline factors, is answered as without it).
+
+    The log-odds of a correct label of a dynamic face of emotion e with rise time r (ms) gain::
+
+        dynamic_logit + rise_logits[e] * (r - reference_ms) / 1000
+
+    (``rise_logits``: per emotion, log-odds per second of rise; an emotion not listed has none, a dynamic
+    face without a rise time gets the dynamic term only). The response time from the clip's onset is the
+    observer's base time plus ``rt_wait`` times the clip's apex onset a (``clip.apex_onset_ms`` where the
+    trial list has it, else the rise time): the time from the apex is that minus a, empty when negative
+    (answered before the apex).
+
+    Defaults (:data:`DEFAULT_RISE_LOGITS`): sadness +1.5 and disgust -1.5 log-odds per second of rise around
+    500 ms, a dynamic advantage of 0.3 log-odds, and responses that wait for 60 % of the time to the apex.
+    The directions follow the literature on the speed of facial motion (sadness is recognised best when slow,
+    happiness and surprise when fast: Kamachi et al. 2001); the sizes are illustrative.
+
+    Kamachi, M., Bruce, V., Mukaida, S., Gyoba, J., Yoshikawa, S., & Akamatsu, S. (2001). Dynamic properties
+    influence the perception of facial expressions. *Perception*, 30(7), 875-887.
+    """
+
+    rise_logits: Mapping[str, float] = field(default_factory=lambda: dict(DEFAULT_RISE_LOGITS))
+    reference_ms: float = 500.0
+    dynamic_logit: float = 0.3
+    rt_wait: float = 0.6
+
+    def __post_init__(self):
+        values = [self.reference_ms, self.dynamic_logit, self.rt_wait, *self.rise_logits.values()]
+        if not np.isfinite(np.asarray(values, dtype=float)).all():
+            raise AnalysisError(f"a timing dependence needs finite values, got {self}")
+        if not 0 <= self.rt_wait <= 1:
+            raise AnalysisError(f"rt_wait (the share of the time to the apex a response waits for) must lie in "
+                                f"0..1, got {self.rt_wait}")
+
+    def logits(self, emotion: np.ndarray, motion: np.ndarray, rise_ms: np.ndarray) -> np.ndarray:
+        """The log-odds added per face: ``emotion`` (names, None for none), ``motion`` (``"dynamic"`` or not)
+        and ``rise_ms`` (NaN where there is none), arrays of one length.
+
+        Parameters
+        ----------
+        emotion, motion : ndarray of object
+            Per face its intended emotion and motion level.
+        rise_ms : ndarray of float
+            Per face its rise time in ms.
+
+        Returns
+        -------
+        ndarray
+            Float log-odds, 0 for every face that is not dynamic.
+        """
+        dynamic = np.asarray(motion, dtype=object) == "dynamic"
+        per_s = np.array([float(self.rise_logits.get(e, 0.0)) if e is not None else 0.0 for e in emotion])
+        rise = np.nan_to_num((np.asarray(rise_ms, dtype=float) - self.reference_ms) / 1000.0, nan=0.0)
+        return np.where(dynamic, self.dynamic_logit + per_s * rise, 0.0)
 
 
 @dataclass(frozen=True)
@@ -225,6 +296,9 @@ class Observer:
         Column -> {level: log-odds added to the probability correct}.
     ratings : mapping of str to Rating, optional
         Name -> the model of ``rating.<name>``.
+    timing : Timing, optional
+        The dependence on a clip's timeline (:class:`Timing`); None: recognition ignores it, and the response
+        times of the clips wait for nothing (their time from the apex is still written).
 
     Raises
     ------
@@ -237,7 +311,8 @@ class Observer:
     def __init__(self, labels: Sequence[str], emotions: Mapping[str, "Psychometric | float"], *,
                  errors=None, function: str = "logistic", threshold_sd: float = 0.0, log_slope_sd: float = 0.0,
                  participant_logit_sd: float = 0.0, stimulus_logit_sd: float = 0.0,
-                 effects: "Mapping[str, Mapping] | None" = None, ratings: "Mapping[str, Rating] | None" = None):
+                 effects: "Mapping[str, Mapping] | None" = None, ratings: "Mapping[str, Rating] | None" = None,
+                 timing: "Timing | None" = None):
         self.labels = tuple(str(lab) for lab in labels)
         if len(self.labels) < 2 or len(set(self.labels)) != len(self.labels):
             raise AnalysisError(f"an observer needs at least 2 distinct labels, got {list(self.labels)}")
@@ -259,6 +334,9 @@ class Observer:
         self.participant_logit_sd, self.stimulus_logit_sd = float(participant_logit_sd), float(stimulus_logit_sd)
         self.effects = {str(c): dict(levels) for c, levels in (effects or {}).items()}
         self.ratings = dict(ratings or {})
+        if timing is not None and not isinstance(timing, Timing):
+            raise AnalysisError(f"timing must be a Timing, got {type(timing).__name__}")
+        self.timing = timing
 
     # ------------------------------------------------------------------------------------------ parameters
     def _error_matrix(self, errors) -> np.ndarray:
@@ -406,8 +484,25 @@ class Observer:
             correct = _column(trials, "correct_label")
         return emo, x, w, correct
 
+    def _timeline(self, trials: pd.DataFrame) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per trial row its motion (``"dynamic"`` for a clip; without ``factor.motion``: where it has a rise
+        time), rise time (ms, NaN where none) and apex onset (``clip.apex_onset_ms``, else the rise time)."""
+        rise = _column(trials, "factor.rise_ms", numeric=True)
+        if "factor.motion" in trials.columns:
+            motion = np.array([None if m is None else str(m).strip().lower()
+                               for m in _column(trials, "factor.motion")], dtype=object)
+            motion = np.where(pd.isna(motion), np.where(np.isfinite(rise), "dynamic", "static"), motion)
+        else:
+            motion = np.where(np.isfinite(rise), "dynamic", "static").astype(object)
+        apex = _column(trials, "clip.apex_onset_ms", numeric=True)
+        apex = np.where(np.isfinite(apex), apex, rise)
+        return motion, rise, np.where(motion == "dynamic", apex, np.nan)
+
     def _effect_logits(self, trials: pd.DataFrame) -> np.ndarray:
         eta = np.zeros(len(trials))
+        if self.timing is not None:
+            motion, rise, _ = self._timeline(trials)
+            eta += self.timing.logits(_column(trials, "factor.expression"), motion, rise)
         for column, levels in self.effects.items():
             if column not in trials.columns:
                 raise AnalysisError(f"the observer has effects of {column!r}, a column the trial list lacks",
@@ -701,6 +796,14 @@ class Observer:
 
         trial_no = np.tile(np.arange(1, per + 1), P)
         rt = rng.lognormal(7.0, 0.35, N)
+        rt_apex = None
+        if "factor.motion" in trials.columns or "factor.rise_ms" in trials.columns:
+            # a clip's answer waits for part of its rise; the time from the apex is empty when it came first
+            _, _, apex_t = self._timeline(trials)
+            apex = apex_t[tix]
+            wait = self.timing.rt_wait if self.timing is not None else 0.0
+            rt = np.where(np.isfinite(apex), rt + wait * np.nan_to_num(apex), rt)
+            rt_apex = np.where(np.isfinite(apex) & (rt >= np.nan_to_num(apex)), rt - np.nan_to_num(apex), np.nan)
         onset = trial_no * 3000.0 + rng.uniform(0, 16.7, N)
         ratings = {}
         for name, model in self.ratings.items():
@@ -717,4 +820,5 @@ class Observer:
             ratings[name] = (value, start, rng.lognormal(7.3, 0.3, N))
         return Drawn(participant=pid, trial_row=tix, trial_no=trial_no, response=response,
                      correct=correct_idx[tix], is_correct=response == correct_idx[tix], button_code=perm_code,
-                     button_orders=order_text, button_position=position, rt=rt, onset=onset, ratings=ratings)
+                     button_orders=order_text, button_position=position, rt=rt, onset=onset, ratings=ratings,
+                     rt_apex=rt_apex)

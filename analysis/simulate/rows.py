@@ -35,6 +35,7 @@ class Drawn:
     rt: np.ndarray  # ms
     onset: np.ndarray  # ms
     ratings: Mapping[str, tuple[np.ndarray, np.ndarray, np.ndarray]]  # name -> (value, start, rt)
+    rt_apex: "np.ndarray | None" = None  # ms from a clip's apex (NaN: a still, or answered before it); None: no clips
 
 
 def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_participants: int, seeds: np.ndarray,
@@ -104,6 +105,11 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
         "frame_interval_ms": np.full(N, 1000 / 60), "stimulus_ms": np.zeros(N, dtype=np.int64),
     })
     cols["correct"][~has_correct] = pd.NA
+    extra = []
+    if drawn.rt_apex is not None:
+        # a clip trial's time from its apex (issue 21's rt_apex), written beside rt_ms
+        cols["rt_apex_ms"] = pd.array(drawn.rt_apex, dtype="Float64")
+        extra.append("rt_apex_ms")
     for name, (value, start, rating_rt) in drawn.ratings.items():
         cols[f"rating.{name}"] = value
         cols[f"rating.{name}.start"] = start
@@ -123,9 +129,15 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
         for part, (kind, _) in RATING_PARTS.items():
             typed[f"rating.{name}{part}"] = DTYPES[kind]
     data = {c: _typed(v, typed.get(c)) for c, v in cols.items()}
-    order_cols = [*LEADING, *factor_cols, *RESPONSE,
+    response = list(RESPONSE)
+    for c in extra:
+        if c not in response:
+            response.insert(response.index("rt_ms") + 1 if "rt_ms" in response else len(response), c)
+    order_cols = [*LEADING, *factor_cols, *response,
                   *(f"rating.{n}{part}" for n in drawn.ratings for part in RATING_PARTS), *TRAILING]
-    return pd.DataFrame({c: data[c] for c in order_cols})
+    # a column of the export the simulation does not draw (a newer one) is written empty, in its dtype
+    empty = {c: pd.Series(pd.array([None] * N, dtype=typed.get(c) or "string")) for c in order_cols if c not in data}
+    return pd.DataFrame({c: data[c] if c in data else empty[c] for c in order_cols})
 
 
 def _const(value, n: int):

@@ -24,7 +24,7 @@ from pydantic import AfterValidator, Field, PlainValidator, model_validator
 from ._base import Model, did_you_mean, name_text
 
 __all__ = ["AnalysisSection", "ExclusionsSection", "EFFECT_FACTORS", "DEFAULT_EFFECT_FACTORS", "SPLITS",
-           "TABLE_NAMES", "FUNCTIONS", "EFFECT_METHODS", "MEASURES", "TESTS", "ALTERNATIVES"]
+           "TABLE_NAMES", "PSYCHOMETRIC_FACTORS", "FACTOR_ALIASES", "FUNCTIONS", "EFFECT_METHODS", "MEASURES", "TESTS", "ALTERNATIVES"]
 
 #: Psychometric function shapes (:data:`analysis.models.functions.FUNCTIONS`).
 FUNCTIONS = ("logistic", "weibull")
@@ -40,13 +40,20 @@ ALTERNATIVES = ("greater", "two-sided", "less")
 TABLE_NAMES = ("hit_rates", "hit_rates_by_intensity", "confusion", "unbiased_hit_rates", "unbiased_hit_rate_tests",
                "signal_detection", "cohen_kappa", "cohen_kappa_participants", "fleiss_kappa", "ratings_by_emotion",
                "ratings_by_level", "stimuli", "psychometric_fits", "psychometric_points", "factor_effects",
-               "domain_choices", "domain_recognition")
+               "domain_choices", "domain_recognition", "timing_recognition", "timing_unbiased", "timing_confusion",
+               "timing_ratings", "timing_rt", "psychometric_fits_by_rise", "psychometric_points_by_rise")
 #: Stimulus factors a factor-effects model may take (the design's factor keys that are not the emotion x
 #: intensity cells the model adjusts for).
 EFFECT_FACTORS = ("skin", "tints", "recipes", "view", "light", "size", "background", "mask", "aus", "block",
-                  "repetition", "identity")
+                  "repetition", "identity", "motion", "rise_ms", "apex_ms", "offset_ms", "easing")
 #: The factors modelled by default, where the design crosses two or more levels of them.
-DEFAULT_EFFECT_FACTORS = ("skin", "tints", "recipes", "view", "identity")
+DEFAULT_EFFECT_FACTORS = ("skin", "tints", "recipes", "view", "identity", "motion", "rise_ms")
+#: The timeline factors' names as a block spells them (``rise = [200, 500]``) -> the trial table's column name
+#: after ``factor.`` (the column holds milliseconds): either spelling is accepted.
+FACTOR_ALIASES = {"rise": "rise_ms", "apex": "apex_ms", "offset": "offset_ms"}
+#: The factors a psychometric function may run over (``psychometric_over``): the expression's intensity (the
+#: recipe's blend weight) and the clip's rise time (ms from neutral to apex).
+PSYCHOMETRIC_FACTORS = ("intensity", "rise_ms")
 #: What ``split_by`` can name besides a factor: the between-participant condition.
 SPLITS = ("condition",)
 
@@ -55,6 +62,7 @@ def _effect_factor(value: object) -> str:
     name = name_text(value, "a factor name").lower()
     if name.startswith("factor."):
         name = name[len("factor."):]
+    name = FACTOR_ALIASES.get(name, name)
     if name not in EFFECT_FACTORS:
         raise ValueError(f"unknown effects factor {name!r}; {did_you_mean(name, EFFECT_FACTORS)}valid values: "
                          f"{', '.join(EFFECT_FACTORS)}")
@@ -65,6 +73,7 @@ def _split(value: object) -> str:
     name = name_text(value, "split_by").lower()
     if name.startswith("factor."):
         name = name[len("factor."):]
+    name = FACTOR_ALIASES.get(name, name)
     valid = (*SPLITS, "block", *EFFECT_FACTORS)
     if name not in valid:
         raise ValueError(f"unknown split_by {name!r}; {did_you_mean(name, valid)}valid values: {', '.join(valid)}")
@@ -94,6 +103,17 @@ def _pair(values: list) -> list:
     if values[0] == values[1]:
         raise ValueError(f"an interaction is a pair of two different factors, got {values!r}")
     return values
+
+
+def _psychometric_factor(value: object) -> str:
+    name = name_text(value, "psychometric_over").lower()
+    if name.startswith("factor."):
+        name = name[len("factor."):]
+    name = FACTOR_ALIASES.get(name, name)
+    if name not in PSYCHOMETRIC_FACTORS:
+        raise ValueError(f"a psychometric function cannot run over {name!r}; "
+                         f"{did_you_mean(name, PSYCHOMETRIC_FACTORS)}valid values: {', '.join(PSYCHOMETRIC_FACTORS)}")
+    return name
 
 
 FactorName = Annotated[str, AfterValidator(_effect_factor)]
@@ -155,6 +175,9 @@ class AnalysisSection(Model):
     test                  test of Hu against chance: ``t`` (paired) or ``wilcoxon``          ``t``
     alternative           ``greater``, ``two-sided`` or ``less``                             ``greater``
     psychometric_function ``logistic`` or ``weibull``                                        ``logistic``
+    psychometric_over     the factors psychometric functions run over, each where the data   both
+                          cross it: ``intensity`` (``psychometric_fits``) and ``rise_ms``
+                          (or ``rise``: the clip's rise time, ``psychometric_fits_by_rise``)
     lapse                 ``"free"`` (fitted in 0..max_lapse) or a fixed rate in 0..1        ``"free"``
     max_lapse             the largest lapse rate fitted                                      0.1
     effects_method        ``gee`` or ``bayes-mixed`` (factor effects on recognition)         ``gee``
@@ -166,8 +189,10 @@ class AnalysisSection(Model):
     exclusions            :class:`ExclusionsSection`
     ===================== ================================================================= ===============
 
-    ``factors`` absent: the factors among :data:`DEFAULT_EFFECT_FACTORS` (skin, tints, recipes, view, identity)
-    that the protocol's blocks cross at two or more levels; ``[]`` fits no effects model.
+    ``factors`` absent: the factors among :data:`DEFAULT_EFFECT_FACTORS` (skin, tints, recipes, view, identity,
+    motion, rise_ms) that the protocol's blocks cross at two or more levels; ``[]`` fits no effects model. The
+    timeline factors are named as the trial table's columns (``rise_ms``, ``apex_ms``, ``offset_ms``) or as a
+    block spells them (``rise``, ``apex``, ``offset``).
     """
 
     alpha: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.05
@@ -179,6 +204,8 @@ class AnalysisSection(Model):
     test: Literal[TESTS] = "t"
     alternative: Literal[ALTERNATIVES] = "greater"
     psychometric_function: Literal[FUNCTIONS] = "logistic"
+    psychometric_over: Annotated[list[Annotated[str, AfterValidator(_psychometric_factor)]],
+                                 AfterValidator(_unique)] = Field(default_factory=lambda: list(PSYCHOMETRIC_FACTORS))
     lapse: Annotated[Union[Literal["free"], float], PlainValidator(_lapse)] = "free"
     max_lapse: Annotated[float, Field(gt=0.0, lt=1.0)] = 0.1
     effects_method: Literal[EFFECT_METHODS] = "gee"

@@ -628,6 +628,8 @@ class ProtocolModel(_Model):
             _drop(block, skins=[None], tints=[[]], identities=["base"])
             for item in block.get("items", []):
                 _drop(item, skin=None, tints=[], identity="base")
+        # psychometric_over at its default (every factor it can run over) came later: left out the same way
+        _drop(out["analysis"], psychometric_over=["intensity", "rise_ms"])
         return out
 
 

@@ -8,6 +8,8 @@ computed (with its sources), its figures and its tables.
 * :mod:`~analysis.report.sections.unbiased` -- hit rates and unbiased hit rates against chance;
 * :mod:`~analysis.report.sections.detection` -- d' and c;
 * :mod:`~analysis.report.sections.psychometric` -- psychometric functions of intensity;
+* :mod:`~analysis.report.sections.timing` -- dynamic stimuli: recognition and response times by motion and rise
+  time, psychometric functions of rise time (only when the data have timeline factors);
 * :mod:`~analysis.report.sections.ratings` -- the ratings;
 * :mod:`~analysis.report.sections.effects` -- the factor effects;
 * :mod:`~analysis.report.sections.domain` -- the domain control map;
@@ -24,12 +26,12 @@ from __future__ import annotations
 from ..html import esc
 from ..page import Page
 from . import (confusion, detection, domain, effects, exclusions, files, overview, psychometric, ratings,
-               recognition, references, stimuli, unbiased)
+               recognition, references, stimuli, timing, unbiased)
 
 __all__ = ["page_body", "SECTIONS"]
 
 #: The sections in the page's order (``files`` after every section that draws a figure: it lists them).
-SECTIONS = (exclusions, recognition, confusion, unbiased, detection, psychometric, ratings, effects, domain,
+SECTIONS = (exclusions, recognition, confusion, unbiased, detection, psychometric, timing, ratings, effects, domain,
             stimuli, files, references)
 
 
