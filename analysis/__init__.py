@@ -15,6 +15,8 @@ and their sources are in each module's docstring):
   maximum-likelihood one in :mod:`~analysis.models.wichmann2001`) and factor effects
   (:mod:`~analysis.models.effects`);
 * :mod:`analysis.domain` -- choice proportions and recognition over the domain control map;
+* :mod:`analysis.timing` -- dynamic stimuli: recognition, Hu, confusion, ratings and response times (from the
+  clip's onset and from its apex) by motion and rise time, psychometric functions of rise time;
 * :mod:`analysis.run` -- :func:`~analysis.run.analyse`, every table that applies from one
   :class:`~analysis.run.AnalysisConfig`, as :class:`~analysis.run.AnalysisResults` that round-trip through JSON;
 * :mod:`analysis.simulate` -- :class:`~analysis.simulate.Observer`, simulated participants with known

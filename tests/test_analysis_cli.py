@@ -283,8 +283,9 @@ def test_a_realistic_study_recovers_what_was_simulated(alkawaz):
     tests = pd.read_csv(out / "tables" / "unbiased_hit_rate_tests.csv")
     assert tests["reject"].all()  # every emotion well above chance
     skipped = pd.read_csv(out / "tables" / "skipped.csv", keep_default_na=False)
-    assert set(skipped["table"]) == {"ratings_by_emotion", "ratings_by_level", "domain_choices",
-                                     "domain_recognition", "factor_effects"}
+    timing = {n for n in skipped["table"] if n.startswith("timing_") or n.endswith("_by_rise")}  # no clips
+    assert set(skipped["table"]) - timing == {"ratings_by_emotion", "ratings_by_level", "domain_choices",
+                                              "domain_recognition", "factor_effects"}
     stimuli = pd.read_csv(out / "tables" / "stimuli.csv", keep_default_na=False)
     low = stimuli[(stimuli["factor.intensity"] == 0.2) & (stimuli["emotion"] != "neutral")]
     assert low["flagged"].astype(str).eq("True").all()  # the weakest faces fall under the criterion 0.5

@@ -495,6 +495,7 @@ def test_the_report_says_what_each_section_shows_and_how(mixed):
     for anchor in ("exclusions", "overall", "confusion", "hu", "detection", "psychometric", "ratings", "effects",
                    "domain", "stimuli", "files", "references"):
         assert f'<section id="{anchor}">' in text, anchor
+    assert '<section id="timing">' not in text  # pictures only: no timeline factors
 
 
 def test_the_stimulus_table_lists_the_unseen_stimulus_and_the_files(mixed, analysis_kit):

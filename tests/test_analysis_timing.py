@@ -344,3 +344,16 @@ def test_the_report_has_a_timing_section_with_its_figures(report, analysis_kit):
             assert table.loc[i, "note"], (name, i)
     effects = from_jsonable(json.loads((report / "tables" / "factor_effects.json").read_text()))
     assert {"factor.motion", "factor.rise_ms"} <= set(effects["term"].dropna())
+
+
+def test_an_observer_file_configures_the_timing():
+    from analysis.simulate.observer_file import ObserverFileError, parse_observer
+
+    spec = parse_observer({"facsim_observer": 1, "emotions": {e: {"p_correct": 0.6} for e in LABELS},
+                           "timing": {"dynamic_logit": 0.5, "rt_wait": 0.2, "rise_logits": {"sadness": 2.0}}})
+    obs = spec.observer(LABELS)
+    assert obs.timing == Timing(rise_logits={"sadness": 2.0}, dynamic_logit=0.5, rt_wait=0.2)
+    assert parse_observer({"facsim_observer": 1}).timing is None
+    with pytest.raises(ObserverFileError, match=r"timing\.rt_wait.*<= 1") as err:
+        parse_observer({"facsim_observer": 1, "timing": {"rt_wait": 2, "speed": 1}})
+    assert "timing.speed" in str(err.value)

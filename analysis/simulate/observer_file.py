@@ -68,6 +68,14 @@ documented example (and the default); every key is optional except ``facsim_obse
     [effects.tints]                     # log-odds added to a correct answer for a factor level (as text)
     "anger-flush:1@expression" = 0.4
 
+    [timing]                            # a clip's timeline (analysis.simulate.observer.Timing); absent: none
+    dynamic_logit = 0.3                 # log-odds added to a correct answer to a clip (factor.motion dynamic)
+    reference_ms = 500                  # the rise time at which rise_logits add nothing
+    rt_wait = 0.6                       # a clip's answer waits for this share of the time to its apex (0..1)
+    [timing.rise_logits]                # log-odds per second of rise time, per emotion (Kamachi et al. 2001)
+    sadness = 1.5                       # better when slow
+    disgust = -1.5                      # better when fast
+
 A value of a rating is ``min + (max - min) * clip(intercept + slope * intensity + by_emotion[e] + participant
 offset + noise, 0, 1)``, rounded to a whole point (a Likert scale's min..max is 1..points). Answers to a
 face of emotion ``e`` at intensity ``x``: label ``e`` with probability ``psi(x) = 1/k + (1 - 1/k - lapse)
@@ -94,7 +102,7 @@ import numpy as np
 from stimuli.errors import FacsimError
 
 from ..models.functions import FUNCTIONS
-from .observer import Observer, Psychometric, Rating
+from .observer import Observer, Psychometric, Rating, Timing
 
 __all__ = ["ObserverFile", "ObserverFileError", "RTModel", "RatingModel", "load_observer", "parse_observer",
            "DEFAULT_OBSERVER", "FORMAT_VERSION", "OTHER"]
@@ -197,6 +205,7 @@ class ObserverFile:
     free_text_probability: float
     demographics: Mapping[str, float]
     effects: Mapping[str, Mapping[str, float]]
+    timing: "Timing | None" = None
 
     def error_matrix(self, labels: Sequence[str]) -> np.ndarray:
         """The ``(k, k)`` confusion weights over ``labels`` (diagonal 0): listed pairs, ``other`` elsewhere; a
@@ -238,7 +247,7 @@ class ObserverFile:
         return Observer(labels, emotions, errors=self.error_matrix(labels), function=self.function,
                         threshold_sd=self.threshold_sd, log_slope_sd=self.log_slope_sd,
                         participant_logit_sd=self.logit_sd, stimulus_logit_sd=self.stimulus_logit_sd,
-                        effects=effects)
+                        effects=effects, timing=self.timing)
 
     def rating(self, name: str) -> RatingModel:
         """The model of rating ``name``: its own table, else ``[ratings.default]``, else the built-in one."""
@@ -248,7 +257,8 @@ class ObserverFile:
 # ------------------------------------------------------------------------------------------------ checking
 
 _TOP = ("facsim_observer", "name", "description", "function", "emotions", "confusions", "participants", "stimuli",
-        "rt", "ratings", "attention", "free_text", "demographics", "effects")
+        "rt", "ratings", "attention", "free_text", "demographics", "effects", "timing")
+_TIMING = ("dynamic_logit", "reference_ms", "rt_wait", "rise_logits")
 _PSYCHOMETRIC = ("threshold", "slope", "lapse")
 _FIXED = ("p_correct",)
 _PARTICIPANTS = ("threshold_sd", "log_slope_sd", "logit_sd", "rt_sd")
@@ -465,13 +475,24 @@ def parse_observer(data: Mapping, source: str = "<observer>") -> ObserverFile:
             continue
         effects[str(f_name)] = c.weights(levels, key, low=None)
 
+    timing = None
+    if "timing" in top:
+        tt = c.table(top.get("timing"), "timing", _TIMING)
+        d_t = Timing()
+        timing = Timing(rise_logits=c.weights(tt["rise_logits"], "timing.rise_logits", low=None)
+                        if "rise_logits" in tt else dict(d_t.rise_logits),
+                        reference_ms=c.number(tt, "reference_ms", "timing", d_t.reference_ms, low=0.0),
+                        dynamic_logit=c.number(tt, "dynamic_logit", "timing", d_t.dynamic_logit),
+                        rt_wait=c.number(tt, "rt_wait", "timing", d_t.rt_wait, low=0.0, high=1.0))
+
     if c.problems:
         raise ObserverFileError(c.problems)
     return ObserverFile(source=source, name=name, description=description, function=function, emotions=emotions,
                         confusions=confusions, other_weight=other_weight, threshold_sd=threshold_sd,
                         log_slope_sd=log_slope_sd, logit_sd=logit_sd, rt_sd=rt_sd,
                         stimulus_logit_sd=stimulus_logit_sd, rt=rt, ratings=ratings, attention_pass=attention_pass,
-                        free_text_probability=free_text_probability, demographics=demographics, effects=effects)
+                        free_text_probability=free_text_probability, demographics=demographics, effects=effects,
+                        timing=timing)
 
 
 def load_observer(path: "str | Path | None" = None) -> ObserverFile:

@@ -170,6 +170,9 @@ class Respondent:
                           for e, att in zip(seen, attention)])
         x = np.nan_to_num(drawn.intensity, nan=0.0)
         rts = base + shift + np.where(attention, 0.0, rt_model.intensity * x) + rt_model.error * wrong
+        if obs.timing is not None:  # a clip's answer waits for part of the time to its apex (no draw: same streams)
+            _, _, apex = obs._timeline(frame)
+            rts = rts + obs.timing.rt_wait * np.nan_to_num(apex)
         rts = np.maximum(rts, rt_model.minimum)
 
         ratings: dict[str, tuple[np.ndarray, np.ndarray]] = {}
