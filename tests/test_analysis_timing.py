@@ -17,7 +17,7 @@ from analysis.models.effects import factor_effects
 from analysis.models.psychometric import psychometric_curve
 from analysis.results import from_jsonable, is_not_estimable
 from analysis.run import TABLES, AnalysisConfig, analyse
-from analysis.simulate import Observer, Psychometric, Rating, factorial_trials
+from analysis.simulate import Observer, Rating, factorial_trials
 from analysis.simulate.observer import DEFAULT_RISE_LOGITS, Timing
 from analysis.timing import (has_timeline, rise_points, rise_psychometric, timing_confusion, timing_ratings,
                              timing_recognition, timing_rt, timing_unbiased)

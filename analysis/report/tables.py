@@ -111,7 +111,8 @@ def report_tables(results: AnalysisResults, study: StudyData) -> dict[str, pd.Da
     dict of str to DataFrame
         ``settings``, ``exclusions`` (the flow), ``participants``, ``excluded_rows``, the analysis's tables in
         the order of :data:`analysis.run.TABLES`, ``psychometric_curves`` and ``psychometric_curves_by_rise``
-        (the fitted curves drawn, when there are fits; the latter's x is ``rise_s``, seconds) and ``skipped`` (the tables that did not apply, with the reason), in that order.
+        (the fitted curves drawn, when there are fits; the latter's x is ``rise_s``, seconds) and ``skipped``
+        (the tables that did not apply, with the reason), in that order.
     """
     split = results.config.get("split_by")
     excl = study.exclusions

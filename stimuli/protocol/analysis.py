@@ -24,7 +24,8 @@ from pydantic import AfterValidator, Field, PlainValidator, model_validator
 from ._base import Model, did_you_mean, name_text
 
 __all__ = ["AnalysisSection", "ExclusionsSection", "EFFECT_FACTORS", "DEFAULT_EFFECT_FACTORS", "SPLITS",
-           "TABLE_NAMES", "PSYCHOMETRIC_FACTORS", "FACTOR_ALIASES", "FUNCTIONS", "EFFECT_METHODS", "MEASURES", "TESTS", "ALTERNATIVES"]
+           "TABLE_NAMES", "PSYCHOMETRIC_FACTORS", "FACTOR_ALIASES", "FUNCTIONS", "EFFECT_METHODS", "MEASURES",
+           "TESTS", "ALTERNATIVES"]
 
 #: Psychometric function shapes (:data:`analysis.models.functions.FUNCTIONS`).
 FUNCTIONS = ("logistic", "weibull")
