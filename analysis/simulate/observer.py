@@ -705,7 +705,9 @@ class Observer:
         -------
         DataFrame
             The columns of :mod:`study.export.columns`, in its order and dtypes
-            (:func:`~analysis.simulate.rows.tidy_rows`), ``phase == "test"``, ``simulated`` true.
+            (:func:`~analysis.simulate.rows.tidy_rows`), ``phase == "test"``, ``simulated`` true; a trial list
+            with timeline factors (``factor.motion`` or ``factor.rise_ms``) adds ``rt_apex_ms`` after ``rt_ms``
+            (:class:`Timing`).
 
         Raises
         ------

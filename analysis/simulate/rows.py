@@ -63,7 +63,8 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
     -------
     DataFrame
         The columns of :mod:`study.export.columns` in its order (the ``factor.*`` columns after the leading
-        ones, each rating's columns after the response's) and dtypes.
+        ones, each rating's columns after the response's) and dtypes; ``rt_apex_ms`` after ``rt_ms`` when
+        ``drawn`` has it (clips), and a column of the export the simulation does not draw written empty.
     """
     # study.export loads the image writers: imported when a table is made
     from study.export.columns import DTYPES, LEADING, RATING_PARTS, RESPONSE, TRAILING
