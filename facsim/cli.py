@@ -49,6 +49,8 @@ COMMANDS = (
     Command("export", "study.commands", "export a study's records: the tidy table, raw JSONL, Psych-DS layout"),
     Command("design", "study.commands",
             "the expression designer: the domain control map and AU sliders, live in the browser"),
+    Command("data", "study.commands",
+            "a study's data: delete one participant's, the audit log, pause or close recruitment"),
     Command("simulate", "facsim.commands",
             "simulated participants with known parameters through a study, into the export format"),
     Command("demo", "facsim.commands", "the main job: the seed paper's study end to end (render, simulated "

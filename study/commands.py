@@ -7,6 +7,10 @@ also opens Chromium in kiosk mode on the lab page, which asks for the participan
 ``facsim export`` writes the tidy table, the raw records and the data dictionary in a Psych-DS folder.
 
 ``facsim design`` serves the expression designer on this machine and opens it in the browser.
+
+``facsim data delete --db URL --participant ID`` deletes one participant's data (an audit entry records it),
+``facsim data audit`` prints the audit log, ``facsim data recruitment`` pauses, resumes or closes a study
+(:mod:`study.store.control`).
 """
 
 from __future__ import annotations
@@ -36,7 +40,7 @@ KEEP_ALIVE_S = 75
 
 
 def register(subparsers) -> None:
-    """Add ``serve`` and ``export`` to the ``facsim`` command line."""
+    """Add ``serve``, ``export``, ``design`` and ``data`` to the ``facsim`` command line."""
     p = subparsers.add_parser(
         "serve", help="serve a study to participants' browsers (jsPsych), storing every record durably",
         description="Serve PROTOCOL's study with the stimulus set in DIR (made by 'facsim stimuli'). Records go "
@@ -67,6 +71,7 @@ def register(subparsers) -> None:
     p.add_argument("--study", metavar="NAME", help="only this study (default: every study in the database)")
     p.set_defaults(func=_cmd_export)
     _register_design(subparsers)
+    _register_data(subparsers)
 
 
 def find_browser(given: str | None = None) -> str:
@@ -204,4 +209,85 @@ def _cmd_design(args) -> int:
 
         threading.Thread(target=open_browser, daemon=True).start()
     uvicorn.run(app, host=args.host, port=args.port, log_level="warning")
+    return 0
+
+
+def _register_data(subparsers) -> None:
+    p = subparsers.add_parser(
+        "data", help="a study's data: delete one participant's, the audit log, pause or close recruitment",
+        description="Act on the stored data of a study database. Every deletion and recruitment change writes an "
+                    "entry to the audit log (when, who, which session, how many records; never the data).")
+    sub = p.add_subparsers(dest="data_command", required=True, metavar="ACTION")
+    db = dict(default=os.environ.get("FACSIM_DB", DEFAULT_DB), metavar="URL",
+              help=f"the study database, which must exist (default $FACSIM_DB or {DEFAULT_DB})")
+    d = sub.add_parser("delete", help="delete one participant's records, plan and platform id (a tombstone stays)",
+                       description="Delete the data of the participant ID: a session id, or a platform id (every "
+                                   "session of that platform id: one per protocol version). The records, plan and "
+                                   "platform id go; the session's tombstone (id, when, 'deleted') and an audit "
+                                   "entry stay. An unknown ID changes nothing (exit status 2).")
+    d.add_argument("--db", **db)
+    d.add_argument("--participant", required=True, metavar="ID", help="a session id or a platform participant id")
+    d.add_argument("--study", metavar="NAME", help="only sessions of this study")
+    d.set_defaults(func=_cmd_data_delete)
+    a = sub.add_parser("audit", help="print the audit log as JSON lines, newest first")
+    a.add_argument("--db", **db)
+    a.add_argument("--study", metavar="NAME", help="only this study's entries")
+    a.set_defaults(func=_cmd_data_audit)
+    r = sub.add_parser("recruitment", help="print, pause, resume or close a study's recruitment",
+                       description="Without ACTION, print the study's recruitment state (open, paused, closed). "
+                                   "pause: new participants see a 'paused' page; resume: open again; close: no "
+                                   "new participant ever (final). Started sessions can finish in every state.")
+    r.add_argument("action", nargs="?", choices=("pause", "resume", "close"), metavar="ACTION",
+                   help="pause, resume or close")
+    r.add_argument("--db", **db)
+    r.add_argument("--study", required=True, metavar="NAME", help="the study's name")
+    r.set_defaults(func=_cmd_data_recruitment)
+
+
+def _cli_origin() -> str:
+    import getpass
+    import socket
+
+    try:
+        user = getpass.getuser()
+    except Exception:  # noqa: BLE001 - no user name in this environment
+        user = "unknown"
+    return f"{user}@{socket.gethostname()}"
+
+
+def _cmd_data_delete(args) -> int:
+    from .store import Store
+    from .store.control import erase_session_sync, find_sessions
+
+    with Store(args.db, create=False) as store:
+        for found in find_sessions(store, args.participant, args.study):  # raises, changing nothing, if none
+            erased = erase_session_sync(store, found["id"], status="deleted", actor="cli", origin=_cli_origin())
+            what = (f"was a tombstone already ({erased.status}); nothing to delete" if erased.already
+                    else f"deleted: {erased.records} records")
+            print(f"session {found['id']} (study {found['study']}) {what}")
+    return 0
+
+
+def _cmd_data_audit(args) -> int:
+    import json
+
+    from .store import Store
+    from .store.control import audit_log
+
+    with Store(args.db, create=False) as store:
+        for entry in audit_log(store, args.study):
+            print(json.dumps(entry, sort_keys=True))
+    return 0
+
+
+def _cmd_data_recruitment(args) -> int:
+    from .store import Store
+    from .store.control import recruitment, set_recruitment
+
+    with Store(args.db, create=False) as store:
+        if args.action is None:
+            print(recruitment(store, args.study))
+            return 0
+        state = {"pause": "paused", "resume": "open", "close": "closed"}[args.action]
+        print(set_recruitment(store, args.study, state, actor="cli", origin=_cli_origin()))
     return 0

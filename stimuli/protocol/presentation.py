@@ -231,13 +231,16 @@ class RecruitmentSection(Model):
       (``{participant}``, ``{id}``, ``{PROLIFIC_PID}``...) are filled in (Prolific's default:
       ``https://app.prolific.com/submissions/complete?cc={code}``);
     * ``target``: participants per condition (0: no limit); once every condition is full, new participants
-      see a "study full" page.
+      see a "study full" page;
+    * ``code_on_withdrawal``: a participant who withdraws (their records are then deleted) is still given the
+      completion code and the redirect (default false: the withdrawal page only).
     """
 
     platform: Literal[PLATFORMS] = "none"
     completion_code: Annotated[str, Field(max_length=64, pattern=r"^[A-Za-z0-9_-]*$")] = ""
     redirect: Annotated[str, Field(max_length=2000)] = ""
     target: Annotated[int, Field(ge=0, le=1_000_000)] = 0
+    code_on_withdrawal: bool = False
 
 
 def check_study_sections(model) -> list[tuple[tuple, str]]:

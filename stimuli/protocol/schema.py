@@ -619,11 +619,12 @@ class ProtocolModel(_Model):
         """The JSON-able dict that the protocol hash covers: every field, defaults filled, keys as in the file.
 
         Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
-        intensity calibration) are left out, so a protocol that uses none has the hash it had before they
-        existed."""
+        intensity calibration) and ``recruitment.code_on_withdrawal`` at false are left out, so a protocol that
+        uses none has the hash it had before they existed."""
         out = self.model_dump(mode="json", by_alias=True)
         stimuli = out["stimuli"]
         _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False)
+        _drop(out.get("recruitment") or {}, code_on_withdrawal=False)
         for block in stimuli["blocks"]:
             _drop(block, skins=[None], tints=[[]], identities=["base"])
             for item in block.get("items", []):

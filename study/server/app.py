@@ -31,9 +31,11 @@ from ..designer.routes import DesignerRoutes
 from ..plan import build_plan, choose_condition, conditions
 from ..store import RecordIn, Store
 
+from .controls import ExperimenterControls
 from .experimenter import ExperimenterPages
 from .files import WEB_DIR, WebFiles, stimulus_file
 from .participant import PROLIFIC_REDIRECT, ParticipantAPI, fill_redirect, new_session_seed
+from .withdraw import WithdrawRoute
 from ..security import SecurityMiddleware, new_token, token_hash
 
 __all__ = ["StudyState", "create_app", "fresh_folder", "ServerSetupError", "MAX_BODY", "TOKEN_ENV", "resolve_token"]
@@ -163,6 +165,9 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
                        conditions=conditions(protocol))
     api = ParticipantAPI(state, clock=clock)
     pages = ExperimenterPages(state, clock=clock)
+    controls = ExperimenterControls(state, pages)  # progress, deletion, recruitment (study.server.controls)
+    pages.sections.append(controls.section)
+    withdraw = WithdrawRoute(api)
     designer = DesignerRoutes(FaceRig.default, guard=pages.refusal)  # the rig and its renderer: on first use
 
     async def stimulus(request: Request) -> Response:
@@ -190,6 +195,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
         Route("/api/sessions", api.open_session, methods=["POST"]),
         Route("/api/sessions/{session}/records", api.records, methods=["POST"]),
         Route("/api/sessions/{session}/complete", api.complete, methods=["POST"]),
+        Route("/api/sessions/{session}/withdraw", withdraw.withdraw, methods=["POST"]),
         Route("/stimuli/{digest}.png", stimulus),
         Route("/static/facsim/{name:path}", web.own_file),
         Route("/static/npm/{path:path}", web.npm_file),
@@ -198,6 +204,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
         Route("/experimenter/login", pages.login, methods=["POST"]),
         Route("/experimenter/api/summary", pages.summary),
         Route("/experimenter/export/{name}", pages.export),
+        *controls.routes(),
         *designer.routes("/experimenter/design"),
     ]
 

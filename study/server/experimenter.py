@@ -28,7 +28,7 @@ COOKIE = "facsim_token"
 _STYLE = ("body{font:15px/1.45 system-ui,sans-serif;margin:2rem auto;max-width:60rem;color:#222;background:#f4f4f4}"
           "table{border-collapse:collapse;background:#fff}td,th{border:1px solid #ccc;padding:.35rem .7rem;"
           "text-align:right}th{background:#e8e8e8}td:first-child,th:first-child{text-align:left}"
-          "a{color:#0b5cad}.muted{color:#666}input{font:inherit;padding:.3rem}button{font:inherit;padding:.3rem .8rem}")
+          "a{color:#0b5cad}.muted{color:#666}.facsim-inline{display:inline;margin:0}input{font:inherit;padding:.3rem}button{font:inherit;padding:.3rem .8rem}")
 
 
 def _page(title: str, body: str, status: int = 200, refresh: int | None = None) -> HTMLResponse:
@@ -47,6 +47,9 @@ class ExperimenterPages:
     def __init__(self, state, clock: Clock = SYSTEM):
         self.state = state
         self.limiter = LoginLimiter(clock)
+        #: more of the dashboard: async ``section(request) -> html`` each (the controls of
+        #: :mod:`study.server.controls`), drawn after the summary
+        self.sections: list = []
 
     def _check(self, request: Request, token: str | None) -> Response | None:
         """``None`` when ``token`` is the experimenter token, else the answer: 429 while the address waits
@@ -123,7 +126,7 @@ class ExperimenterPages:
         rows = await asyncio.to_thread(st.store.summary, st.protocol.name)
         mine = [r for r in rows if r.get("protocol_hash") == st.protocol.hash]
         others = [r for r in rows if r.get("protocol_hash") != st.protocol.hash]
-        cols = ("started", "active", "completed", "declined", "abandoned", "records")
+        cols = ("started", "active", "completed", "declined", "withdrawn", "deleted", "abandoned", "records")
         head = "".join(f"<th>{c}</th>" for c in ("condition",) + cols)
         known = {r["condition"] for r in mine}
         body_rows = [r for r in mine] + [dict(condition=c, **{k: 0 for k in cols}) for c in st.conditions
@@ -139,8 +142,9 @@ class ExperimenterPages:
                 f'<p class="muted">study <b>{html.escape(st.protocol.name)}</b> &middot; protocol '
                 f"{st.protocol.hash[:12]} &middot; platform {html.escape(st.protocol.model.recruitment.platform)}"
                 f" &middot; {f'target {target} per condition' if target else 'no target'} &middot; updated "
-                f"{time.strftime('%H:%M:%S')} (refreshes every 10 s)</p>"
-                f"<table><tr>{head}</tr>{trs}</table>{other}"
+                f"{time.strftime('%H:%M:%S')} (live: updated every 5 s)</p>"
+                f'<table id="facsim-summary"><tr>{head}</tr>{trs}</table>{other}'
+                + "".join([await section(request) for section in self.sections]) +
                 "<h2>Export</h2><ul>"
                 '<li><a href="/experimenter/export/trials.csv">trials.csv</a>: the tidy table, one row per face shown</li>'
                 '<li><a href="/experimenter/export/records.jsonl">records.jsonl</a>: every raw record</li>'
@@ -150,7 +154,7 @@ class ExperimenterPages:
                 f"<p class=\"muted\">Study link: <code>{html.escape(st.study_link(request))}</code></p>"
                 '<h2>Design</h2><p><a href="/experimenter/design/">The expression designer</a>: the domain control '
                 "map and AU sliders, rendered live; its faces can be pasted into a protocol.</p>")
-        return _page(f"facsim: {st.protocol.name}", body, refresh=10)
+        return _page(f"facsim: {st.protocol.name}", body)
 
     async def export(self, request: Request) -> Response:
         refused = self.refusal(request)

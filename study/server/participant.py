@@ -4,6 +4,11 @@
 ``POST /api/sessions``                    open or resume the session of a study link's participant
 ``POST /api/sessions/{id}/records``       store records (``X-Write-Key``); answered once they are durable
 ``POST /api/sessions/{id}/complete``      the completion code / redirect, once every expected record is stored
+``POST /api/sessions/{id}/withdraw``      the participant withdraws: records erased (:mod:`study.server.withdraw`)
+
+A withdrawn or deleted session (a tombstone, :mod:`study.store.control`) answers every later request with 410
+(``{"error": "withdrawn"}``); a new participant arriving while recruitment is paused or closed gets 503
+(``{"error": "paused"}`` or ``"closed"``), while a started session goes on to its end.
 
 A process caches each session it serves (the plan, decoded once; the key hash and status, trusted for
 ``CACHE_S``). While the app runs, :meth:`ParticipantAPI.keep_fresh` re-reads the key hash and status of every
@@ -42,10 +47,11 @@ from starlette.responses import Response
 from stimuli.protocol.presentation import PLATFORM_PARAMETERS
 
 from ..clock import SYSTEM, Clock
-from ..store import RecordConflict
+from ..store import ERASED, RecordConflict, StoreError
+from ..store.control import recruitment
 from .bodies import RECORD_MODELS, NodeSpec, RecordsBody, SessionBody, check_against_node
 
-__all__ = ["ParticipantAPI", "PROLIFIC_REDIRECT"]
+__all__ = ["ParticipantAPI", "PROLIFIC_REDIRECT", "gone"]
 
 PROLIFIC_REDIRECT = "https://app.prolific.com/submissions/complete?cc={code}"
 _PARTICIPANT = re.compile(r"^[A-Za-z0-9_.:@-]{1,64}$")
@@ -66,6 +72,17 @@ def _json(data: Any, status: int = 200) -> Response:
 
 def _error(status: int, message: str, **extra) -> Response:
     return _json({"error": message, **extra}, status)
+
+
+def gone(status: str = "withdrawn") -> Response:
+    """The 410 of every request of a tombstone (a withdrawn or deleted session)."""
+    what = "you withdrew from this study" if status == "withdrawn" else "the researcher deleted this session"
+    return _json({"error": "withdrawn", "status": status,
+                  "message": f"This session has ended: {what}, and its answers were deleted."}, 410)
+
+
+_CLOSED = {"paused": "This study is not taking new participants at the moment. Please try again later.",
+           "closed": "This study is closed: it takes no new participants. Thank you for your interest."}
 
 
 def _validation_message(exc: ValidationError, prefix: str = "") -> str:
@@ -177,15 +194,24 @@ class ParticipantAPI:
         row = None
         if body.resume is not None:
             row = await st.store.get_session(body.resume.session) if _SESSION.match(body.resume.session) else None
+            if row is not None and row.status in ERASED and row.key_ok(body.resume.key):
+                return gone(row.status)  # the browser that withdrew: it does not start again
             if row is not None and row.key_ok(body.resume.key) and row.participant == participant \
                     and row.protocol_hash == st.protocol.hash:
                 key = body.resume.key
             else:
                 row = None
         if row is None:
+            state = await asyncio.to_thread(recruitment, st.store, st.protocol.name)
+
+            def choose(counts):  # only a new participant is chosen for: a started session goes on when paused
+                return st.choose(counts) if state == "open" else None
+
             row, key, created = await st.store.open_session(
                 study=st.protocol.name, protocol_hash=st.protocol.hash, participant=participant, platform=platform,
-                params=params, client=body.client.model_dump(), choose=st.choose)
+                params=params, client=body.client.model_dump(), choose=choose)
+            if row is None and state != "open":
+                return _json({"error": state, "message": _CLOSED[state]}, 503)
             if row is None:
                 return _json({"error": "full", "message": "This study has all the participants it needs. Thank "
                                                           "you for your interest."}, 503)
@@ -235,6 +261,12 @@ class ParticipantAPI:
             stored = await st.store.submit(row.id, ins, protocol_hash=row.protocol_hash, strict=True, status=status)
         except RecordConflict as exc:
             return _error(409, f"node {exc.node} {exc.why}: a node is answered once", node=exc.node)
+        except StoreError:  # a tombstone is not written to: erased since this process last read its status
+            state = await st.store.session_state(row.id)
+            if state is None or state.status not in ERASED:
+                raise
+            entry.take(state, self.clock.monotonic())
+            return gone(state.status)
         for r in ins:  # stored now, and for good
             gate = specs[r.node_index].gate
             if gate is not None:
@@ -314,7 +346,7 @@ class ParticipantAPI:
         except ValidationError as exc:
             return _error(422, _validation_message(exc))
 
-    async def _session(self, request: Request, fresh: bool = False):
+    async def _session(self, request: Request, fresh: bool = False, erased_ok: bool = False):
         sid = request.path_params["session"]
         key = request.headers.get("x-write-key", "")
         if not _SESSION.match(sid):
@@ -338,6 +370,8 @@ class ParticipantAPI:
         entry.used = now
         if not key or not entry.row.key_ok(key):
             return _error(403, "wrong write key for this session")
+        if entry.row.status in ERASED and not erased_ok:
+            return gone(entry.row.status)
         return entry
 
 

@@ -63,7 +63,7 @@ from sqlalchemy.exc import DBAPIError, SQLAlchemyError
 from stimuli.errors import FacsimError
 
 from ..clock import SYSTEM, Clock
-from .tables import STATUSES, STORE_VERSION, meta, metadata, plans, records, sessions
+from .tables import ERASED, STATUSES, STORE_VERSION, meta, metadata, plans, records, sessions
 from .writer import Writer, WriterClosed
 
 __all__ = ["Store", "SessionRow", "RecordIn", "StoreError", "RecordConflict", "Chooser", "BACKENDS",
@@ -217,8 +217,10 @@ class Store:
         # RETURNING names the rows inserted: a strict submission compares the others with what is stored
         self._insert_records = dialect.insert(records).on_conflict_do_nothing(
             index_elements=["session_id", "node_index"]).returning(records.c.session_id, records.c.node_index)
-        self._touch = (update(sessions).where(sessions.c.id == bindparam("sid"))
-                       .values(updated_at=bindparam("now")))  # built once: submit is the hot path
+        # built once: submit is the hot path. A tombstone (a withdrawn or deleted session) is not touched, so a
+        # record sent to it after its erasure (another process's cache not yet fresh) is refused, never stored
+        self._touch = (update(sessions).where(sessions.c.id == bindparam("sid"), sessions.c.status.notin_(ERASED))
+                       .values(updated_at=bindparam("now")))
         self._insert_meta = dialect.insert(meta).on_conflict_do_nothing(index_elements=["key"])
         upsert = dialect.insert(meta)
         self._upsert_meta = upsert.on_conflict_do_update(index_elements=["key"], set_={"value": upsert.excluded.value})
@@ -690,15 +692,16 @@ class Store:
         return await asyncio.to_thread(self.payloads_sync, session_id, node_indices)
 
     def condition_counts(self, study: str, protocol_hash: str) -> dict[str, int]:
-        """Sessions per condition of a protocol, declined ones excluded (conditions with none are absent)."""
+        """Sessions per condition of a protocol, declined ones and tombstones excluded (conditions with none are absent)."""
         return self._read(lambda c: _condition_counts(c, study, protocol_hash))
 
     def summary(self, study: str | None = None, *, abandoned_after_s: float = 3600) -> list[dict]:
         """Progress per (study, protocol hash, condition), sorted by them.
 
         Each dict: ``study``, ``protocol_hash``, ``condition``, ``started`` (sessions), ``completed``,
-        ``declined``, ``abandoned`` (active with no write for ``abandoned_after_s`` seconds), ``active`` (the
-        other active ones; started = completed + declined + abandoned + active) and ``records`` (stored).
+        ``declined``, ``withdrawn``, ``deleted`` (tombstones: :mod:`study.store.control`), ``abandoned`` (active with
+        no write for ``abandoned_after_s`` seconds), ``active`` (the other active ones; started = completed +
+        declined + withdrawn + deleted + abandoned + active) and ``records`` (stored).
         """
         s = sessions
         cutoff = self.clock.time() - abandoned_after_s
@@ -712,6 +715,8 @@ class Store:
         query = (select(s.c.study, s.c.protocol_hash, s.c.condition, func.count().label("started"),
                         tally(s.c.status == "complete").label("completed"),
                         tally(s.c.status == "declined").label("declined"),
+                        tally(s.c.status == "withdrawn").label("withdrawn"),
+                        tally(s.c.status == "deleted").label("deleted"),
                         tally(stale).label("abandoned"), tally(fresh).label("active"),
                         func.coalesce(func.sum(per_session.c.n), 0).label("records"))
                  .select_from(s.outerjoin(per_session, per_session.c.session_id == s.c.id))
@@ -719,7 +724,7 @@ class Store:
                  .order_by(s.c.study, s.c.protocol_hash, s.c.condition))
         if study is not None:
             query = query.where(s.c.study == study)
-        counts = ("started", "completed", "declined", "abandoned", "active", "records")
+        counts = ("started", "completed", "declined", "withdrawn", "deleted", "abandoned", "active", "records")
         return [{"study": r.study, "protocol_hash": r.protocol_hash, "condition": r.condition,
                  **{name: int(getattr(r, name) or 0) for name in counts}}
                 for r in self._read(lambda c: c.execute(query).all())]
@@ -770,7 +775,8 @@ def _lock_key(study: str, protocol_hash: str) -> int:
 
 def _condition_counts(conn: Connection, study: str, protocol_hash: str) -> dict[str, int]:
     rows = conn.execute(select(sessions.c.condition, func.count()).where(
-        sessions.c.study == study, sessions.c.protocol_hash == protocol_hash, sessions.c.status != "declined")
+        sessions.c.study == study, sessions.c.protocol_hash == protocol_hash,
+        sessions.c.status.notin_(("declined", *ERASED)))
         .group_by(sessions.c.condition))
     return {condition: int(n) for condition, n in rows}
 

@@ -21,7 +21,8 @@ column              type        meaning
 ``seed``            bigint      the plan's randomisation seed (signed 64-bit), logged so the plan can be rebuilt
 ``plan``            text        JSON list: the full server-side plan, one dict per node
 ``n_expected``      integer     number of plan nodes whose ``record`` is true (records needed to complete)
-``status``          text        ``active``, ``complete`` or ``declined`` (:data:`STATUSES`)
+``status``          text        ``active``, ``complete``, ``declined``, or a tombstone's ``withdrawn`` / ``deleted``
+                                (:data:`STATUSES`; :mod:`study.store.control`)
 ``client``          text        JSON object: what the browser said about itself
 ``created_at``      float       epoch seconds
 ``updated_at``      float       epoch seconds of the last write to the session or its records
@@ -44,7 +45,22 @@ once, and a resubmission changes nothing (the first write wins):
 ``protocol_hash``   text        the protocol the record was made under
 ==================  ==========  ================================================================================
 
-``meta``: ``key``/``value`` text; ``store_version`` is :data:`STORE_VERSION`.
+``meta``: ``key``/``value`` text; ``store_version`` is :data:`STORE_VERSION`; ``recruitment:<study>`` is the
+study's recruitment state (``open``, ``paused``, ``closed``; :mod:`study.store.control`).
+
+``audit``, one row per act of an experimenter or participant on the data (a withdrawal, a deletion, recruitment
+paused, resumed or closed); it never holds the data erased (:mod:`study.store.control`):
+
+==================  ==========  ================================================================================
+``id``              integer PK  in the order written
+``at``              float       epoch seconds
+``action``          text        ``withdraw``, ``delete``, ``pause``, ``resume`` or ``close``
+``actor``           text        ``participant``, ``dashboard`` or ``cli``
+``origin``          text        the dashboard's client address or the CLI's user@host; empty for a participant
+``study``           text        the study name
+``session_id``      text null   the session erased (its tombstone keeps the id)
+``records``         integer     the records erased (0 for recruitment changes)
+==================  ==========  ================================================================================
 """
 
 from __future__ import annotations
@@ -52,13 +68,17 @@ from __future__ import annotations
 from sqlalchemy import (BigInteger, Column, Float, ForeignKey, Integer, MetaData, PrimaryKeyConstraint, Table,
                         Text, UniqueConstraint)
 
-__all__ = ["metadata", "sessions", "records", "meta", "STATUSES", "STORE_VERSION"]
+__all__ = ["metadata", "sessions", "records", "meta", "audit", "STATUSES", "ERASED", "STORE_VERSION"]
 
 STORE_VERSION = 1
 """The layout version written to ``meta.store_version``; a store of another version is refused."""
 
-STATUSES = ("active", "complete", "declined")
+STATUSES = ("active", "complete", "declined", "withdrawn", "deleted")
 """The values of ``sessions.status``."""
+
+ERASED = ("withdrawn", "deleted")
+"""The statuses of a tombstone: a session whose records, plan and platform id were erased
+(:mod:`study.store.control`)."""
 
 metadata = MetaData()
 
@@ -107,4 +127,16 @@ meta = Table(
     "meta", metadata,
     Column("key", Text, primary_key=True),
     Column("value", Text, nullable=False),
+)
+
+audit = Table(
+    "audit", metadata,
+    Column("id", Integer, primary_key=True, autoincrement=True),
+    Column("at", Float, nullable=False),
+    Column("action", Text, nullable=False),
+    Column("actor", Text, nullable=False),
+    Column("origin", Text, nullable=False),
+    Column("study", Text, nullable=False),
+    Column("session_id", Text, nullable=True),
+    Column("records", Integer, nullable=False),
 )

@@ -31,9 +31,10 @@
  *
  * Hooks for tests and for the curious, on `window.facsim`:
  *   state          "loading" | "connecting" | "running" | "saving" | "complete" | "already-complete" |
- *                  "declined" | "excluded" | "full" | "error"
+ *                  "declined" | "excluded" | "full" | "paused" | "closed" | "withdrawing" | "withdrawn" | "error"
  *   done           true once nothing is left to do: the completion was acknowledged (complete,
- *                  already-complete), or a declined / excluded participant's records are all stored
+ *                  already-complete), a declined / excluded participant's records are all stored, or the
+ *                  withdrawal was acknowledged (withdrawn: the server erased the records; withdraw.js)
  *   study, platform, participant, session, simulate, status (the session status the server first reported)
  *   nodes          the plan's nodes; start: the index the session (re)started at
  *   node, kind     the index and kind of the node running now (null once the timeline is over)
@@ -58,6 +59,7 @@ import { Outbox } from "./outbox.js";
 import { hideWaiting, showExperiment, showOutbox, showScreen, showWaiting } from "./screens.js";
 import { jsonStore } from "./storage.js";
 import { esc, finite, plainText, SHORT_MAX, textHtml } from "./util.js";
+import { finish as finishWithdrawal, installWithdrawal, postWithdrawal } from "./withdraw.js";
 
 /** The jsPsych plugins the builders use, by the name they go by in `run.plugins` (global: jsPsych + name). */
 const PLUGINS = ["BrowserCheck", "CallFunction", "Fullscreen", "HtmlButtonResponse", "HtmlKeyboardResponse",
@@ -98,6 +100,7 @@ const store = jsonStore(() => window.localStorage);
 const done = new Set(); // node indices recorded (stored by the server or waiting in the outbox)
 let stopped = false; // a declined consent or a failed browser check ends the timeline
 let observed = null; // node index -> the observer hook's answer (simulation only), or null
+let withdrawing = false; // the participant withdrew (or the session was erased): nothing more is sent
 
 let wasFullscreen = false;
 document.addEventListener("fullscreenchange", () => {
@@ -227,6 +230,7 @@ async function complete(already) {
   let lacking = 0;
   for (;;) {
     await outbox.drained();
+    if (withdrawing) return;
     let res = null;
     try {
       res = await postJSON(`/api/sessions/${encodeURIComponent(facsim.session)}/complete`, "{}",
@@ -264,6 +268,7 @@ async function complete(already) {
     }
     await waitOrOnline(backoff.next(), window);
   }
+  if (withdrawing) return;
   const end = facsim.nodes.find((n) => n.kind === "end");
   const text = already
     ? "<p>You have already completed this study. Thank you!</p>"
@@ -345,10 +350,17 @@ async function main() {
   facsim.participant = params[pp];
 
   const sessionKey = `facsim:${info.study}:session:${facsim.participant}`;
-  const reg = await register(params, sessionKey);
+  const kept = store.get(sessionKey);
+  const reg = kept && kept.withdrawn ? { ok: false, status: 410, json: null } : await register(params, sessionKey);
+  if (!reg.ok && reg.status === 410 && kept && kept.session) {
+    // withdrawn from this browser before (or deleted by the researcher): the page again, never a new start
+    withdrawing = true;
+    finishWithdrawal(facsim, await postWithdrawal(kept.session, kept.key), showScreen);
+    return;
+  }
   if (!reg.ok) {
     const j = reg.json || {};
-    facsim.state = j.error === "full" ? "full" : "error";
+    facsim.state = ["full", "paused", "closed"].includes(j.error) ? j.error : "error";
     facsim.error = j.message || j.error || `The study could not start (${reg.status}).`;
     const shown = j.error === "full" ? j.message || "This study is full. Thank you for your interest." : facsim.error;
     showScreen(`<div class="facsim-text"><p>${esc(shown)}</p></div>`);
@@ -368,6 +380,27 @@ async function main() {
     const again = await register(params, sessionKey);
     if (again.ok && again.json.session === facsim.session) outbox.writeKey = again.json.key;
   };
+  const stopForGood = () => {
+    withdrawing = true;
+    stopped = true;
+    outbox.discard();
+    if (run.jsPsych) run.jsPsych.abortExperiment();
+  };
+  outbox.onGone = (answer) => {
+    // the session was erased meanwhile (the researcher deleted it, or another tab withdrew)
+    if (withdrawing) return;
+    stopForGood();
+    finishWithdrawal(facsim, answer || {}, showScreen);
+  };
+  installWithdrawal({
+    hooks: facsim,
+    begin() {
+      stopForGood();
+      return { session: facsim.session, key: outbox.writeKey };
+    },
+    show: showScreen,
+    remember: () => store.set(sessionKey, { session: facsim.session, key: outbox.writeKey, withdrawn: true }),
+  });
   outbox.listen(window);
   window.addEventListener("offline", () => showOutbox(outbox));
   const sendNow = () => {
@@ -426,6 +459,7 @@ async function main() {
     facsim.node = null;
     facsim.kind = null;
   }
+  if (withdrawing) return;
   if (stopped) {
     await afterStop();
     return;

@@ -42,6 +42,8 @@ export class Outbox {
     this.onChange = onChange;
     this.log = log;
     this.onAuthError = null;
+    this.onGone = null; // called with the 410's JSON when the server says the session was erased
+    this.closed = false; // discarded: nothing is kept or sent any more
     this.items = store.get(this.storeKey) || [];
     this.acked = store.get(this.ackKey) || {};
     this.rejected = store.get(this.rejectKey) || [];
@@ -72,7 +74,7 @@ export class Outbox {
 
   /** Keep `record` ({node, data, client_time}) and send it; a node is answered once: the first answer stands. */
   add(record) {
-    if (this.has(record.node)) return;
+    if (this.closed || this.has(record.node)) return;
     this.items.push(record);
     this.save();
     this.send();
@@ -130,8 +132,19 @@ export class Outbox {
     return { batch, body, size };
   }
 
+  /** The participant withdrew: forget every record kept here (sent or not) and send nothing more. */
+  discard() {
+    this.closed = true;
+    clearTimeout(this.timer);
+    this.items = [];
+    this.acked = {};
+    this.store.set(this.ackKey, this.acked);
+    this.save();
+    this.settle();
+  }
+
   async send() {
-    if (this.inflight) return; // what was added meanwhile goes with the next send
+    if (this.inflight || this.closed) return; // what was added meanwhile goes with the next send
     clearTimeout(this.timer);
     if (!this.items.length) {
       this.settle();
@@ -155,6 +168,11 @@ export class Outbox {
       this.onChange(this);
       if (this.items.length) this.send();
       else this.settle();
+      return;
+    }
+    if (res && res.status === 410) { // the session was withdrawn or deleted: nothing of it is stored any more
+      this.discard();
+      if (this.onGone) this.onGone(res.json);
       return;
     }
     if (res && REFUSED.has(res.status)) {
