@@ -3,6 +3,7 @@ default head (no rendering here: the stimulus-set tests render them)."""
 
 from __future__ import annotations
 
+import json
 import re
 import tomllib
 from pathlib import Path
@@ -18,7 +19,7 @@ PROTOCOLS = ROOT / "protocols"
 
 # the counts that each file's header comment and protocols/README.md state
 COUNTS = {"alkawaz2015.toml": 21, "emfacs-basic6.toml": 38, "continua.toml": 28, "domain-map.toml": 25,
-          "skin-tint.toml": 78}
+          "skin-tint.toml": 78, "prolific-basic6.toml": 38}
 
 
 def test_the_shipped_protocols_are_these():
@@ -81,3 +82,47 @@ def test_the_example_in_the_protocols_readme_validates(tmp_path):
     model = load_protocol(path).model
     assert model.presentation.conditions[0].blocks == ["faces", "block2"]
     assert model.responses.ratings[0].name == "intensity" and model.recruitment.platform == "none"
+
+
+# ------------------------------------------------------------------------------- the Prolific protocol
+def test_the_prolific_protocol_is_emfacs_basic6_recruited_through_prolific():
+    prolific, basic6 = (load_protocol(PROTOCOLS / n) for n in ("prolific-basic6.toml", "emfacs-basic6.toml"))
+    recr = prolific.model.recruitment
+    assert (recr.platform, recr.code_on_withdrawal) == ("prolific", True) and recr.completion_code
+    assert recr.redirect == "https://app.prolific.com/submissions/complete?cc={code}"
+    assert prolific.model.stimuli == basic6.model.stimuli  # the same faces
+    assert "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}" in \
+        (PROTOCOLS / "prolific-basic6.toml").read_text()
+
+
+@pytest.fixture(scope="module")
+def prolific_study(make_study):
+    """The shipped Prolific protocol with 32 px pictures (the same study otherwise), rendered."""
+    text = (PROTOCOLS / "prolific-basic6.toml").read_text()
+    assert "\nsize = 512\n" in text
+    return make_study(text=text.replace("\nsize = 512\n", "\nsize = 32\n"))
+
+
+def test_a_prolific_participant_gets_the_code_and_the_redirect_at_the_end(prolific_study, chromium, web_client,
+                                                                          serve, new_page, hooks):
+    server = serve.study(prolific_study)
+    page, console = new_page()
+    page.goto(f"{server.url}/study?PROLIFIC_PID=5f0c0ffee0000000000000a1&STUDY_ID=65aa11&SESSION_ID=s77&"
+              "simulate=data-only")
+    h = hooks.wait_done(page, timeout=120)
+    assert h["state"] == "complete" and h["code"] == "C1FACSIM"
+    assert page.evaluate("() => window.facsim.redirect") == \
+        "https://app.prolific.com/submissions/complete?cc=C1FACSIM"
+    assert page.text_content("#facsim-code") == "C1FACSIM"
+    assert "Taking you back" in page.text_content("#facsim-screen")
+    assert server.session_row(h["session"])["status"] == "complete"
+    con = server._connect()
+    try:
+        participant, params = con.execute("SELECT participant, params FROM sessions WHERE id = ?",
+                                          (h["session"],)).fetchone()
+    finally:
+        con.close()
+    assert participant == "5f0c0ffee0000000000000a1"
+    assert json.loads(params) == {"PROLIFIC_PID": "5f0c0ffee0000000000000a1", "STUDY_ID": "65aa11",
+                                  "SESSION_ID": "s77"}
+    assert console.errors == []
