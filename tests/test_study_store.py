@@ -356,7 +356,7 @@ def test_summary_counts(db_url):
         store.set_status_sync(p[1].id, "declined")
         store._write_sync(lambda conn: conn.execute(
             update(sessions).where(sessions.c.id == p[3].id).values(updated_at=sessions.c.updated_at - 7200)))
-        zero = dict(started=0, completed=0, declined=0, abandoned=0, active=0, records=0)
+        zero = dict(started=0, completed=0, declined=0, withdrawn=0, deleted=0, abandoned=0, active=0, records=0)
         assert store.summary("st") == [
             {"study": "st", "protocol_hash": H, "condition": "a", **zero, "started": 2, "completed": 1, "active": 1,
              "records": 3},
@@ -480,7 +480,8 @@ def test_url_forms_and_repr(tmp_path, monkeypatch, pg_url):
 
 def test_the_store_error_is_a_facsim_error_and_the_statuses_and_version_are_fixed():
     assert issubclass(StoreError, FacsimError)
-    assert study.store.STATUSES == ("active", "complete", "declined") and study.store.STORE_VERSION == 1
+    assert study.store.STATUSES == ("active", "complete", "declined", "withdrawn", "deleted")
+    assert study.store.ERASED == ("withdrawn", "deleted") and study.store.STORE_VERSION == 1
 
 
 def test_a_strict_submit_refuses_a_differing_resubmission_and_stores_nothing_of_it(db_url):

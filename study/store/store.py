@@ -54,7 +54,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Iterator, Literal, Sequence
 
-from sqlalchemy import and_, bindparam, case, create_engine, event, func, inspect, select, update
+from sqlalchemy import (and_, bindparam, case, create_engine, event, func, inspect, literal_column, select,
+                        update)
 from sqlalchemy.dialects import postgresql as pg_dialect
 from sqlalchemy.dialects import sqlite as sqlite_dialect
 from sqlalchemy.engine import URL, Connection, Engine, make_url
@@ -219,7 +220,9 @@ class Store:
             index_elements=["session_id", "node_index"]).returning(records.c.session_id, records.c.node_index)
         # built once: submit is the hot path. A tombstone (a withdrawn or deleted session) is not touched, so a
         # record sent to it after its erasure (another process's cache not yet fresh) is refused, never stored
-        self._touch = (update(sessions).where(sessions.c.id == bindparam("sid"), sessions.c.status.notin_(ERASED))
+        # (the statuses inlined as constants: an IN list is an "expanding" parameter, which executemany refuses)
+        live = [sessions.c.status != literal_column(f"'{status}'") for status in ERASED]
+        self._touch = (update(sessions).where(sessions.c.id == bindparam("sid"), *live)
                        .values(updated_at=bindparam("now")))
         self._insert_meta = dialect.insert(meta).on_conflict_do_nothing(index_elements=["key"])
         upsert = dialect.insert(meta)
