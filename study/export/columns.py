@@ -41,7 +41,8 @@ LEADING: dict[str, tuple[str, str]] = {
     "session": ("Text", "Opaque id of the participant's session (one per participant and protocol)."),
     "condition": ("Text", "The between-participants condition the session was assigned."),
     "status": ("Text", "The session's status at export: active (not finished), complete (every expected "
-                       "record stored and the completion code released) or declined (consent refused)."),
+                       "record stored and the completion code released) or declined (consent refused); a "
+                       "withdrawn or deleted session has no rows (its records were erased)."),
     "seed": ("Integer", "The randomisation seed the session's plan was drawn from (trial order, practice "
                         "sample, attention checks, button order, slider starts); with the protocol and the "
                         "stimulus set it rebuilds the plan."),

@@ -207,7 +207,9 @@ def _readme(studies: list[str], names: dict[str, str], summary: list[str]) -> st
                   "a line (`session`, `node_index`, `kind`, `phase`, `payload`, `client_time` in epoch ms, "
                   "`server_time` in epoch s, `protocol_hash`).",
                   f"- `raw_data/study-{value}_sessions.jsonl`: every session of `{study}` with its condition, "
-                  "seed, status, browser info and full plan (button orders, correct labels, stimulus factors)."]
+                  "seed, status, browser info and full plan (button orders, correct labels, stimulus factors); a "
+                  "participant who withdrew, or whose data the experimenter deleted, is a tombstone with status "
+                  "`withdrawn` or `deleted` and nothing of theirs (no records, platform id, browser or plan)."]
     if not studies:
         lines += ["", "The database held no sessions: `data/` and `raw_data/` are empty."]
     else:

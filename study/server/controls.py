@@ -4,7 +4,7 @@ raw records, deleting one participant's data, and pausing, resuming or closing r
 ``GET  /experimenter/api/participants``                JSON: recruitment state, each session's progress, the audit log
 ``GET  /experimenter/participants/{id}/records.jsonl`` one session's raw records, one JSON object a line
 ``POST /experimenter/participants/{id}/delete``        delete one session's data (a confirmation page first)
-``POST /experimenter/recruitment``                     ``action`` = ``pause``, ``resume`` or ``close`` (close: confirmed)
+``POST /experimenter/recruitment``                     ``action``: ``pause``, ``resume``, ``close`` (confirmed)
 
 The dashboard (:mod:`study.server.experimenter`) shows :meth:`ExperimenterControls.section`, which
 ``/static/facsim/dashboard.js`` refreshes every few seconds from the JSON route. The forms are CSRF-safe: the

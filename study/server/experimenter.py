@@ -28,7 +28,8 @@ COOKIE = "facsim_token"
 _STYLE = ("body{font:15px/1.45 system-ui,sans-serif;margin:2rem auto;max-width:60rem;color:#222;background:#f4f4f4}"
           "table{border-collapse:collapse;background:#fff}td,th{border:1px solid #ccc;padding:.35rem .7rem;"
           "text-align:right}th{background:#e8e8e8}td:first-child,th:first-child{text-align:left}"
-          "a{color:#0b5cad}.muted{color:#666}.facsim-inline{display:inline;margin:0}input{font:inherit;padding:.3rem}button{font:inherit;padding:.3rem .8rem}")
+          "a{color:#0b5cad}.muted{color:#666}input{font:inherit;padding:.3rem}button{font:inherit;padding:.3rem .8rem}"
+          ".facsim-inline{display:inline;margin:0}")
 
 
 def _page(title: str, body: str, status: int = 200, refresh: int | None = None) -> HTMLResponse:

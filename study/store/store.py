@@ -695,7 +695,8 @@ class Store:
         return await asyncio.to_thread(self.payloads_sync, session_id, node_indices)
 
     def condition_counts(self, study: str, protocol_hash: str) -> dict[str, int]:
-        """Sessions per condition of a protocol, declined ones and tombstones excluded (conditions with none are absent)."""
+        """Sessions per condition of a protocol, declined ones and tombstones excluded (conditions with none are
+        absent)."""
         return self._read(lambda c: _condition_counts(c, study, protocol_hash))
 
     def summary(self, study: str | None = None, *, abandoned_after_s: float = 3600) -> list[dict]:

@@ -388,3 +388,39 @@ describe("batches", () => {
     for (const c of server.calls) assert.equal(c.cache, "no-store");
   });
 });
+
+describe("withdrawal", () => {
+  test("discard forgets every record kept (sent or not) and nothing is kept or sent afterwards", async () => {
+    const storage = new FakeStorage();
+    const server = new FakeServer(acknowledgeAll);
+    const { box } = outboxOf(server, storage);
+    box.add(record(1));
+    await settle();
+    storage.setItem(KEY, JSON.stringify(records(2, 0, 2)));
+    const again = outboxOf(server, storage).box;
+    again.discard();
+    assert.deepEqual(again.items, []);
+    assert.deepEqual(storage.json(KEY), []);
+    assert.deepEqual(storage.json(ACKED), {}, "the acknowledged copies go too");
+    again.add(record(9));
+    await again.drained();
+    await clock.advance(60000);
+    assert.deepEqual(server.batches(), [[1]], "nothing sent after the discard");
+  });
+
+  test("a 410 (the session was withdrawn or deleted) discards the outbox and calls onGone, never retried", async () => {
+    const storage = new FakeStorage();
+    const server = new FakeServer(() => response(410, { error: "withdrawn", status: "deleted" }));
+    const { box } = outboxOf(server, storage);
+    const gone = [];
+    box.onGone = (json) => gone.push(json);
+    box.add(record(1));
+    box.add(record(2));
+    await settle();
+    await clock.advance(60000);
+    assert.equal(server.calls.length, 1);
+    assert.deepEqual(gone, [{ error: "withdrawn", status: "deleted" }]);
+    assert.deepEqual(box.items, []);
+    assert.deepEqual(storage.json(KEY), []);
+  });
+});
