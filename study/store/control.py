@@ -23,7 +23,9 @@ session and how many records were erased. It never holds the data erased. :func:
 **Recruitment.** :func:`recruitment` and :func:`set_recruitment`: ``open`` (the default), ``paused`` (new
 participants see a "paused" page; sessions already started go on to their end), ``closed`` (the same, for
 good: a closed study never opens again). Kept in ``meta`` under ``recruitment:<study>``, so it survives a
-restart and holds for every server process on the database.
+restart and holds for every server process on the database. A server reads it when a participant it has no
+session for arrives (one read per new session), so one arriving in the very instant of a change may still be
+let in; every later one is not.
 """
 
 from __future__ import annotations
@@ -137,9 +139,22 @@ async def erase_session(store: Store, session_id: str, *, status: str, actor: st
 
 
 def find_sessions(store: Store, participant: str, study: str | None = None) -> list[dict]:
-    """The sessions whose id or platform id is ``participant`` (of ``study``, if given), oldest first: dicts of
-    ``id``, ``study``, ``participant``, ``status``, ``records``. A platform id may have one session per
-    protocol version, so several can match; a tombstone is found by its id only.
+    """The sessions whose id or platform id is ``participant``, oldest first. A platform id may have one
+    session per protocol version, so several can match; a tombstone is found by its id only.
+
+    Parameters
+    ----------
+    store : Store
+        The study store.
+    participant : str
+        A session id or a platform participant id.
+    study : str, optional
+        Only sessions of this study.
+
+    Returns
+    -------
+    list of dict
+        ``id``, ``study``, ``participant``, ``status``, ``records`` (stored).
 
     Raises
     ------
@@ -161,8 +176,23 @@ def find_sessions(store: Store, participant: str, study: str | None = None) -> l
 
 
 def audit_log(store: Store, study: str | None = None, limit: int | None = None) -> list[dict]:
-    """The audit log (of ``study``, if given), newest first (at most ``limit`` entries): dicts of the ``audit``
-    table's columns (:mod:`study.store.tables`)."""
+    """The audit log (of ``study``, if given), newest first.
+
+    Parameters
+    ----------
+    store : Store
+        The study store.
+    study : str, optional
+        Only this study's entries.
+    limit : int, optional
+        At most this many entries.
+
+    Returns
+    -------
+    list of dict
+        The ``audit`` table's columns (:mod:`study.store.tables`): ``id``, ``at`` (epoch s), ``action``,
+        ``actor``, ``origin``, ``study``, ``session_id``, ``records``.
+    """
     query = select(audit).order_by(audit.c.id.desc())
     if study is not None:
         query = query.where(audit.c.study == study)
@@ -172,15 +202,46 @@ def audit_log(store: Store, study: str | None = None, limit: int | None = None) 
 
 
 def recruitment(store: Store, study: str) -> str:
-    """The study's recruitment state: ``open`` (the default), ``paused`` or ``closed`` (:data:`RECRUITMENT`)."""
+    """The study's recruitment state.
+
+    Parameters
+    ----------
+    store : Store
+        The study store.
+    study : str
+        The study's name.
+
+    Returns
+    -------
+    str
+        ``open`` (also when never set), ``paused`` or ``closed`` (:data:`RECRUITMENT`).
+    """
     value = store._read(lambda c: c.execute(select(meta.c.value).where(meta.c.key == _meta_key(study)))
                         .scalar_one_or_none())
     return value if value in RECRUITMENT else "open"
 
 
 def set_recruitment(store: Store, study: str, state: str, *, actor: str, origin: str = "") -> str:
-    """Set the study's recruitment state (``open``, ``paused``, ``closed``) with its audit entry, in one
-    transaction; returns the state now. Setting the state it has changes nothing and writes no entry.
+    """Set the study's recruitment state with its audit entry, in one transaction. Setting the state it has
+    changes nothing and writes no entry.
+
+    Parameters
+    ----------
+    store : Store
+        The study store.
+    study : str
+        The study's name.
+    state : str
+        ``open``, ``paused`` or ``closed`` (:data:`RECRUITMENT`).
+    actor : str
+        ``participant``, ``dashboard`` or ``cli`` (:data:`ACTORS`).
+    origin : str
+        Where the change came from (the dashboard's client address, the CLI's user@host).
+
+    Returns
+    -------
+    str
+        The state now.
 
     Raises
     ------
@@ -207,9 +268,24 @@ def set_recruitment(store: Store, study: str, state: str, *, actor: str, origin:
 
 
 def progress(store: Store, study: str, protocol_hash: str, *, limit: int = 500) -> list[dict]:
-    """Each session of a protocol as the dashboard shows it, most recently written first (at most ``limit``):
-    ``id``, ``participant``, ``condition``, ``status``, ``records`` (stored), ``n_expected``, ``last_node`` (the
-    highest node index stored, or None), ``last_kind`` (its kind), ``created_at``, ``updated_at``."""
+    """Each session of a protocol as the dashboard shows it, most recently written first.
+
+    Parameters
+    ----------
+    store : Store
+        The study store.
+    study, protocol_hash : str
+        The protocol's study name and hash.
+    limit : int
+        At most this many sessions (default 500).
+
+    Returns
+    -------
+    list of dict
+        ``id``, ``participant``, ``condition``, ``status``, ``records`` (stored), ``n_expected``, ``last_node``
+        (the highest node index stored, or None), ``last_kind`` (its kind), ``created_at``, ``updated_at``
+        (epoch s).
+    """
     per = (select(records.c.session_id, func.count().label("n"), func.max(records.c.node_index).label("last"))
            .group_by(records.c.session_id).subquery())
     last = records.alias("last_record")
