@@ -125,4 +125,11 @@ def test_a_prolific_participant_gets_the_code_and_the_redirect_at_the_end(prolif
     assert participant == "5f0c0ffee0000000000000a1"
     assert json.loads(params) == {"PROLIFIC_PID": "5f0c0ffee0000000000000a1", "STUDY_ID": "65aa11",
                                   "SESSION_ID": "s77"}
+    # the end screen has the withdrawal link too; withdrawing after the end still gives the code (the protocol's
+    # code_on_withdrawal) and deletes every record
+    page.click("#facsim-withdraw")
+    page.click("#facsim-withdraw-yes")
+    h = hooks.wait_state(page, "withdrawn")
+    assert h["code"] == "C1FACSIM" and page.text_content("#facsim-code") == "C1FACSIM"
+    assert server.stored(h["session"]) == [] and server.session_row(h["session"])["status"] == "withdrawn"
     assert console.errors == []

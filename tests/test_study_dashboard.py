@@ -176,4 +176,11 @@ def test_the_dashboard_refreshes_itself_in_chromium(dstudy, chromium, web_client
     assert "consent" in row.text_content()
     page.wait_for_function("() => (window.facsimDashboard || {}).refreshed >= 2", timeout=20000)
     assert "1" in page.locator("#facsim-summary tr:last-child").text_content()
+    # the live table's Delete button, in a real browser (its Origin, the form token the script put in)
+    row.locator("button").click()
+    page.wait_for_selector("#facsim-confirm-delete")
+    assert "Delete this participant's data?" in page.text_content("body")
+    page.click("#facsim-confirm-delete")
+    page.wait_for_selector("text=records erased")
+    assert server.stored(s["session"]) == [] and server.session_row(s["session"])["status"] == "deleted"
     assert console.errors == []

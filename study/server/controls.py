@@ -86,7 +86,9 @@ class ExperimenterControls:
         if refused is not None:
             return refused
         origin = request.headers.get("origin")
-        if origin and origin != "null" and urlsplit(origin).netloc != request.url.netloc:
+        hosts = {request.url.netloc, request.headers.get("x-forwarded-host", "")}  # behind a proxy: its host
+        if request.headers.get("sec-fetch-site") == "cross-site" or (
+                origin and origin != "null" and urlsplit(origin).netloc not in hosts):
             return _page("facsim: refused", "<p>Refused: this form was posted from another site.</p>", status=403)
         if request.headers.get("content-type", "").split(";")[0].strip() != "application/x-www-form-urlencoded":
             return _page("facsim: refused", "<p>Send the form as application/x-www-form-urlencoded.</p>", status=415)
