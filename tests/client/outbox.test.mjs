@@ -408,6 +408,23 @@ describe("withdrawal", () => {
     assert.deepEqual(server.batches(), [[1]], "nothing sent after the discard");
   });
 
+  test("a request in flight when the outbox is discarded leaves nothing behind when it is answered", async () => {
+    const storage = new FakeStorage();
+    let release;
+    const server = new FakeServer((req) => new Promise((resolve) => {
+      release = () => resolve(acknowledgeAll(req));
+    }));
+    const { box } = outboxOf(server, storage);
+    box.add(record(1));
+    await settle();
+    box.discard();
+    release();
+    await settle();
+    assert.deepEqual(storage.json(ACKED), {});
+    assert.deepEqual(storage.json(KEY), []);
+    assert.deepEqual(box.acknowledged, []);
+  });
+
   test("a 410 (the session was withdrawn or deleted) discards the outbox and calls onGone, never retried", async () => {
     const storage = new FakeStorage();
     const server = new FakeServer(() => response(410, { error: "withdrawn", status: "deleted" }));

@@ -160,6 +160,10 @@ export class Outbox {
       res = null;
     }
     this.inflight = false;
+    if (this.closed) { // discarded while the request was out: keep nothing of what it answers
+      this.settle();
+      return;
+    }
     if (res && res.ok && res.json && Array.isArray(res.json.stored)) {
       this.acknowledge(res.json.stored);
       this.failures = 0;
