@@ -282,7 +282,11 @@ async function complete(already) {
     `${redirect ? '<p class="facsim-quiet">Taking you back in a moment...</p>' : ""}</div>`);
   facsim.state = already ? "already-complete" : "complete";
   facsim.done = true;
-  if (redirect && !facsim.simulate) setTimeout(() => window.location.assign(redirect), 1500);
+  if (redirect && !facsim.simulate) {
+    setTimeout(() => {
+      if (!withdrawing) window.location.assign(redirect);
+    }, 1500);
+  }
 }
 
 /** A declined consent or a failed browser check: keep sending what was recorded. */
@@ -384,7 +388,11 @@ async function main() {
     withdrawing = true;
     stopped = true;
     outbox.discard();
-    if (run.jsPsych) run.jsPsych.abortExperiment();
+    try {
+      if (run.jsPsych) run.jsPsych.abortExperiment();
+    } catch (e) {
+      console.warn("facsim: the timeline had ended already", e); // withdrawn from the end screen
+    }
   };
   outbox.onGone = (answer) => {
     // the session was erased meanwhile (the researcher deleted it, or another tab withdrew)
