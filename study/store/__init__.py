@@ -9,11 +9,13 @@
   :class:`StoreError` (and its :class:`RecordConflict`: a strict resubmission that differs);
 * :mod:`study.store.flags` -- the sessions' plausibility flags and browser fingerprints (the store's
   :class:`~study.store.flags.FlagStore` methods).
+* :mod:`study.store.control` -- what the experimenter and participant control: erasing a session (its
+  tombstone), the audit log, the recruitment state (open, paused, closed), each session's progress.
 """
 
 from .store import (BACKENDS, COMMIT_MODES, Chooser, RecordConflict, RecordIn, SessionRow, SessionState, Store,
                     StoreError)
-from .tables import STATUSES, STORE_VERSION
+from .tables import ERASED, STATUSES, STORE_VERSION
 
-__all__ = ["Store", "SessionRow", "SessionState", "RecordIn", "StoreError", "RecordConflict", "Chooser", "BACKENDS", "COMMIT_MODES", "STATUSES",
+__all__ = ["Store", "SessionRow", "SessionState", "RecordIn", "StoreError", "RecordConflict", "Chooser", "BACKENDS", "COMMIT_MODES", "STATUSES", "ERASED",
            "STORE_VERSION"]

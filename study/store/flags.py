@@ -86,6 +86,37 @@ class FlagStore:
 
         return op
 
+    def _flag_duplicates(self, conn: Connection, group, now: float) -> None:
+        """Flag ``duplicate_fingerprint`` on each session of ``group`` (``(id, participant)`` pairs sharing one
+        fingerprint), naming the sessions of the other participants."""
+        for sid, participant in group:
+            others = [(o, p) for o, p in group if p != participant]
+            named = ", ".join(f"{o} (participant {p})" for o, p in others[:_NAMED])
+            more = f" and {len(others) - _NAMED} more" if len(others) > _NAMED else ""
+            plural = "s" if len(others) > 1 else ""
+            reason = f"the same browser fingerprint as session{plural} {named}{more}"
+            self._upsert_flags(conn, sid, {DUPLICATE_FLAG: reason}, now)
+
+    def _forget_flags(self, conn: Connection, session_id: str, now: float) -> None:
+        """Inside an erasing transaction (:mod:`study.store.control`): drop the session's flags and fingerprint,
+        and rewrite the ``duplicate_fingerprint`` flags of the sessions that shared its fingerprint, whose
+        reasons named it and its participant id, so that nothing of the erased participant stays behind."""
+        fingerprint = conn.execute(select(fingerprints.c.fingerprint).where(
+            fingerprints.c.session_id == session_id)).scalar()
+        conn.execute(delete(flags).where(flags.c.session_id == session_id))
+        conn.execute(delete(fingerprints).where(fingerprints.c.session_id == session_id))
+        if fingerprint is None:
+            return
+        group = conn.execute(
+            select(sessions.c.id, sessions.c.participant)
+            .select_from(fingerprints.join(sessions, sessions.c.id == fingerprints.c.session_id))
+            .where(fingerprints.c.fingerprint == fingerprint)
+            .order_by(sessions.c.created_at, sessions.c.id)).all()
+        conn.execute(delete(flags).where(flags.c.session_id.in_([sid for sid, _ in group]),
+                                         flags.c.flag == DUPLICATE_FLAG))
+        if len({participant for _, participant in group}) >= 2:
+            self._flag_duplicates(conn, group, now)
+
     async def complete_checked(self, session_id: str, found: Mapping[str, str], checked: Iterable[str]):
         """Set the session ``complete`` (as :meth:`set_status`) and, in the same transaction, replace its flags
         named in ``checked`` by ``found`` (flag name -> reason). Returns the updated session row."""
@@ -112,14 +143,7 @@ class FlagStore:
                 .order_by(sessions.c.created_at, sessions.c.id)).all()
             if len({participant for _, participant in group}) < 2:
                 return []
-            now = self.clock.time()
-            for sid, participant in group:
-                others = [(o, p) for o, p in group if p != participant]
-                named = ", ".join(f"{o} (participant {p})" for o, p in others[:_NAMED])
-                more = f" and {len(others) - _NAMED} more" if len(others) > _NAMED else ""
-                plural = "s" if len(others) > 1 else ""
-                reason = f"the same browser fingerprint as session{plural} {named}{more}"
-                self._upsert_flags(conn, sid, {DUPLICATE_FLAG: reason}, now)
+            self._flag_duplicates(conn, group, self.clock.time())
             return [sid for sid, participant in group if participant != row.participant]
 
         return op
