@@ -4,6 +4,11 @@
 (and, on the first run, the experimenter token), and serves under uvicorn until Ctrl-C. With ``--kiosk`` it
 also opens Chromium in kiosk mode on the lab page, which asks for the participant id.
 
+With ``--workers N`` it serves from N processes on one socket (uvicorn's own supervisor, which replaces a
+worker that dies): the protocol, the set and the token are checked once in the parent, then each worker opens
+its own store (``WORKER_ENV`` carries what it needs) and builds the app from the caches the check left. Every
+worker follows the database, never another worker (see "Several server processes" in the README).
+
 ``facsim export`` writes the tidy table, the raw records and the data dictionary in a Psych-DS folder.
 
 ``facsim design`` serves the expression designer on this machine and opens it in the browser.
@@ -11,7 +16,9 @@ also opens Chromium in kiosk mode on the lab page, which asks for the participan
 
 from __future__ import annotations
 
+import argparse
 import gc
+import json
 import logging
 import os
 import shutil
@@ -27,12 +34,15 @@ from pathlib import Path
 from stimuli.errors import FacsimError
 from stimuli.rig import FaceRig
 
-__all__ = ["register", "kiosk_command", "find_browser", "wait_until_up", "run_server", "DEFAULT_DB"]
+__all__ = ["register", "kiosk_command", "find_browser", "wait_until_up", "run_server", "run_workers", "worker_app",
+           "DEFAULT_DB", "WORKER_ENV"]
 
 DEFAULT_DB = "sqlite:///facsim-study.db"
 #: uvicorn's keep-alive (s): longer than its default of 5 s, which lets connections close under a client that
 #: is about to reuse them (the client retries, but a read error costs it a round trip).
 KEEP_ALIVE_S = 75
+#: The environment variable through which ``facsim serve --workers N`` hands each worker its study (JSON).
+WORKER_ENV = "FACSIM_SERVE_WORKER"
 
 
 def register(subparsers) -> None:
@@ -50,6 +60,9 @@ def register(subparsers) -> None:
     p.add_argument("--host", default="127.0.0.1", help="address to listen on (default 127.0.0.1; 0.0.0.0 for "
                                                         "every interface, behind a TLS proxy online)")
     p.add_argument("--port", type=int, default=8000, help="port (default 8000)")
+    p.add_argument("--workers", type=_workers, default=1, metavar="N",
+                   help="serve from N processes on one port (default 1); every process works from the database, "
+                        "so they may also run on several hosts behind one proxy")
     p.add_argument("--kiosk", action="store_true",
                    help="lab mode: also open Chromium in kiosk mode on the participant-id prompt")
     p.add_argument("--browser", metavar="PATH", help="the browser for --kiosk (default: chromium on PATH)")
@@ -105,12 +118,17 @@ def wait_until_up(url: str, timeout: float = 30.0, proc: "subprocess.Popen | Non
     return "timeout"
 
 
-def run_server(app, host: str, port: int) -> None:
-    """Serve ``app`` under uvicorn until Ctrl-C, as ``facsim serve`` does."""
-    import uvicorn  # the server itself: only for the commands that serve
+def _workers(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if not 1 <= n <= 64:
+        raise argparse.ArgumentTypeError(f"must be a whole number from 1 to 64, got {text!r}")
+    return n
 
-    config = uvicorn.Config(app, host=host, port=port, timeout_keep_alive=KEEP_ALIVE_S,
-                            access_log=False, log_level="warning", lifespan="on")
+
+def _quiet_collector() -> None:
     # Everything loaded so far (the libraries, the protocol, the catalogue) lives as long as the server:
     # keep it out of the garbage collector's full collections, which otherwise scan it all and stall
     # every request for hundreds of milliseconds under load.
@@ -120,7 +138,42 @@ def run_server(app, host: str, port: int) -> None:
     gc.collect()
     gc.freeze()
     gc.set_threshold(700, 10, 1000)
+
+
+def run_server(app, host: str, port: int) -> None:
+    """Serve ``app`` under uvicorn until Ctrl-C, as ``facsim serve`` does."""
+    import uvicorn  # the server itself: only for the commands that serve
+
+    config = uvicorn.Config(app, host=host, port=port, timeout_keep_alive=KEEP_ALIVE_S,
+                            access_log=False, log_level="warning", lifespan="on")
+    _quiet_collector()
     uvicorn.Server(config).run()
+
+
+def run_workers(study: dict, host: str, port: int, workers: int) -> None:
+    """Serve ``study`` (the keys :func:`worker_app` reads) from ``workers`` uvicorn processes on one socket
+    until Ctrl-C. uvicorn's supervisor binds the socket, starts the workers (fresh interpreters: nothing of
+    this process, its threads or its connections is inherited) and starts a new one when one dies."""
+    import uvicorn
+
+    os.environ[WORKER_ENV] = json.dumps(study)
+    uvicorn.run(f"{__name__}:worker_app", factory=True, host=host, port=port, workers=workers,
+                timeout_keep_alive=KEEP_ALIVE_S, access_log=False, log_level="warning", lifespan="on")
+
+
+def worker_app():
+    """The study app of one ``facsim serve --workers N`` process, from :data:`WORKER_ENV` (``protocol``,
+    ``stimuli``, ``db``, ``token_hash``): its own store on the shared database, the caches the parent's
+    check left. uvicorn calls it in each worker (``factory=True``)."""
+    from .server.app import create_app
+
+    raw = os.environ.get(WORKER_ENV)
+    if not raw:
+        raise FacsimError(f"worker_app runs in a facsim serve --workers process; ${WORKER_ENV} is not set")
+    study = json.loads(raw)
+    app = create_app(study["protocol"], study["stimuli"], db_url=study["db"], token_hash_value=study["token_hash"])
+    _quiet_collector()
+    return app
 
 
 def _cmd_serve(args) -> int:
@@ -133,6 +186,9 @@ def _cmd_serve(args) -> int:
     try:
         digest, token = resolve_token(store, new=args.new_token)
         app = create_app(args.protocol, args.stimuli, store=store, token_hash_value=digest)
+        if args.workers > 1:  # checked (and the caches made) once here; each worker opens its own store
+            store.close()
+            app = None
         base = f"http://{'127.0.0.1' if args.host in ('0.0.0.0', '::') else args.host}:{args.port}"
         print(f"facsim serve: study at {base}/study, lab prompt at {base}/lab, dashboard at {base}/experimenter",
               file=sys.stderr)
@@ -152,12 +208,29 @@ def _cmd_serve(args) -> int:
                                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
             threading.Thread(target=launch, daemon=True).start()
-        run_server(app, args.host, args.port)
+        if args.workers > 1:
+            print(f"facsim serve: {args.workers} worker processes", file=sys.stderr)
+            run_workers({"protocol": str(args.protocol.resolve()), "stimuli": str(args.stimuli.resolve()),
+                         "db": _absolute(args.db), "token_hash": digest}, args.host, args.port, args.workers)
+        else:
+            run_server(app, args.host, args.port)
         if browser is not None and browser.poll() is None:
             browser.terminate()
     finally:
         store.close()
     return 0
+
+
+def _absolute(url: str) -> str:
+    """``url`` with a relative SQLite path made absolute, so that a worker opens the same file wherever it runs."""
+    from sqlalchemy.engine import make_url
+
+    if "://" not in url:
+        url = "sqlite:///" + url
+    parsed = make_url(url)
+    if parsed.get_backend_name() == "sqlite" and parsed.database:
+        return parsed.set(database=str(Path(parsed.database).resolve())).render_as_string(hide_password=False)
+    return url
 
 
 def _cmd_export(args) -> int:

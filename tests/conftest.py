@@ -129,6 +129,13 @@ def study_app(tmp_path) -> apps.StudyApps:
 
 
 @pytest.fixture(scope="session")
+def answer():
+    """``answer(node, choice=0)``: a valid record (``{"node", "data", "client_time"}``) answering a plan node, as
+    a participant's browser sends it to any study server."""
+    return apps.StudyClient.record
+
+
+@pytest.fixture(scope="session")
 def make_clock():
     """``make_clock(tick=0.0)``: a new clock moved by hand (:class:`~tests.fixtures.clock.ManualClock`), for the
     ``clock=`` of the store, the app and the export."""

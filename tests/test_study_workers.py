@@ -1,0 +1,181 @@
+"""Several server processes on one database: two ``facsim serve`` processes on loopback sharing one PostgreSQL
+database, scripted participants alternating their requests between them (the plan, resuming, records,
+resending, completing), one process killed with ``kill -9`` mid-run and the participants going on with the
+other; and ``facsim serve --workers 2``, one of whose workers is killed. Every record must be stored exactly
+once, every participant must have one session, and every completion must give the same code."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import threading
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+CODE = "FACSIMOK"  # tests/studies/basic.toml's completion code
+
+
+@pytest.fixture(scope="module")
+def study(web_client, make_study):
+    return make_study("basic")
+
+
+def call(url: str, path: str, body: dict | None = None, key: str | None = None, timeout: float = 10.0):
+    """``(status, JSON answer)`` of a request to the server at ``url``; a connection error raises ``OSError``."""
+    headers = {"content-type": "application/json"}
+    if key:
+        headers["x-write-key"] = key
+    data = None if body is None else json.dumps(body).encode()
+    request = urllib.request.Request(url + path, data=data, headers=headers, method="GET" if body is None else "POST")
+    try:
+        with urllib.request.urlopen(request, timeout=timeout) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as exc:
+        return exc.code, json.loads(exc.read() or b"{}")
+
+
+class Participant:
+    """A scripted participant who sends each request to the next of ``urls`` in turn, and, as the client does,
+    sends a request again (to the next server) when its connection fails."""
+
+    def __init__(self, name: str, urls: list[str], answer, offset: int = 0):
+        self.name, self.urls, self.answer = name, urls, answer
+        self.turn = offset
+        self.session = self.key = None
+        self.nodes: list[dict] = []
+        self.acknowledged: set[int] = set()
+        self.codes: list[str] = []
+
+    def send(self, path: str, body: dict | None = None, key: str | None = None, *, alive=lambda url: True):
+        for _ in range(20 * len(self.urls)):
+            url = self.urls[self.turn % len(self.urls)]
+            self.turn += 1
+            if not alive(url):
+                continue
+            try:
+                return call(url, path, body, key)
+            except OSError:  # the server is gone (or going): the next one
+                time.sleep(0.05)
+        raise AssertionError(f"{self.name}: no server answered {path}")
+
+    def open(self, **kw) -> None:
+        resume = {"session": self.session, "key": self.key} if self.session else None
+        status, got = self.send("/api/sessions", {"params": {"participant": self.name}, "client": {},
+                                                  "resume": resume}, **kw)
+        assert status == 200, got
+        if self.session:
+            assert got["session"] == self.session and got["key"] == self.key  # resumed, on either server
+            assert set(got["recorded"]) >= self.acknowledged
+        self.session, self.key, self.nodes = got["session"], got["key"], got["nodes"]
+
+    def post(self, nodes: list[dict], **kw) -> None:
+        body = {"records": [self.answer(n) for n in nodes]}
+        status, got = self.send(f"/api/sessions/{self.session}/records", body, self.key, **kw)
+        assert status == 200, (self.name, got)
+        assert set(got["stored"]) >= {n["index"] for n in nodes}
+        self.acknowledged.update(got["stored"])
+
+    def complete(self, **kw) -> None:
+        status, got = self.send(f"/api/sessions/{self.session}/complete", {}, self.key, **kw)
+        assert status == 200, (self.name, got)
+        assert got["complete"] is True
+        self.codes.append(got["code"])
+
+    def recording(self) -> list[dict]:
+        return [n for n in self.nodes if n["record"]]
+
+
+def run_participants(participants: list[Participant], midway, **kw) -> None:
+    """Each participant in its own thread: open, every record one per request (every third one resent with the
+    next), try to complete early once (refused: records missing), complete twice; ``midway()`` runs once
+    every participant has sent half of its records."""
+    half = threading.Barrier(len(participants) + 1)
+    errors = []
+
+    def run(p: Participant):
+        try:
+            p.open(**kw)
+            nodes = p.recording()
+            for i, node in enumerate(nodes):
+                if i == len(nodes) // 2:
+                    half.wait(timeout=60)
+                    half.wait(timeout=60)  # midway() has run
+                    p.open(**kw)  # the page reloaded: its session again, from whichever server
+                    status, got = p.send(f"/api/sessions/{p.session}/complete", {}, p.key, **kw)
+                    assert status == 409 and got["missing"], got
+                p.post([node] + ([nodes[i - 1]] if i % 3 == 2 else []), **kw)  # a resend rides along
+            p.complete(**kw)
+            p.complete(**kw)
+        except BaseException as exc:  # noqa: BLE001 - reported by the test
+            errors.append(exc)
+            half.abort()
+
+    threads = [threading.Thread(target=run, args=(p,)) for p in participants]
+    for t in threads:
+        t.start()
+    try:
+        half.wait(timeout=120)
+        midway()
+        half.wait(timeout=60)
+    except threading.BrokenBarrierError:
+        pass
+    for t in threads:
+        t.join(timeout=120)
+    if errors:
+        raise errors[0]
+
+
+def check_stored(server, participants: list[Participant]) -> None:
+    """Every expected record stored once, one complete session per participant, one completion code."""
+    for p in participants:
+        rows = server.query("SELECT node_index FROM records WHERE session_id = :s ORDER BY node_index", s=p.session)
+        assert [n for (n,) in rows] == [n["index"] for n in p.recording()], p.name  # all of them, none twice
+        assert p.acknowledged == {n for (n,) in rows}
+        assert p.codes == [CODE, CODE]
+    sessions = server.query("SELECT participant, status FROM sessions")
+    assert sorted(sessions) == sorted((p.name, "complete") for p in participants)
+
+
+def test_two_servers_on_one_database_one_killed_mid_run(study, serve, pg_db, answer):
+    a, b = serve.shared(study, pg_db), serve.shared(study, pg_db)
+    participants = [Participant(f"p-two-{i}", [a.url, b.url], answer, offset=i) for i in range(6)]
+    run_participants(participants, midway=b.kill)  # kill -9, requests of the others on their way
+    assert not b.running
+    check_stored(a, participants)
+    b.start()  # back on the same database: it serves what the other stored
+    p = participants[0]
+    status, got = call(b.url, "/api/sessions", {"params": {"participant": p.name}, "client": {},
+                                                "resume": {"session": p.session, "key": p.key}})
+    assert status == 200 and got["status"] == "complete" and len(got["recorded"]) == len(p.recording())
+
+
+def worker_pids(server) -> list[int]:
+    """The pids of the worker processes of a ``facsim serve --workers N`` server (uvicorn's children)."""
+    pid = server.proc.pid
+    children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
+    return [int(c) for c in children if "resource_tracker" not in Path(f"/proc/{c}/cmdline").read_text()]
+
+
+@pytest.mark.parametrize("backend", ["postgresql", "sqlite"])
+def test_serve_with_two_workers_answers_and_replaces_a_killed_worker(study, serve, tmp_path, answer,
+                                                                     backend, request):
+    db = request.getfixturevalue("pg_db") if backend == "postgresql" else f"sqlite:///{tmp_path / 'workers.db'}"
+    server = serve.shared(study, db, args=("--workers", "2"))
+    deadline = time.monotonic() + 30
+    while len(worker_pids(server)) < 2 and time.monotonic() < deadline:
+        time.sleep(0.1)
+    workers = worker_pids(server)
+    assert len(workers) == 2, server.log_text()
+    participants = [Participant(f"p-workers-{i}", [server.url], answer) for i in range(4)]
+    run_participants(participants, midway=lambda: os.kill(workers[0], signal.SIGKILL))
+    check_stored(server, participants)
+    deadline = time.monotonic() + 30  # uvicorn's supervisor starts a new worker in its place
+    while (len(worker_pids(server)) < 2 or workers[0] in worker_pids(server)) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert len(worker_pids(server)) == 2 and workers[0] not in worker_pids(server)
+    assert call(server.url, "/healthz") == (200, {"ok": True})
