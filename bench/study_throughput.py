@@ -6,10 +6,11 @@ Usage::
 
     python bench/study_throughput.py [--seconds 20] [--warmup 5] [--participants 200] [--repeats 2]
                                      [--backends sqlite postgres] [--modes group each]
-                                     [--loads saturate paced] [--rate 1000] [--pin] [--quick]
+                                     [--loads saturate paced] [--rate 1000] [--workers 1 2] [--pin]
+                                     [--quick]
                                      [--profile DIR] [--json out.json]
 
-For every backend x commit mode x load (interleaved, the order rotating from repeat to repeat):
+For every backend x commit mode x load x worker count (interleaved, the order rotating from repeat to repeat):
 
 1. a fresh database: SQLite, a new file in a new folder under ``--workdir`` (default: the system temp folder,
    which must be on a real disk: the script says which file system it is); PostgreSQL, a new database on the
@@ -20,6 +21,8 @@ For every backend x commit mode x load (interleaved, the order rotating from rep
    ``python -m facsim serve PROTOCOL --stimuli DIR --db URL --port P``, the server as shipped; for one
    commit per request ``python bench/study_server.py PROTOCOL ... --commit each``, the same app and server
    settings with the store opened as ``Store(URL, commit="each")`` (``facsim serve`` has no such switch);
+   ``--workers 2`` adds ``--workers 2`` to ``facsim serve`` (group commit only): that many server processes on
+   one port, each with its own writer on the shared database;
 3. the load generator in a separate process (``python bench/study_throughput.py --generator CONFIG``; asyncio,
    uvloop when installed, one aiohttp client with keep-alive connections): ``--participants`` simulated
    participants. Each first opens its session (``POST /api/sessions``) and answers its gates (the consent,
@@ -45,7 +48,8 @@ For every backend x commit mode x load (interleaved, the order rotating from rep
    ``(session_id, node_index)`` pairs of ``records`` equal the set acknowledged, warm-up included, with no
    duplicates); any other answer than 200 is an error, and the run must have none (exit status 1 otherwise).
 
-CPU is measured over the window from ``/proc``: the server process (all its threads), the generator process,
+CPU is measured over the window from ``/proc``: the server process (all its threads, and its worker
+processes), the generator process,
 PostgreSQL's processes, the whole machine (busy share of all cores) and what is left, ``other`` (processes not
 part of the benchmark, and kernel work no process is charged for): on a shared machine that column says how
 quiet it was. The generator shares the machine's cores with the server: its own share is reported so the
@@ -199,6 +203,7 @@ async def generate(cfg: dict) -> dict:
                 if status != 200:
                     error("gates", {"status": status})
                     return None
+                acked.extend((s["session"], g["node"]) for g in gates)  # stored too: part of the check
             return s
 
         async def participant(k: int) -> None:
@@ -336,6 +341,20 @@ def proc_cpu(pid: int) -> float:
     except OSError:
         return 0.0
     return (int(fields[11]) + int(fields[12])) / CLK_TCK
+
+
+def tree_cpu(pid: int) -> float:
+    """:func:`proc_cpu` of ``pid`` and of every process below it (a server's workers)."""
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        total += proc_cpu(p)
+        try:
+            for task in os.scandir(f"/proc/{p}/task"):
+                todo.extend(int(c) for c in Path(task.path, "children").read_text().split())
+        except OSError:
+            pass
+    return total
 
 
 def postgres_cpu() -> float:
@@ -523,10 +542,12 @@ def sqlite_settings(url: str) -> str:
 
 # ------------------------------------------------------------------------------------------------ one row
 def start_server(protocol: Path, stimuli: Path, db: str, mode: str, port: int, log: Path, pin: bool,
-                 wrapper: Path | None = None):
+                 wrapper: Path | None = None, workers: int = 1):
     env = dict(os.environ, FACSIM_TOKEN=TOKEN, PYTHONUNBUFFERED="1")
     env.pop("FACSIM_DB", None)
     where = [str(protocol), "--stimuli", str(stimuli), "--db", db, "--port", str(port)]
+    if workers > 1:
+        where += ["--workers", str(workers)]
     if mode == "group":  # facsim serve as shipped
         cmd = [sys.executable, *([str(wrapper)] if wrapper else ["-m", "facsim"]), "serve", *where]
     else:
@@ -563,7 +584,8 @@ def stop_server(proc) -> int:
     return proc.returncode
 
 
-def run_row(args, backend: str, mode: str, load: str, study, pg: Postgres | None, tag: str) -> dict:
+def run_row(args, backend: str, mode: str, load: str, study, pg: Postgres | None, tag: str,
+            workers: int = 1) -> dict:
     protocol, stimuli = study
     workdir = Path(tempfile.mkdtemp(prefix=f"facsim-bench-{backend}-{mode}-", dir=args.workdir))
     if backend == "sqlite":
@@ -572,11 +594,11 @@ def run_row(args, backend: str, mode: str, load: str, study, pg: Postgres | None
         db = pg.fresh()
     port = free_port()
     log = workdir / "server.log"
-    row = {"backend": backend, "mode": mode, "load": load, "participants": args.participants,
+    row = {"backend": backend, "mode": mode, "load": load, "workers": workers, "participants": args.participants,
            "rate": args.rate if load == "paced" else None, "loadavg_before": os.getloadavg()[0]}
     proc = None
     try:
-        proc, cmd = start_server(protocol, stimuli, db, mode, port, log, args.pin, args.server_wrapper)
+        proc, cmd = start_server(protocol, stimuli, db, mode, port, log, args.pin, args.server_wrapper, workers)
         row["server_command"] = " ".join(cmd)
         cfg = {"url": f"http://127.0.0.1:{port}", "participants": args.participants,
                "rate": args.rate if load == "paced" else None, "warmup": args.warmup, "seconds": args.seconds,
@@ -591,7 +613,7 @@ def run_row(args, backend: str, mode: str, load: str, study, pg: Postgres | None
         for line in gen.stdout:
             line = line.strip()
             if line in ("WINDOW-START", "WINDOW-END"):
-                samples[line] = (time.perf_counter(), proc_cpu(proc.pid), proc_cpu(gen.pid), postgres_cpu(),
+                samples[line] = (time.perf_counter(), tree_cpu(proc.pid), proc_cpu(gen.pid), postgres_cpu(),
                                  machine_cpu())
                 if backend == "postgres":
                     pg_counters[line] = pg.wal_syncs()
@@ -728,13 +750,13 @@ def fmt(v, digits=0):
 
 
 def print_table(rows: list[dict]) -> None:
-    head = ("backend", "commit", "load", "subm/s", "p50 ms", "p95 ms", "p99 ms", "max ms", "errors", "stored==acked",
+    head = ("backend", "commit", "load", "workers", "subm/s", "p50 ms", "p95 ms", "p99 ms", "max ms", "errors", "stored==acked",
             "server cores", "gen cores", "pg cores", "other cores", "machine busy")
     lines = [head]
     for r in rows:
         lat, cpu = r["latency_ms"], r["cpu_cores"]
         load = "saturate" if r["load"] == "saturate" else f"paced {r['rate']:g}/s"
-        lines.append((r["backend"], r["mode"], load, fmt(r["per_s"]), fmt(lat["p50"], 1), fmt(lat["p95"], 1),
+        lines.append((r["backend"], r["mode"], load, str(r.get("workers", 1)), fmt(r["per_s"]), fmt(lat["p50"], 1), fmt(lat["p95"], 1),
                       fmt(lat["p99"], 1), fmt(lat["max"], 1), str(r["errors"]),
                       f"{'yes' if r['durable_check'] else 'NO'} ({r['rows']:,})", fmt(cpu["server"], 2),
                       fmt(cpu["generator"], 2), fmt(cpu["postgres"], 2), fmt(cpu["other"], 2),
@@ -751,7 +773,7 @@ def summary(rows: list[dict]) -> dict:
     and load."""
     groups = collections.defaultdict(list)
     for r in rows:
-        groups[(r["backend"], r["mode"], r["load"])].append(r)
+        groups[(r["backend"], r["mode"], r["load"], f"{r.get('workers', 1)}w")].append(r)
     med = {}
     for key, rs in groups.items():
         per_s = [r["per_s"] for r in rs]
@@ -760,9 +782,9 @@ def summary(rows: list[dict]) -> dict:
                     "p99_ms": statistics.median(p99), "p99_ms_range": [min(p99), max(p99)], "n": len(rs),
                     "errors": sum(r["errors"] for r in rs), "durable": all(r["durable_check"] for r in rs)}
     ratios = {}
-    for (backend, mode, load), m in med.items():
-        if mode == "group" and (backend, "each", load) in med:
-            ratios[f"{backend} {load}"] = m["per_s"] / med[(backend, "each", load)]["per_s"]
+    for (backend, mode, load, workers), m in med.items():
+        if mode == "group" and (backend, "each", load, workers) in med:
+            ratios[f"{backend} {load} {workers}"] = m["per_s"] / med[(backend, "each", load, workers)]["per_s"]
     return {"median": {" ".join(k): v for k, v in med.items()}, "group_over_each": ratios}
 
 
@@ -800,6 +822,9 @@ def main(argv=None) -> int:
     ap.add_argument("--loads", nargs="+", choices=("saturate", "paced"), default=["saturate", "paced"])
     ap.add_argument("--rate", type=float, default=1000.0, help="offered submissions/s of the paced load (all "
                                                                 "participants together; default 1000)")
+    ap.add_argument("--workers", nargs="+", type=int, default=[1], metavar="N",
+                    help="server processes (facsim serve --workers N; group commit only); several values: a row "
+                         "for each (default 1)")
     ap.add_argument("--repeats", type=int, default=2, help="rounds of every row, interleaved (default 2)")
     ap.add_argument("--quick", action="store_true", help="a short check: 1 round, 2 s warm-up, 5 s window")
     ap.add_argument("--pin", action="store_true", help="server on CPU 0, generator on CPU 1 (default: unpinned)")
@@ -822,6 +847,9 @@ def main(argv=None) -> int:
         args.repeats, args.warmup, args.seconds = 1, 2.0, 5.0
     if args.server_wrapper and set(args.modes) != {"group"}:
         ap.error("--server-wrapper runs `facsim serve`, which stores with group commit only: add --modes group")
+    if any(n > 1 for n in args.workers) and "each" in args.modes:
+        ap.error("--workers above 1 runs `facsim serve --workers`, which stores with group commit only: add "
+                 "--modes group")
     if args.pin and (os.cpu_count() or 1) < 2:
         ap.error("--pin needs two cores")
     args.workdir.mkdir(parents=True, exist_ok=True)
@@ -838,20 +866,22 @@ def main(argv=None) -> int:
           f"{info['fsync']['p99_ms']:.2f} ms); {'pinned: server CPU 0, generator CPU 1' if args.pin else 'unpinned'}")
     if pg:
         print(f"postgres: {info['postgres']}")
-    combos = [(b, m, load) for b in args.backends for m in args.modes for load in args.loads]
+    combos = [(b, m, load, w) for b in args.backends for m in args.modes for load in args.loads for w in args.workers]
     rows = []
     failed: list[dict] = []
     try:
         for rep in range(args.repeats):
             order = combos[rep % len(combos):] + combos[:rep % len(combos)]
-            for i, (backend, mode, load) in enumerate(order):
-                tag = f"r{rep}-{backend}-{mode}-{load}"
-                print(f"[{rep + 1}/{args.repeats}] {backend} {mode} {load} ...", end=" ", flush=True)
+            for i, (backend, mode, load, workers) in enumerate(order):
+                tag = f"r{rep}-{backend}-{mode}-{load}-{workers}w"
+                print(f"[{rep + 1}/{args.repeats}] {backend} {mode} {load} {workers} worker(s) ...", end=" ",
+                      flush=True)
                 try:
-                    row = run_row(args, backend, mode, load, study, pg, tag)
+                    row = run_row(args, backend, mode, load, study, pg, tag, workers)
                 except Exception as exc:  # noqa: BLE001 - report the row as failed, go on with the others
                     print(f"FAILED: {exc}")
-                    failed.append({"backend": backend, "mode": mode, "load": load, "repeat": rep, "error": str(exc)})
+                    failed.append({"backend": backend, "mode": mode, "load": load, "workers": workers, "repeat": rep,
+                                   "error": str(exc)})
                     continue
                 row["repeat"] = rep
                 if args.profile:
@@ -864,6 +894,7 @@ def main(argv=None) -> int:
                     extra = (f", {w['wal_fsyncs_per_s']:,.0f} WAL fsyncs/s ({w['submissions_per_wal_fsync']:.1f} "
                              f"submissions each)")
                 print(f"{row['per_s']:,.0f}/s p99 {fmt(lat['p99'], 1)} ms, errors {row['errors']}, "
+                      f"load average before {row['loadavg_before']:.2f}, "
                       f"stored==acked {row['durable_check']}, generator {row['cpu_cores']['generator']:.2f} cores, "
                       f"other {row['cpu_cores']['other']:.2f} cores{extra}")
                 for e in row["error_samples"][:3]:

@@ -63,6 +63,10 @@ def register(subparsers) -> None:
     p.add_argument("--workers", type=_workers, default=1, metavar="N",
                    help="serve from N processes on one port (default 1); every process works from the database, "
                         "so they may also run on several hosts behind one proxy")
+    p.add_argument("--forwarded-allow-ips", metavar="IPS",
+                   default=os.environ.get("FORWARDED_ALLOW_IPS", "127.0.0.1,::1"),
+                   help="the proxies whose X-Forwarded-For and X-Forwarded-Proto are believed, comma-separated "
+                        "(default $FORWARDED_ALLOW_IPS or 127.0.0.1,::1: a TLS proxy on this machine)")
     p.add_argument("--kiosk", action="store_true",
                    help="lab mode: also open Chromium in kiosk mode on the participant-id prompt")
     p.add_argument("--browser", metavar="PATH", help="the browser for --kiosk (default: chromium on PATH)")
@@ -140,25 +144,30 @@ def _quiet_collector() -> None:
     gc.set_threshold(700, 10, 1000)
 
 
-def run_server(app, host: str, port: int) -> None:
-    """Serve ``app`` under uvicorn until Ctrl-C, as ``facsim serve`` does."""
+def run_server(app, host: str, port: int, forwarded_allow_ips: str = "127.0.0.1,::1") -> None:
+    """Serve ``app`` under uvicorn until Ctrl-C, as ``facsim serve`` does; a request from one of
+    ``forwarded_allow_ips`` (a proxy) has the client address and scheme its ``X-Forwarded-*`` headers give."""
     import uvicorn  # the server itself: only for the commands that serve
 
-    config = uvicorn.Config(app, host=host, port=port, timeout_keep_alive=KEEP_ALIVE_S,
-                            access_log=False, log_level="warning", lifespan="on")
+    config = uvicorn.Config(app, host=host, port=port, timeout_keep_alive=KEEP_ALIVE_S, proxy_headers=True,
+                            forwarded_allow_ips=forwarded_allow_ips, access_log=False, log_level="warning",
+                            lifespan="on")
     _quiet_collector()
     uvicorn.Server(config).run()
 
 
-def run_workers(study: dict, host: str, port: int, workers: int) -> None:
+def run_workers(study: dict, host: str, port: int, workers: int,
+                forwarded_allow_ips: str = "127.0.0.1,::1") -> None:
     """Serve ``study`` (the keys :func:`worker_app` reads) from ``workers`` uvicorn processes on one socket
-    until Ctrl-C. uvicorn's supervisor binds the socket, starts the workers (fresh interpreters: nothing of
-    this process, its threads or its connections is inherited) and starts a new one when one dies."""
+    until Ctrl-C (``forwarded_allow_ips`` as for :func:`run_server`). uvicorn's supervisor binds the socket,
+    starts the workers (fresh interpreters: nothing of this process, its threads or its connections is
+    inherited) and starts a new one when one dies."""
     import uvicorn
 
     os.environ[WORKER_ENV] = json.dumps(study)
     uvicorn.run(f"{__name__}:worker_app", factory=True, host=host, port=port, workers=workers,
-                timeout_keep_alive=KEEP_ALIVE_S, access_log=False, log_level="warning", lifespan="on")
+                timeout_keep_alive=KEEP_ALIVE_S, proxy_headers=True, forwarded_allow_ips=forwarded_allow_ips,
+                access_log=False, log_level="warning", lifespan="on")
 
 
 def worker_app():
@@ -211,9 +220,10 @@ def _cmd_serve(args) -> int:
         if args.workers > 1:
             print(f"facsim serve: {args.workers} worker processes", file=sys.stderr)
             run_workers({"protocol": str(args.protocol.resolve()), "stimuli": str(args.stimuli.resolve()),
-                         "db": _absolute(args.db), "token_hash": digest}, args.host, args.port, args.workers)
+                         "db": _absolute(args.db), "token_hash": digest}, args.host, args.port, args.workers,
+                        args.forwarded_allow_ips)
         else:
-            run_server(app, args.host, args.port)
+            run_server(app, args.host, args.port, args.forwarded_allow_ips)
         if browser is not None and browser.poll() is None:
             browser.terminate()
     finally:

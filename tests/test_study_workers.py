@@ -1,7 +1,7 @@
 """Several server processes on one database: two ``facsim serve`` processes on loopback sharing one PostgreSQL
 database, scripted participants alternating their requests between them (the plan, resuming, records,
 resending, completing), one process killed with ``kill -9`` mid-run and the participants going on with the
-other; and ``facsim serve --workers 2``, one of whose workers is killed. Every record must be stored exactly
+other; ``facsim serve --workers 2``, one of whose workers is killed; and the login limit behind a TLS proxy. Every record must be stored exactly
 once, every participant must have one session, and every completion must give the same code."""
 
 from __future__ import annotations
@@ -25,9 +25,10 @@ def study(web_client, make_study):
     return make_study("basic")
 
 
-def call(url: str, path: str, body: dict | None = None, key: str | None = None, timeout: float = 10.0):
+def call(url: str, path: str, body: dict | None = None, key: str | None = None, timeout: float = 10.0,
+         headers: dict | None = None):
     """``(status, JSON answer)`` of a request to the server at ``url``; a connection error raises ``OSError``."""
-    headers = {"content-type": "application/json"}
+    headers = {"content-type": "application/json", **(headers or {})}
     if key:
         headers["x-write-key"] = key
     data = None if body is None else json.dumps(body).encode()
@@ -179,3 +180,18 @@ def test_serve_with_two_workers_answers_and_replaces_a_killed_worker(study, serv
         time.sleep(0.2)
     assert len(worker_pids(server)) == 2 and workers[0] not in worker_pids(server)
     assert call(server.url, "/healthz") == (200, {"ok": True})
+
+
+def test_behind_a_proxy_the_login_limit_counts_the_forwarded_address(study, serve, tmp_path):
+    """A proxy on this machine (a request from 127.0.0.1 with ``X-Forwarded-For``): the wrong tokens count
+    against the participant's address, not the proxy's, so one address's guesses never hold up another's."""
+    server = serve.shared(study, f"sqlite:///{tmp_path / 'proxy.db'}")
+
+    def summary(address: str, token: str = "wrong-token-0123456789"):
+        return call(server.url, "/experimenter/api/summary", headers={
+            "authorization": f"Bearer {token}", "x-forwarded-for": address, "x-forwarded-proto": "https"})[0]
+
+    assert [summary("203.0.113.7") for _ in range(5)] == [401] * 5
+    assert summary("203.0.113.7") == 429  # that address waits now
+    assert summary("203.0.113.8") == 401  # another participant behind the same proxy does not
+    assert summary("203.0.113.8", server.token) == 200
