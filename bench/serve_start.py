@@ -4,7 +4,8 @@
 Usage::
 
     git worktree add /tmp/serve-base 79dd2f4        # the tree to compare with (ln -s its study/web/node_modules)
-    python bench/serve_start.py --base /tmp/serve-base [--images 2000] [--repeats 5] [--json out.json]
+    python bench/serve_start.py --base /tmp/serve-base [--images 2000] [--repeats 5] [--workers 2]
+                                [--json out.json]
 
 A stimulus set of ``--images`` images (4 expressions x N intensities, 128 px; rendered once with ``facsim
 stimuli`` into ``--work``, default ``/tmp/facsim-serve-start``, and reused) is served by each tree in turn:
@@ -14,6 +15,8 @@ once untimed first (the first start after a new set does the work a tree does on
 rows alternate between the trees ``--repeats`` times, so a busy machine's drift hits both alike. A row is the
 time from ``Popen`` to the first 200 of ``/healthz`` (polled every 10 ms), the process then killed. Printed:
 median, min and max per tree, the CPU count and the load average before and after (the machine is shared).
+``--workers N`` adds the rows of this tree started with ``facsim serve --workers N`` (the first ``/healthz``
+200 comes from the first worker ready; the whole process group is killed after each row).
 """
 
 from __future__ import annotations
@@ -79,14 +82,15 @@ def make_set(work: Path, n_images: int) -> tuple[Path, Path]:
     return protocol, folder
 
 
-def start_once(tree: Path, protocol: Path, folder: Path, db: Path, timeout: float = 120.0) -> float:
+def start_once(tree: Path, protocol: Path, folder: Path, db: Path, timeout: float = 120.0,
+               extra: tuple[str, ...] = ()) -> float:
     port = free_port()
     env = dict(os.environ, PYTHONPATH=str(tree), FACSIM_TOKEN="bench-token-0123456789abcdef",
                OPENBLAS_NUM_THREADS="1")
     t0 = time.perf_counter()
     proc = subprocess.Popen([sys.executable, "-m", "facsim", "serve", str(protocol), "--stimuli", str(folder),
-                             "--db", f"sqlite:///{db}", "--port", str(port)], cwd=tree, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+                             "--db", f"sqlite:///{db}", "--port", str(port), *extra], cwd=tree, env=env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
     try:
         while True:
             if proc.poll() is not None:
@@ -101,7 +105,7 @@ def start_once(tree: Path, protocol: Path, folder: Path, db: Path, timeout: floa
                 raise RuntimeError(f"facsim serve of {tree} did not answer within {timeout} s")
             time.sleep(0.01)
     finally:
-        proc.send_signal(signal.SIGKILL)
+        os.killpg(proc.pid, signal.SIGKILL)  # the server and any workers of its
         proc.wait()
 
 
@@ -112,10 +116,15 @@ def main() -> int:
     ap.add_argument("--images", type=int, default=2000)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--work", type=Path, default=Path("/tmp/facsim-serve-start"))
+    ap.add_argument("--workers", type=int, default=1, help="also time this tree with facsim serve --workers N")
     ap.add_argument("--json", type=Path)
     args = ap.parse_args()
     protocol, folder = make_set(args.work, args.images)
     trees = {"base": args.base.resolve(), "this": args.tree.resolve()}
+    extra = {name: () for name in trees}
+    if args.workers > 1:
+        name = f"this --workers {args.workers}"
+        trees[name], extra[name] = trees["this"], ("--workers", str(args.workers))
     for name, tree in trees.items():
         if not (tree / "study" / "web" / "node_modules").exists():
             print(f"{name}: {tree}/study/web/node_modules is missing (ln -s it from a tree that has it)",
@@ -125,10 +134,12 @@ def main() -> int:
     times: dict[str, list[float]] = {name: [] for name in trees}
     first: dict[str, float] = {}
     for name, tree in trees.items():  # untimed: what a tree does once per set
-        first[name] = start_once(tree, protocol, folder, args.work / f"{name}-first.db")
+        first[name] = start_once(tree, protocol, folder, args.work / f"{name.replace(' ', '')}-first.db",
+                                 extra=extra[name])
     for i in range(args.repeats):
         for name, tree in trees.items():
-            times[name].append(start_once(tree, protocol, folder, args.work / f"{name}-{i}.db"))
+            times[name].append(start_once(tree, protocol, folder, args.work / f"{name.replace(' ', '')}-{i}.db",
+                                          extra=extra[name]))
     load_after = os.getloadavg()
     out = {"images": args.images, "repeats": args.repeats, "cpus": os.cpu_count(),
            "load_before": load_before, "load_after": load_after, "first_start_s": first,
@@ -139,7 +150,7 @@ def main() -> int:
           f"({args.repeats} starts each, interleaved; {os.cpu_count()} CPUs, load average "
           f"{load_before[0]:.2f} before, {load_after[0]:.2f} after)")
     for name, row in out["seconds"].items():
-        print(f"  {name:5s} median {row['median']:.2f}  min {row['min']:.2f}  max {row['max']:.2f}   "
+        print(f"  {name:17s} median {row['median']:.2f}  min {row['min']:.2f}  max {row['max']:.2f}   "
               f"(first start after a new set: {first[name]:.2f})")
     if args.json:
         args.json.write_text(json.dumps(out, indent=2))

@@ -11,6 +11,12 @@ session in use in one query every ``CACHE_S / 2``, so a request never waits for 
 refresher has not reached in time is read by the request itself. Those intervals are measured on the API's
 ``clock`` (:mod:`study.clock`).
 
+Several processes may serve one database (``facsim serve --workers N``, or several hosts): each caches only what
+never changes (the plan, how a stored gate was answered) or re-reads it (a key rotated through another process
+stops working here within ``CACHE_S``); the completion reads the status and the stored records from the
+database. The ``remaining`` of a records reply counts the records this process saw since it opened the session
+(another process's are not in it): a hint, never what decides the completion.
+
 Every body is validated whole before anything is stored (:mod:`study.server.bodies`); a record is accepted
 only for a node of the session's plan that records, with data of that node's kind that fits the node. Writes
 are idempotent on (session, node index): a resent record is acknowledged and not stored twice, and a resent
