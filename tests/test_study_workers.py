@@ -195,3 +195,29 @@ def test_behind_a_proxy_the_login_limit_counts_the_forwarded_address(study, serv
     assert summary("203.0.113.7") == 429  # that address waits now
     assert summary("203.0.113.8") == 401  # another participant behind the same proxy does not
     assert summary("203.0.113.8", server.token) == 200
+
+
+def test_two_servers_starting_at_once_on_a_new_set_make_one_sound_cache(study, serve, pg_db, tmp_path):
+    """Both check the protocol and copy the pictures into the same new ``.served`` folder at the same time:
+    every file there is whole (written to a temporary name, then renamed), and both serve the same bytes."""
+    import hashlib
+    import shutil
+
+    fresh = type(study)(study.protocol, tmp_path / "set")
+    shutil.copytree(study.stimuli, fresh.stimuli, ignore=shutil.ignore_patterns(".served"))
+    started: list = []
+    threads = [threading.Thread(target=lambda: started.append(serve.shared(fresh, pg_db))) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert len(started) == 2 and all(s.running for s in started)
+    served = fresh.stimuli / ".served"
+    assert not [p.name for p in served.iterdir() if p.name.endswith(".tmp")]
+    pictures = sorted(served.glob("*.png"))
+    assert pictures and all(hashlib.sha256(p.read_bytes()).hexdigest() == p.stem for p in pictures)
+    for note in served.glob("*.json"):
+        json.loads(note.read_text())
+    for server in started:
+        with urllib.request.urlopen(f"{server.url}/stimuli/{pictures[0].name}", timeout=10) as r:
+            assert r.read() == pictures[0].read_bytes()
