@@ -750,14 +750,14 @@ def fmt(v, digits=0):
 
 
 def print_table(rows: list[dict]) -> None:
-    head = ("backend", "commit", "load", "workers", "subm/s", "p50 ms", "p95 ms", "p99 ms", "max ms", "errors", "stored==acked",
-            "server cores", "gen cores", "pg cores", "other cores", "machine busy")
+    head = ("backend", "commit", "load", "workers", "subm/s", "p50 ms", "p95 ms", "p99 ms", "max ms", "errors",
+            "stored==acked", "server cores", "gen cores", "pg cores", "other cores", "machine busy")
     lines = [head]
     for r in rows:
         lat, cpu = r["latency_ms"], r["cpu_cores"]
         load = "saturate" if r["load"] == "saturate" else f"paced {r['rate']:g}/s"
-        lines.append((r["backend"], r["mode"], load, str(r.get("workers", 1)), fmt(r["per_s"]), fmt(lat["p50"], 1), fmt(lat["p95"], 1),
-                      fmt(lat["p99"], 1), fmt(lat["max"], 1), str(r["errors"]),
+        lines.append((r["backend"], r["mode"], load, str(r.get("workers", 1)), fmt(r["per_s"]), fmt(lat["p50"], 1),
+                      fmt(lat["p95"], 1), fmt(lat["p99"], 1), fmt(lat["max"], 1), str(r["errors"]),
                       f"{'yes' if r['durable_check'] else 'NO'} ({r['rows']:,})", fmt(cpu["server"], 2),
                       fmt(cpu["generator"], 2), fmt(cpu["postgres"], 2), fmt(cpu["other"], 2),
                       f"{100 * cpu['machine_busy_share']:.0f} %"))

@@ -1,8 +1,9 @@
 """Several server processes on one database: two ``facsim serve`` processes on loopback sharing one PostgreSQL
 database, scripted participants alternating their requests between them (the plan, resuming, records,
 resending, completing), one process killed with ``kill -9`` mid-run and the participants going on with the
-other; ``facsim serve --workers 2``, one of whose workers is killed; and the login limit behind a TLS proxy. Every record must be stored exactly
-once, every participant must have one session, and every completion must give the same code."""
+other; ``facsim serve --workers 2``, one of whose workers is killed; two servers building one new cache folder
+at once; and the login limit behind a TLS proxy. Every record must be stored exactly once, every participant
+must have one session, and every completion must give the same code."""
 
 from __future__ import annotations
 
