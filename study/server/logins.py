@@ -8,10 +8,11 @@ does not count. The first wait is logged (one warning line naming the address). 
 address's count. So guessing a token of 32 random bytes stays hopeless, and an experimenter who mistyped it
 waits seconds, not hours.
 
-The address is the connection's (``request.client``); behind a proxy, run uvicorn with ``--proxy-headers``
-and ``--forwarded-allow-ips`` so that it is the participant's, not the proxy's. Counts live in the process
-(a server restart clears them), for at most :data:`MAX_ADDRESSES` addresses, each forgotten
-:data:`FORGET_S` seconds after its last failure. Times come from a :class:`study.clock.Clock`.
+The address is the connection's (``request.client``); behind a proxy it is the participant's, not the proxy's,
+when the proxy is one ``facsim serve --forwarded-allow-ips`` names (uvicorn then takes it from
+``X-Forwarded-For``). Counts live in the process (a server restart clears them; with ``--workers N`` each
+process counts its own, so an address gets at most N times the tries), for at most :data:`MAX_ADDRESSES`
+addresses, each forgotten :data:`FORGET_S` seconds after its last failure. Times come from a :class:`study.clock.Clock`.
 """
 
 from __future__ import annotations
