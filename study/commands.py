@@ -180,6 +180,7 @@ def worker_app():
     if not raw:
         raise FacsimError(f"worker_app runs in a facsim serve --workers process; ${WORKER_ENV} is not set")
     study = json.loads(raw)
+    logging.basicConfig(level=logging.INFO, format=f"facsim serve (worker {os.getpid()}): %(message)s")
     app = create_app(study["protocol"], study["stimuli"], db_url=study["db"], token_hash_value=study["token_hash"])
     _quiet_collector()
     return app

@@ -26,6 +26,27 @@ def study(web_client, make_study):
     return make_study("basic")
 
 
+@pytest.fixture
+def shared(serve):
+    """``shared(study, db_url, args=...)``: a started ``facsim serve`` on a database others may share, stopped at
+    the end of the test (before its database goes: request the database first)."""
+    started = []
+
+    def start(*args, **kw):
+        server = serve.shared(*args, **kw)
+        started.append(server)
+        return server
+
+    yield start
+    for server in started:
+        server.stop()
+
+
+@pytest.fixture(params=["postgresql", "sqlite"])
+def db_url(request, tmp_path):
+    return request.getfixturevalue("pg_db") if request.param == "postgresql" else f"sqlite:///{tmp_path / 'w.db'}"
+
+
 def call(url: str, path: str, body: dict | None = None, key: str | None = None, timeout: float = 10.0,
          headers: dict | None = None):
     """``(status, JSON answer)`` of a request to the server at ``url``; a connection error raises ``OSError``."""
@@ -143,8 +164,8 @@ def check_stored(server, participants: list[Participant]) -> None:
     assert sorted(sessions) == sorted((p.name, "complete") for p in participants)
 
 
-def test_two_servers_on_one_database_one_killed_mid_run(study, serve, pg_db, answer):
-    a, b = serve.shared(study, pg_db), serve.shared(study, pg_db)
+def test_two_servers_on_one_database_one_killed_mid_run(study, pg_db, shared, answer):
+    a, b = shared(study, pg_db), shared(study, pg_db)
     participants = [Participant(f"p-two-{i}", [a.url, b.url], answer, offset=i) for i in range(6)]
     run_participants(participants, midway=b.kill)  # kill -9, requests of the others on their way
     assert not b.running
@@ -163,11 +184,8 @@ def worker_pids(server) -> list[int]:
     return [int(c) for c in children if "resource_tracker" not in Path(f"/proc/{c}/cmdline").read_text()]
 
 
-@pytest.mark.parametrize("backend", ["postgresql", "sqlite"])
-def test_serve_with_two_workers_answers_and_replaces_a_killed_worker(study, serve, tmp_path, answer,
-                                                                     backend, request):
-    db = request.getfixturevalue("pg_db") if backend == "postgresql" else f"sqlite:///{tmp_path / 'workers.db'}"
-    server = serve.shared(study, db, args=("--workers", "2"))
+def test_serve_with_two_workers_answers_and_replaces_a_killed_worker(study, db_url, shared, answer):
+    server = shared(study, db_url, args=("--workers", "2"))
     deadline = time.monotonic() + 30
     while len(worker_pids(server)) < 2 and time.monotonic() < deadline:
         time.sleep(0.1)
@@ -183,10 +201,10 @@ def test_serve_with_two_workers_answers_and_replaces_a_killed_worker(study, serv
     assert call(server.url, "/healthz") == (200, {"ok": True})
 
 
-def test_behind_a_proxy_the_login_limit_counts_the_forwarded_address(study, serve, tmp_path):
+def test_behind_a_proxy_the_login_limit_counts_the_forwarded_address(study, tmp_path, shared):
     """A proxy on this machine (a request from 127.0.0.1 with ``X-Forwarded-For``): the wrong tokens count
     against the participant's address, not the proxy's, so one address's guesses never hold up another's."""
-    server = serve.shared(study, f"sqlite:///{tmp_path / 'proxy.db'}")
+    server = shared(study, f"sqlite:///{tmp_path / 'proxy.db'}")
 
     def summary(address: str, token: str = "wrong-token-0123456789"):
         return call(server.url, "/experimenter/api/summary", headers={
@@ -198,7 +216,7 @@ def test_behind_a_proxy_the_login_limit_counts_the_forwarded_address(study, serv
     assert summary("203.0.113.8", server.token) == 200
 
 
-def test_two_servers_starting_at_once_on_a_new_set_make_one_sound_cache(study, serve, pg_db, tmp_path):
+def test_two_servers_starting_at_once_on_a_new_set_make_one_sound_cache(study, pg_db, shared, tmp_path):
     """Both check the protocol and copy the pictures into the same new ``.served`` folder at the same time:
     every file there is whole (written to a temporary name, then renamed), and both serve the same bytes."""
     import hashlib
@@ -207,7 +225,7 @@ def test_two_servers_starting_at_once_on_a_new_set_make_one_sound_cache(study, s
     fresh = type(study)(study.protocol, tmp_path / "set")
     shutil.copytree(study.stimuli, fresh.stimuli, ignore=shutil.ignore_patterns(".served"))
     started: list = []
-    threads = [threading.Thread(target=lambda: started.append(serve.shared(fresh, pg_db))) for _ in range(2)]
+    threads = [threading.Thread(target=lambda: started.append(shared(fresh, pg_db))) for _ in range(2)]
     for t in threads:
         t.start()
     for t in threads:
