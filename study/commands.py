@@ -43,6 +43,9 @@ DEFAULT_DB = "sqlite:///facsim-study.db"
 KEEP_ALIVE_S = 75
 #: The environment variable through which ``facsim serve --workers N`` hands each worker its study (JSON).
 WORKER_ENV = "FACSIM_SERVE_WORKER"
+#: How long a worker keeps trying to open the store (s): one that starts in place of a dead worker while the
+#: database is briefly unreachable would otherwise fail its start, and uvicorn's supervisor then stops them all.
+WORKER_STORE_WAIT_S = 60.0
 
 
 def register(subparsers) -> None:
@@ -173,15 +176,27 @@ def run_workers(study: dict, host: str, port: int, workers: int,
 def worker_app():
     """The study app of one ``facsim serve --workers N`` process, from :data:`WORKER_ENV` (``protocol``,
     ``stimuli``, ``db``, ``token_hash``): its own store on the shared database, the caches the parent's
-    check left. uvicorn calls it in each worker (``factory=True``)."""
+    check left; a store that cannot be opened is tried again every 2 s for :data:`WORKER_STORE_WAIT_S`. uvicorn
+    calls it in each worker (``factory=True``)."""
     from .server.app import create_app
+    from .store import StoreError
 
     raw = os.environ.get(WORKER_ENV)
     if not raw:
         raise FacsimError(f"worker_app runs in a facsim serve --workers process; ${WORKER_ENV} is not set")
     study = json.loads(raw)
     logging.basicConfig(level=logging.INFO, format=f"facsim serve (worker {os.getpid()}): %(message)s")
-    app = create_app(study["protocol"], study["stimuli"], db_url=study["db"], token_hash_value=study["token_hash"])
+    deadline = time.monotonic() + WORKER_STORE_WAIT_S
+    while True:
+        try:
+            app = create_app(study["protocol"], study["stimuli"], db_url=study["db"],
+                             token_hash_value=study["token_hash"])
+            break
+        except StoreError as exc:  # the parent opened it: this is a blip of the database or the network
+            if time.monotonic() > deadline:
+                raise
+            logging.getLogger("facsim.study").warning("%s; trying again in 2 s", exc)
+            time.sleep(2.0)
     _quiet_collector()
     return app
 

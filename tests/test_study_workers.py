@@ -240,3 +240,25 @@ def test_two_servers_starting_at_once_on_a_new_set_make_one_sound_cache(study, p
     for server in started:
         with urllib.request.urlopen(f"{server.url}/stimuli/{pictures[0].name}", timeout=10) as r:
             assert r.read() == pictures[0].read_bytes()
+
+
+def test_a_worker_waits_for_a_store_it_cannot_open_yet(study, tmp_path, monkeypatch):
+    """A worker started in place of a dead one while the database cannot be opened tries again, rather than
+    failing its start (which would make uvicorn's supervisor stop every worker). Here the SQLite file's folder
+    is a plain file until a second later."""
+    from study import commands
+    from study.security import token_hash
+
+    blocker = tmp_path / "data"
+    blocker.write_text("not a folder yet")
+    monkeypatch.setenv(commands.WORKER_ENV, json.dumps({
+        "protocol": str(study.protocol), "stimuli": str(study.stimuli), "db": f"sqlite:///{blocker / 'study.db'}",
+        "token_hash": token_hash("worker-test-token-0123456789")}))
+    monkeypatch.setattr(commands, "_quiet_collector", lambda: None)  # leave this test process's collector be
+    threading.Timer(1.0, blocker.unlink).start()
+    began = time.monotonic()
+    app = commands.worker_app()
+    try:
+        assert time.monotonic() - began >= 1.0 and (blocker / "study.db").is_file()
+    finally:
+        app.app.state.study.store.close()
