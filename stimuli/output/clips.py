@@ -181,7 +181,8 @@ class ClipWriter:
             raise OutputError(f"--size: {self.path.suffix} clips need an even width and height, got "
                               f"{self.size[0]}x{self.size[1]}")
         self.frames = 0
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.urandom(8).hex()}.tmp")
+        # 32 hex digits: the pattern a stimulus set removes after a kill (stimuli.sets.render_set)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.urandom(16).hex()}.tmp")
         self._container = self._stream = None
         self._done = False
         self.threaded = bool(threaded)
@@ -307,11 +308,12 @@ class ClipWriter:
         except av.FFmpegError as exc:
             raise OutputError(f"encoding frame {index} of {str(self.path)!r} failed: {exc}") from exc
 
-    def finish(self, record: dict) -> Path:
+    def finish(self, record: dict, *, sidecar: bool = True) -> Path:
         """Flush the encoder, write the sidecar record and move both into place; returns the clip's path.
 
-        Raises :class:`~stimuli.errors.OutputError` when no frame was written or a write fails (nothing is
-        left behind)."""
+        ``sidecar=False`` writes no sidecar beside a clip file (a stimulus set keeps its records in its own
+        folder); a frame folder always holds its record. Raises :class:`~stimuli.errors.OutputError` when no
+        frame was written or a write fails (nothing is left behind)."""
         self._stop_worker()
         self._raise_worker_error()
         if self.frames == 0:
@@ -327,15 +329,18 @@ class ClipWriter:
                 except av.FFmpegError as exc:
                     raise OutputError(f"finishing {str(self.path)!r} failed: {exc}") from exc
                 self._container = None
-                side = sidecar_path(self.path)
-                side_tmp = side.with_name(f".{side.name}.{os.urandom(8).hex()}.tmp")
-                side_tmp.write_text(text, encoding="ascii")
-                try:
+                if not sidecar:
                     os.replace(self._tmp, self.path)
-                    os.replace(side_tmp, side)
-                finally:
-                    if side_tmp.exists():
-                        side_tmp.unlink()
+                else:
+                    side = sidecar_path(self.path)
+                    side_tmp = side.with_name(f".{side.name}.{os.urandom(16).hex()}.tmp")
+                    side_tmp.write_text(text, encoding="ascii")
+                    try:
+                        os.replace(self._tmp, self.path)
+                        os.replace(side_tmp, side)
+                    finally:
+                        if side_tmp.exists():
+                            side_tmp.unlink()
             else:
                 (self._tmp / _FOLDER_RECORD).write_text(text, encoding="ascii")
                 if self.path.exists():

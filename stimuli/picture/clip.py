@@ -65,7 +65,7 @@ def clip_record(timeline: Timeline, fps: int, rig: FaceRig, options: RenderOptio
 
 def render_clip(timeline: Timeline, output: "str | Path", options: RenderOptions = RenderOptions(), *,
                 fps: int = 30, rig: FaceRig | None = None, calibration=None,
-                renderer: FaceRenderer | None = None) -> dict:
+                renderer: FaceRenderer | None = None, sidecar: bool = True) -> dict:
     """Render ``timeline`` at ``fps`` to ``output`` (``.webm``, ``.mp4``, ``.mkv``, ``.apng``, ``.gif`` or a
     folder of PNG frames; see :mod:`stimuli.output.clips`), with its record in the sidecar and the tags.
 
@@ -83,6 +83,8 @@ def render_clip(timeline: Timeline, output: "str | Path", options: RenderOptions
         An identity's intensity calibration, applied to every frame.
     renderer : FaceRenderer, optional
         Reuse one GL context (its size, samples and background win).
+    sidecar : bool
+        Write the record beside a clip file (``OUTPUT.json``); a frame folder always holds it.
 
     Returns
     -------
@@ -112,7 +114,7 @@ def render_clip(timeline: Timeline, output: "str | Path", options: RenderOptions
                 img, _ = render_pixels(frame.face, options, r)
                 writer.write(img, premultiplied=transparent, clip_metadata=record,
                              record={**{k: v for k, v in record.items() if k != "frames"}, "frame": row})
-            writer.finish(record)
+            writer.finish(record, sidecar=sidecar)
     finally:
         if own:
             r.close()

@@ -9,6 +9,10 @@ checks what needs several values, or the rig:
   expression or morph, ``poles`` only with a map point; a domain map has exactly one of ``n`` and ``points``;
   the ends of a continuum or morph differ;
 * the study app's tables: :func:`stimuli.protocol.presentation.check_study_sections`;
+* dynamic stimuli: timeline keys only in a block with a dynamic level; dynamic levels only in factorial and
+  list blocks, for faces that move (not neutral alone, not a map point or morph item); clips hold uint8
+  samples, WebM and MP4 an even size and no transparency; each per-AU delay names an AU that some face of its
+  block has;
 * the whole set: block names are unique; every request resolves (:func:`stimuli.face.resolve`) on the rig;
   no two requests make the same stimulus (the same id).
 
@@ -29,7 +33,7 @@ from ..errors import FacsimError
 from ..face import resolve
 from ..facs.recipes import expression_names
 from ..output.images import sample_types
-from .design import expand_with_sources
+from .design import expand_with_sources, face_codes
 from .hashing import canonical_json
 from .presentation import check_study_sections
 from .rig_view import as_rig
@@ -38,6 +42,7 @@ from .schema import (
     DomainMapBlock,
     FactorialBlock,
     ListBlock,
+    TIMELINE_KEYS,
     StimulusDefaults,
     did_you_mean,
     fill_block,
@@ -123,9 +128,12 @@ def check_block(block, defaults: StimulusDefaults, index: int, *, membership_onl
     if isinstance(filled, ListBlock):
         for i, (item, raw) in enumerate(zip(filled.items, block.items)):
             issues += check_item(item, raw, path + ("items", i), membership_only=membership_only)
+        if not membership_only:
+            issues += _motion_rules(block, filled, defaults, path)
         return _dedupe(issues)
     if not membership_only:
         issues += _block_rules(filled, path)
+        issues += _motion_rules(block, filled, defaults, path)
     if isinstance(filled, FactorialBlock):
         for set_name in filled.recipes:
             for e, expression in enumerate(filled.expressions):
@@ -151,6 +159,76 @@ def _block_rules(filled, path: tuple) -> list[Issue]:
         for p, (a, b) in enumerate(filled.pairs):
             if a == b:
                 issues.append((path + ("pairs", p), f"the two ends of a continuum must differ, got {a!r} twice"))
+    return issues
+
+
+def _motion_rules(block, filled, defaults: StimulusDefaults, path: tuple) -> list[Issue]:
+    """The timeline keys of one block: where they apply, and what a clip can hold."""
+    issues: list[Issue] = []
+    motion = filled.motion
+    given = [k for k in TIMELINE_KEYS if getattr(block, k) is not None]
+    if "dynamic" not in motion:
+        for key in given:
+            issues.append((path + (key,), f"{key} applies to dynamic stimuli, and this block's motion is "
+                                          f"{motion!r}; add \"dynamic\" to motion or remove {key}"))
+        return issues
+    where = path + ("motion",) if block.motion is not None else path + (given[0],) if given else path
+    if isinstance(filled, (DomainMapBlock, ContinuumBlock)):
+        issues.append((where, f"a {filled.design} block cannot make dynamic stimuli (its faces do not move in "
+                              "this version: use a factorial or list block); give it motion = [\"static\"]"))
+        return issues
+    static = "static" in motion
+    if isinstance(filled, FactorialBlock):
+        if not static and [] in filled.aus:
+            for e, expression in enumerate(filled.expressions):
+                if expression == "neutral":
+                    issues.append((path + ("expressions", e), "neutral does not move, so a block whose motion is "
+                                   "only \"dynamic\" cannot make it; add \"static\" to motion (its still) or remove "
+                                   "neutral"))
+    else:
+        for i, item in enumerate(filled.items):
+            for key in ("map", "morph"):
+                if getattr(item, key) is not None:
+                    issues.append((path + ("items", i, key), f"a {key} item does not move in this version, so a "
+                                   "block with a dynamic level cannot make it; list it in a block without timeline "
+                                   "keys"))
+            if item.expression == "neutral" and not item.aus and not static:
+                issues.append((path + ("items", i, "expression"), "neutral does not move, so a block whose motion "
+                               "is only \"dynamic\" cannot make it; add \"static\" to motion or give it aus"))
+    if defaults.dtype != "uint8":
+        issues.append((("stimuli", "dtype"), f"clips hold 8-bit sRGB samples: dynamic stimuli need dtype "
+                                             f"\"uint8\", got {defaults.dtype!r}"))
+    if defaults.clip_format in ("webm", "mp4"):
+        fmt = defaults.clip_format
+        sizes = list(filled.sizes) if isinstance(filled, FactorialBlock) else [it.size for it in filled.items]
+        odd = sorted({z for z in sizes if z % 2})
+        if odd:
+            issues.append((path + ("sizes",) if isinstance(filled, FactorialBlock) else path,
+                           f"{fmt} clips need an even size, got {', '.join(map(str, odd))}; use an even size or "
+                           f"clip_format = \"mkv\""))
+        if isinstance(filled, FactorialBlock):
+            alpha = "transparent" in filled.backgrounds or True in filled.masks
+        else:
+            alpha = any(it.background == "transparent" or it.mask for it in filled.items)
+        if alpha:
+            issues.append((where, f"{fmt} clips cannot hold transparency (a transparent background or a mask); "
+                                  f"use clip_format = \"mkv\" or an opaque background without a mask"))
+    return issues
+
+
+def _delay_issues(model, pairs) -> list[Issue]:
+    """Each per-AU delay of a block must name an AU that some face of the block moves."""
+    codes: dict[int, set] = {}
+    for request, where in pairs:
+        if request.motion is not None:
+            codes.setdefault(where[2], set()).update(face_codes(request.face))
+    issues: list[Issue] = []
+    for b, block in enumerate(model.stimuli.blocks):
+        for code in (getattr(block, "delays", None) or {}):
+            if int(code) not in codes.get(b, set()):
+                have = ", ".join(str(c) for c in sorted(codes.get(b, set()))) or "none"
+                issues.append((("stimuli", "blocks", b, "delays", code),
+                               f"AU{code} has a delay but no dynamic face of this block has it (their AUs: {have})"))
     return issues
 
 
@@ -211,6 +289,7 @@ def check_protocol(model, rig=None) -> tuple[list[Issue], list]:
     if issues:
         return _dedupe(issues), []
     pairs = expand_with_sources(model)
+    issues += _delay_issues(model, pairs)
     resolved: dict = {}
     first: dict[str, tuple] = {}
     requests = []

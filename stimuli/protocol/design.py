@@ -7,9 +7,9 @@ nesting order (the last factor varies fastest):
 design         order
 =============  =========================================================================================
 factorial      recipe set, expression, intensity, AU combination, identity, skin, tint combination, view, light, size,
-               background, mask, repetition (``neutral`` once per AU combination x view x ... x repetition, not once per
+               background, mask, motion and timing, repetition (``neutral`` once per AU combination x view x ... x repetition, not once per
                intensity or recipe set: see :class:`~stimuli.protocol.schema.FactorialBlock`)
-list           item, repetition
+list           item, motion and timing, repetition
 domain-map     recipe set, point (grid row-major in y then x, or as listed), identity, skin, tint combination,
                view, ..., repetition
 continuum      recipe set, pair, step (t = 0 first), identity, skin, tint combination, view, ..., repetition
@@ -33,6 +33,14 @@ platforms cannot change an id. Skin and tints enter in their canonical spelling
 ids of pictures that use neither are those they had before skin and tints existed. The same holds for the
 identity (entered only when not ``base``) and the intensity calibration (only when on).
 
+**Dynamic stimuli** (a block whose ``motion`` levels include ``dynamic``, :class:`~stimuli.protocol.schema.StimulusDefaults`):
+every face that moves (an expression other than neutral, or AUs) is crossed, innermost before the repetition,
+with ``motion`` and, for its dynamic level, with ``rise`` x ``apex`` x ``offset`` x ``easing`` (in that order);
+its static level appears once, with the timing factors ``None``, and is the still it would be without the
+motion factor (the same parameters, so the same id). A dynamic request carries a :class:`MotionSpec`; only
+then do its parameters hold ``"motion"`` (rise, apex, offset, easing, fps, the delays of the AUs the face has)
+and the clip format as ``"format"``. A face that does not move (neutral alone) has the static level only.
+
 **Seeds**: each request's seed is the first 32 bits of the sha256 of the canonical JSON of the protocol's
 ``[stimuli].seed``, the request's parameters (seed aside) and its repetition index.
 """
@@ -48,7 +56,9 @@ from ..colour.specs import DEFAULT_SKIN
 from ..face import Expression, FaceSpec, Morph, ResolvedFace
 from ..facs.notation import AUSpec, parse_au
 from ..identity import identity_rig
+from ..facs.recipes import recipe_activations
 from ..identity.calibration import Calibration, calibration_factors
+from ..motion import Phases, Timeline, parse_easing
 from ..output.colour_encoding import srgb_to_linear
 from ..picture.options import RenderOptions
 from ..rig import FaceRig
@@ -65,14 +75,93 @@ from .schema import (
     StimuliSection,
 )
 
-__all__ = ["FACTOR_KEYS", "StimulusRequest", "expand", "protocol_model", "expand_with_sources", "grid_points", "continuum_steps"]
+__all__ = ["FACTOR_KEYS", "TIMING_FACTORS", "MotionSpec", "StimulusRequest", "expand", "protocol_model", "expand_with_sources", "grid_points", "continuum_steps"]
 
 #: The factor keys of every request, in this order.
 FACTOR_KEYS = ("block", "design", "recipes", "expression", "intensity", "aus", "map_x", "map_y", "poles",
                "morph_from", "morph_to", "morph_t", "view", "light", "size", "background", "mask", "repetition",
-               "skin", "tints", "identity", "calibrate_intensity")
+               "skin", "tints", "identity", "calibrate_intensity", "motion", "rise_ms", "apex_ms", "offset_ms",
+               "easing")
+#: The factors of a dynamic stimulus's timing (``None`` for a static one).
+TIMING_FACTORS = ("rise_ms", "apex_ms", "offset_ms", "easing")
 
 _DEFAULT_RECIPES = FaceSpec().recipes
+
+
+@dataclass(frozen=True)
+class MotionSpec:
+    """How a dynamic stimulus moves: neutral -> apex -> neutral, drawn as a clip.
+
+    Every AU rises over ``rise`` ms after its delay; the apex hold ``apex`` is the time with every AU at its
+    apex: AUs with a shorter delay than the longest (``D``) hold theirs ``D - delay`` ms longer, so all AUs
+    leave the apex together, at ``D + rise + apex``, and fall over ``offset`` ms (0: the clip ends at the apex).
+
+    Attributes
+    ----------
+    rise, apex, offset : int
+        Milliseconds.
+    easing : str
+        The canonical easing name (``natural``, ``linear``, ``smoothstep``, ``sigmoid:SLOPE``).
+    fps : int
+        Frames a second.
+    delays : tuple of (int, int)
+        ``(AU code, ms)`` sorted by code: onset delays of AUs the face has.
+    clip_format : str
+        ``webm``, ``mp4`` or ``mkv``.
+    """
+
+    rise: int
+    apex: int
+    offset: int
+    easing: str = "natural"
+    fps: int = 30
+    delays: tuple = ()
+    clip_format: str = "webm"
+
+    @property
+    def longest_delay(self) -> int:
+        """``D``: the longest delay (ms), 0 without delays."""
+        return max((ms for _, ms in self.delays), default=0)
+
+    @property
+    def apex_onset_ms(self) -> float:
+        """When the last moving AU reaches its apex: ``max(delay + rise)``."""
+        return float(self.longest_delay + self.rise)
+
+    @property
+    def apex_end_ms(self) -> float:
+        """When the offset starts: :attr:`apex_onset_ms` + ``apex``."""
+        return float(self.longest_delay + self.rise + self.apex)
+
+    def as_dict(self) -> dict:
+        """JSON-able, as it enters the stimulus id: the timing, the frame rate and the delays by AU code."""
+        return {"rise_ms": self.rise, "apex_ms": self.apex, "offset_ms": self.offset, "easing": self.easing,
+                "fps": self.fps, "delays": {str(code): ms for code, ms in self.delays}}
+
+    def timeline(self, face: FaceSpec) -> Timeline:
+        """The :class:`~stimuli.motion.Timeline` of ``face`` (an expression and/or AUs) moving this way."""
+        easing = parse_easing(self.easing)
+        d = self.longest_delay
+        main = Phases(rise=self.rise, apex=self.apex + d, offset=self.offset, easing=easing)
+        own = {code: Phases(rise=self.rise, apex=self.apex + d - ms, offset=self.offset, delay=ms, easing=easing)
+               for code, ms in self.delays}
+        if face.expression is not None and face.expression.name == "neutral":
+            face = FaceSpec(recipes=face.recipes, aus=face.aus, poles=face.poles)
+        return Timeline.expression(face, main, au_phases=own)
+
+
+def face_codes(face: FaceSpec) -> set[int]:
+    """The AU codes of a face that can move: its recipe's (at its intensity) and its extra AUs."""
+    codes = {a.code for a in face.aus}
+    e = face.expression
+    if e is not None and e.name != "neutral" and face.map_point is None and face.morph is None:
+        codes |= {a.code for a in recipe_activations(face.recipes, e.name, e.intensity) if a.weight > 0}
+    return codes
+
+
+def moves(face: FaceSpec) -> bool:
+    """Whether ``face`` can be dynamic: an expression (not neutral) or AUs, and no map point or morph."""
+    return face.map_point is None and face.morph is None and bool(face_codes(face))
 
 
 @dataclass(frozen=True)
@@ -104,7 +193,9 @@ class StimulusRequest:
         Normalise AU weights per identity (:mod:`stimuli.identity.calibration`).
     resolved : ResolvedFace or None
         The face resolved once (:func:`stimuli.protocol.checks.check_protocol` fills it in; not part of the
-        request's identity).
+        request's identity); for a dynamic request the apex face.
+    motion : MotionSpec or None
+        ``None`` for a still image; for a dynamic stimulus how it moves (the clip's format included).
     """
 
     factors: dict = field(hash=False)
@@ -115,9 +206,22 @@ class StimulusRequest:
     identity: str = "base"
     calibrate_intensity: bool = False
     resolved: ResolvedFace | None = field(default=None, compare=False, hash=False, repr=False)
+    motion: MotionSpec | None = None
+
+    @property
+    def file_format(self) -> str:
+        """The file's extension: the image format, or the clip format of a dynamic request."""
+        return self.image_format if self.motion is None else self.motion.clip_format
+
+    def timeline(self) -> Timeline:
+        """The timeline of a dynamic request (:meth:`MotionSpec.timeline`); ValueError for a still."""
+        if self.motion is None:
+            raise ValueError("a static stimulus has no timeline")
+        return self.motion.timeline(self.face)
 
     def parameters(self) -> dict:
-        """Everything that decides the picture, JSON-able: ``{"face", "options", "format", "seed"}``."""
+        """Everything that decides the picture, JSON-able: ``{"face", "options", "format", "seed"}``, and
+        ``"motion"`` for a dynamic request (``"format"`` then the clip format)."""
         o = self.options
         options = {"size": o.size, "samples": o.samples, "view": o.view, "light": o.light,
                    "background": [round(float(c), 9) for c in o.background], "mask": bool(o.mask), "dtype": o.dtype}
@@ -129,9 +233,11 @@ class StimulusRequest:
         out = {
             "face": self.face.as_dict(),
             "options": options,
-            "format": self.image_format,
+            "format": self.file_format,
             "seed": self.seed,
         }
+        if self.motion is not None:  # only for clips: a still's id is the one it had before clips existed
+            out["motion"] = self.motion.as_dict()
         # only when used, like skin and tints: the ids of base-identity pictures stay as they were
         if self.identity != "base":
             out["identity"] = self.identity
@@ -193,9 +299,16 @@ class _Maker:
         self.stimuli = stimuli
         self._bg: dict[str, tuple] = {}
 
-    def make(self, factors: dict, face: FaceSpec, repetition: int) -> StimulusRequest:
+    def make(self, factors: dict, face: FaceSpec, repetition: int, timing: dict | None = None,
+             block=None) -> StimulusRequest:
         s = self.stimuli
         factors = dict(factors)
+        motion = None
+        if timing is not None:
+            codes = face_codes(face)
+            delays = tuple((int(c), ms) for c, ms in (block.delays or {}).items() if int(c) in codes)
+            motion = MotionSpec(timing["rise_ms"], timing["apex_ms"], timing["offset_ms"], timing["easing"],
+                                block.fps, delays, s.clip_format)
         bg = factors["background"]
         if bg not in self._bg:
             self._bg[bg] = _linear_background(bg)
@@ -204,13 +317,16 @@ class _Maker:
         options = RenderOptions(size=factors["size"], samples=s.samples, view=factors["view"],
                                    light=factors["light"], background=self._bg[bg], mask=factors["mask"],
                                    dtype=s.dtype, skin=skin, tints=tints)
-        unseeded = StimulusRequest({}, face, options, s.format, None, identity, s.calibrate_intensity).parameters()
+        unseeded = StimulusRequest({}, face, options, s.format, None, identity, s.calibrate_intensity,
+                                   motion=motion).parameters()
         digest = hashlib.sha256(canonical_json({"protocol_seed": s.seed, "parameters": unseeded,
                                                 "repetition": repetition}).encode("utf-8")).hexdigest()
         full = {k: None for k in FACTOR_KEYS}
         full.update(factors, repetition=repetition, skin=skin or DEFAULT_SKIN, tints=";".join(tints),
-                    identity=identity, calibrate_intensity=s.calibrate_intensity)
-        return StimulusRequest(full, face, options, s.format, int(digest[:8], 16), identity, s.calibrate_intensity)
+                    identity=identity, calibrate_intensity=s.calibrate_intensity,
+                    motion="static" if timing is None else "dynamic", **(timing or {}))
+        return StimulusRequest(full, face, options, s.format, int(digest[:8], 16), identity, s.calibrate_intensity,
+                               motion=motion)
 
 
 def _crossed(block) -> Iterator[dict]:
@@ -228,6 +344,21 @@ def _crossed_look(block, identity: str) -> Iterator[dict]:
                             for mask in block.masks:
                                 yield {"identity": identity, "skin": skin, "tints": tints, "view": view,
                                        "light": light, "size": size, "background": background, "mask": mask}
+
+
+def _timings(block, face: FaceSpec) -> list[dict | None]:
+    """The motion levels of one face: ``None`` for the static level, then a dict of the timing factors per
+    dynamic combination (rise, apex, offset, easing; the last varies fastest). A face that does not move has the
+    static level only."""
+    motion = getattr(block, "motion", None) or ["static"]
+    out: list[dict | None] = []
+    for level in motion:
+        if level == "static":
+            out.append(None)
+        elif moves(face):
+            out += [{"rise_ms": r, "apex_ms": a, "offset_ms": o, "easing": e}
+                    for r in block.rise for a in block.apex for o in block.offset for e in block.easing]
+    return out
 
 
 def _factorial(block: FactorialBlock, path: tuple) -> Iterator[tuple[dict, FaceSpec, tuple]]:
@@ -347,9 +478,11 @@ def expand_with_sources(protocol) -> list[tuple[StimulusRequest, tuple]]:
         base = {"block": block.name, "design": block.design}
         for factors, face, where in _DESIGNS[type(block)](block, path):
             combos = [{}] if isinstance(block, ListBlock) else _crossed(block)
+            timings = _timings(block, face)
             for crossed in combos:
-                for rep in range(block.repetitions):
-                    out.append((maker.make({**base, **factors, **crossed}, face, rep), where))
+                for timing in timings:
+                    for rep in range(block.repetitions):
+                        out.append((maker.make({**base, **factors, **crossed}, face, rep, timing, block), where))
     return out
 
 

@@ -51,7 +51,9 @@ from ..colour.tints import REGIONS, tint_names
 from ..errors import FacsimError
 from ..facs.notation import DEFAULT_SCALE, canonical_token, parse_au
 from ..facs.recipes import RECIPE_SETS
+from ..facs.au_table import AU_TABLE
 from ..identity import identity_names
+from ..motion import FPS_RANGE, parse_easing
 from ..output.images import SAMPLE_TYPES, SET_FORMATS
 from ..render.camera import VIEWS
 from ..render.frame import MAX_TINTS, SAMPLES, SIZE_RANGE
@@ -85,6 +87,10 @@ __all__ = [
     "ResponsesSection",
     "RecruitmentSection",
     "AnalysisSection",
+    "MOTIONS",
+    "CLIP_FORMATS",
+    "TIMELINE_KEYS",
+    "TIMELINE_DEFAULTS",
     "fill_block",
     "fill_item",
     "canonical_au",
@@ -102,6 +108,17 @@ RESERVED_SECTIONS: dict[str, str] = {}
 
 FORMATS = tuple(SET_FORMATS)
 DTYPES = SAMPLE_TYPES
+#: The levels of the ``motion`` factor: a still image at the apex, or a clip.
+MOTIONS = ("static", "dynamic")
+#: The values of ``[stimuli].clip_format``: the extension of the clips of dynamic stimuli.
+CLIP_FORMATS = ("webm", "mp4", "mkv")
+#: The timeline keys of a block (and of ``[stimuli]``): given, they make the block's stimuli dynamic unless
+#: ``motion`` says otherwise.
+TIMELINE_KEYS = ("rise", "apex", "offset", "easing", "fps", "delays")
+#: What a dynamic block's timeline keys are when neither it nor ``[stimuli]`` gives them (``facsim animate``'s
+#: defaults: rise 500 ms, apex 1000 ms, offset 500 ms, the natural easing, 30 frames a second, no delays).
+TIMELINE_DEFAULTS = {"rise": [500], "apex": [1000], "offset": [500], "easing": ["natural"], "fps": 30, "delays": {}}
+_MAX_MS = 600_000  # ten minutes, as stimuli.motion.timing allows
 
 
 # -- names ---------------------------------------------------------------------------------------------------------
@@ -308,6 +325,54 @@ def _one_or_list(value: object) -> object:
     return [value] if isinstance(value, str) else value
 
 
+def _ms(value: object) -> int:
+    """A duration in whole milliseconds, 0..600000 (TOML integers only: ``200``, not ``200.0`` or ``"200"``)."""
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"a duration is a whole number of milliseconds (an integer >= 0), got {toml_type(value)} "
+                         f"({value!r})")
+    if not 0 <= value <= _MAX_MS:
+        raise ValueError(f"a duration lies in 0..{_MAX_MS} ms, got {value}")
+    return int(value)
+
+
+def _easing(value: object) -> str:
+    """An easing name (:data:`stimuli.motion.EASINGS`) in its canonical spelling: the name lower-case, the
+    sigmoid always with its slope (``sigmoid`` -> ``sigmoid:10``)."""
+    text = _name(value, "an easing")
+    try:
+        easing = parse_easing(text)
+    except (FacsimError, ValueError) as exc:
+        raise ValueError(str(exc)) from None
+    return f"sigmoid:{_number_text(easing.slope)}" if easing.name == "sigmoid" else easing.name
+
+
+def _fps(value: object) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"fps is a whole number of frames a second, got {toml_type(value)} ({value!r})")
+    if not FPS_RANGE[0] <= value <= FPS_RANGE[1]:
+        raise ValueError(f"fps lies in {FPS_RANGE[0]}..{FPS_RANGE[1]}, got {value}")
+    return int(value)
+
+
+def _delays(value: object) -> dict[str, int]:
+    """``{ "6" = 150 }``: AU code (a string of digits, as TOML keys are) -> delay in ms; stored with the codes
+    in their plain spelling (``"06"`` -> ``"6"``) and sorted by code."""
+    if not isinstance(value, dict):
+        raise ValueError(f"delays is a table of AU code -> ms (delays = {{ \"6\" = 150 }}), got {toml_type(value)}")
+    out: dict[int, int] = {}
+    for key, ms in value.items():
+        text = str(key).strip().upper().removeprefix("AU")
+        if not text.isdigit() or int(text) not in AU_TABLE:
+            raise ValueError(f"delays: {key!r} is not an AU code (a number of the AU table, e.g. \"6\")")
+        if int(text) in out:
+            raise ValueError(f"delays: AU{int(text)} is given twice")
+        try:
+            out[int(text)] = _ms(ms)
+        except ValueError as exc:
+            raise ValueError(f"delays: AU{int(text)}: {exc}") from None
+    return {str(code): out[code] for code in sorted(out)}
+
+
 RecipeSetName = Annotated[str, PlainValidator(_recipe_set)]
 ExpressionName = Annotated[str, PlainValidator(_expression)]
 ViewName = Annotated[str, PlainValidator(_view)]
@@ -326,9 +391,33 @@ BlockName = Annotated[str, Field(min_length=1, max_length=64)]
 Skin = Annotated[Optional[str], PlainValidator(_skin)]
 TintText = Annotated[str, PlainValidator(_tint)]
 Tints = Annotated[list[TintText], AfterValidator(_tint_combination)]
+Ms = Annotated[int, PlainValidator(_ms)]
+EasingName = Annotated[str, PlainValidator(_easing)]
+Motions = Annotated[list[Literal[MOTIONS]], Field(min_length=1), _unique()]
+MsLevels = Annotated[list[Ms], Field(min_length=1), _unique()]
+EasingLevels = Annotated[list[EasingName], Field(min_length=1), _unique()]
+Fps = Annotated[int, PlainValidator(_fps)]
+Delays = Annotated[dict[str, int], PlainValidator(_delays)]
 
 
-class _Crossed(_Model):
+class _Timed(_Model):
+    """The timeline keys of a block (see :class:`StimulusDefaults`): ``motion``, ``rise``, ``apex``, ``offset`` and
+    ``easing`` are level lists crossed with the block's other factors (for its dynamic stimuli), ``fps`` and
+    ``delays`` one value for the block. Omitted, each is the ``[stimuli]`` default, else
+    :data:`TIMELINE_DEFAULTS`; ``motion`` is ``["dynamic"]`` when some timeline key is given (in the block or
+    ``[stimuli]``), else ``["static"]``. After validation a block without a dynamic level holds ``None`` in
+    every timeline key but ``motion``."""
+
+    motion: Optional[Motions] = None
+    rise: Optional[MsLevels] = None
+    apex: Optional[MsLevels] = None
+    offset: Optional[MsLevels] = None
+    easing: Optional[EasingLevels] = None
+    fps: Optional[Fps] = None
+    delays: Optional[Delays] = None
+
+
+class _Crossed(_Timed):
     """Crossing factors shared by the factorial, domain-map and continuum designs: every face of the block is
     made at every combination of these levels. Omitted, each is the one-level list of the ``[stimuli]``
     default (``views = [view]`` ...)."""
@@ -419,9 +508,11 @@ class ListItem(_Model):
     identity: Optional[IdentityName] = None
 
 
-class ListBlock(_Model):
+class ListBlock(_Timed):
     """``design = "list"``: the stimuli of ``items`` (``[[stimuli.blocks.items]]``, at least one), in order,
-    each made ``repetitions`` times (default ``[stimuli].repetitions``)."""
+    each made ``repetitions`` times (default ``[stimuli].repetitions``); with timeline keys each item is crossed
+    with the block's motion and timing levels (expression and AU items only: a map point or a morph does not
+    move)."""
 
     design: Literal["list"]
     name: Optional[BlockName] = None
@@ -490,7 +581,20 @@ class StimulusDefaults(_Model):
     identity       face identity (``facsim identities list``)            ``base``
     calibrate_     scale AU weights per identity so an AU moves every    false
     intensity      face by the base face's relative amount
+    motion         levels ``static`` (the apex still) and ``dynamic``    see below
+                   (a clip)
+    rise, apex,    levels in whole ms (onset neutral -> apex, hold,      500, 1000, 500
+    offset         apex -> neutral; offset 0 ends the clip at the apex)
+    easing         levels: ``natural``, ``linear``, ``smoothstep``,      ``natural``
+                   ``sigmoid:SLOPE``
+    fps            frames a second of the clips, 1..120                  30
+    delays         per-AU onset delays in ms, ``{ "6" = 150 }``          none
+    clip_format    ``webm`` (VP9), ``mp4`` (H.264), ``mkv`` (FFV1)       ``webm``
     ============== ===================================================== ==============
+
+The timeline keys (``motion`` to ``delays``) are defaults of every block's own (:class:`_Timed`); ``motion``
+defaults to ``["dynamic"]`` when a timeline key is given anywhere a block inherits from, else ``["static"]``,
+so a protocol without them makes the still images it always made.
 
     PNG holds uint8 and uint16, TIFF all three, EXR float only. Each stimulus's seed is derived from ``seed``,
     its parameters and its repetition index (:mod:`stimuli.protocol.design`), so repetitions are distinct
@@ -518,6 +622,14 @@ class StimulusDefaults(_Model):
     tints: Tints = Field(default_factory=list)
     identity: IdentityName = "base"
     calibrate_intensity: bool = False
+    motion: Optional[Motions] = None
+    rise: Optional[MsLevels] = None
+    apex: Optional[MsLevels] = None
+    offset: Optional[MsLevels] = None
+    easing: Optional[EasingLevels] = None
+    fps: Optional[Fps] = None
+    delays: Optional[Delays] = None
+    clip_format: Literal[CLIP_FORMATS] = "webm"
 
 
 _CROSSED = (("views", "view"), ("lights", "light"), ("sizes", "size"), ("backgrounds", "background"),
@@ -540,7 +652,7 @@ def fill_block(block: BaseModel, defaults: StimulusDefaults, index: int) -> Base
     """A copy of ``block`` with every value it inherits filled in: ``name`` (``block1``, ``block2``... by
     position), ``repetitions``, the recipe sets and the crossing factors of the defaults (one-level lists), and
     its list items (:func:`fill_item`)."""
-    update: dict[str, Any] = {}
+    update: dict[str, Any] = _timeline_fill(block, defaults)
     if block.name is None:
         update["name"] = f"block{index + 1}"
     if block.repetitions is None:
@@ -554,6 +666,22 @@ def fill_block(block: BaseModel, defaults: StimulusDefaults, index: int) -> Base
             if getattr(block, plural) is None:
                 update[plural] = [getattr(defaults, singular)]
     return block.model_copy(update=update)
+
+
+def _timeline_fill(block: BaseModel, defaults: StimulusDefaults) -> dict[str, Any]:
+    """The timeline keys of ``block`` filled in (see :class:`_Timed`): every key ``None`` unless a level is
+    dynamic."""
+    given = any(getattr(block, k) is not None or getattr(defaults, k) is not None for k in TIMELINE_KEYS)
+    motion = block.motion or defaults.motion or (["dynamic"] if given else ["static"])
+    update: dict[str, Any] = {"motion": list(motion)}
+    for key in TIMELINE_KEYS:
+        if "dynamic" not in motion:
+            update[key] = None
+        else:
+            own, inherited = getattr(block, key), getattr(defaults, key)
+            value = own if own is not None else inherited if inherited is not None else TIMELINE_DEFAULTS[key]
+            update[key] = value.copy() if isinstance(value, (list, dict)) else value
+    return update
 
 
 class StimuliSection(StimulusDefaults):
@@ -620,15 +748,20 @@ class ProtocolModel(_Model):
 
         Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
         intensity calibration) are left out, so a protocol that uses none has the hash it had before they
-        existed."""
+        existed. So are the timeline keys of a protocol without dynamic stimuli (``motion = ["static"]``, the
+        others ``None``) and ``clip_format = "webm"``."""
         out = self.model_dump(mode="json", by_alias=True)
         stimuli = out["stimuli"]
-        _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False)
+        _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False, clip_format="webm",
+              motion=None, **_NO_TIMING)
         for block in stimuli["blocks"]:
-            _drop(block, skins=[None], tints=[[]], identities=["base"])
+            _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], **_NO_TIMING)
             for item in block.get("items", []):
                 _drop(item, skin=None, tints=[], identity="base")
         return out
+
+
+_NO_TIMING = {k: None for k in TIMELINE_KEYS}
 
 
 def _drop(table: dict, **absent: Any) -> None:

@@ -9,7 +9,8 @@ A stimulus-set folder holds::
     DIR/manifest.csv          the manifest as CSV (UTF-8, header row, no index column)
     DIR/manifest.parquet      the same table as Parquet (pyarrow), with the column types below
     DIR/images/<id>.<ext>     the images, named by their opaque id only (no condition in a name or URL)
-    DIR/sidecars/<id>.<ext>.json  a sidecar per image: its manifest row plus the full render record
+    DIR/clips/<id>.<ext>      the clips of dynamic stimuli (``webm``, ``mp4``, ``mkv``), named the same way
+    DIR/sidecars/<id>.<ext>.json  a sidecar per image or clip: its manifest row plus the full render record
 
 The sidecars, which name the condition, live outside ``images/``, so that folder can be served to
 participants as it is (the images' embedded metadata aside: see :mod:`stimuli.output.images`).
@@ -26,8 +27,9 @@ column               dtype     meaning
 ``id``               str       opaque stimulus id (``StimulusRequest.stimulus_id(rig, facsim)``); unique
 ``index``            int64     position of the stimulus in the protocol's expanded design (``expand``
                                order); rows are sorted by it, and shards keep the full design's numbers
-``file``             str       image path relative to ``DIR``, POSIX separators: ``images/<id>.<ext>``
-``format``           str       ``png``, ``tif`` or ``exr``
+``file``             str       file path relative to ``DIR``, POSIX separators: ``images/<id>.<ext>``, for
+                               a clip ``clips/<id>.<ext>``
+``format``           str       ``png``, ``tif`` or ``exr``; for a clip ``webm``, ``mp4`` or ``mkv``
 ``width``            int64     image width in pixels
 ``height``           int64     image height in pixels
 ``sha256``           str       SHA-256 of the image file's bytes (lower-case hex)
@@ -48,7 +50,15 @@ Column groups after the fixed columns, each named ``PREFIX.NAME``:
 
 * ``factor.<name>``: every factor of the design, its level for this image. Numbers stay numbers (int64 or
   float64), booleans bool, text str; a level that is a list or table is stored as compact JSON text; a
-  factor that does not apply to an image is empty. Order: the protocol's factor order.
+  factor that does not apply to an image is empty. Order: the protocol's factor order. ``factor.motion`` is
+  ``static`` or ``dynamic``; ``factor.rise_ms``, ``factor.apex_ms``, ``factor.offset_ms`` and ``factor.easing``
+  are a clip's timing (empty for a still).
+* ``clip.<figure>``: present when some stimulus of the set is a clip, empty for a still (:data:`CLIP_COLUMNS`):
+  ``clip.fps`` (Int64), ``clip.frames`` (Int64, frames in the file), ``clip.duration_ms`` (float64,
+  ``frames * 1000 / fps``: the last frame's display ends then), ``clip.codec`` (str: ``vp9``, ``h264``,
+  ``ffv1``), ``clip.apex_onset_ms`` (float64: when the last moving AU reaches its apex, ``max(delay +
+  rise)``) and ``clip.apex_end_ms`` (float64: when the offset starts). A clip's ``au.`` and ``shape.``
+  cells are its apex face's.
 * ``au.<code>``: the resolved AU weight, 0..1 (float64), for every AU with a non-zero weight in some image
   of the set (``au.12``, ``au.L14``); 0 where the image does not use it. Order: AU number, then side.
 * ``shape.<target>``: the resolved shape (blend-target) weight, 0..1 (float64), for every target of the
@@ -104,12 +114,16 @@ __all__ = [
     "read_manifest",
     "merge",
     "image_file",
+    "clip_file",
     "sidecar_file",
+    "CLIP_COLUMNS",
+    "CLIP_CODECS",
 ]
 
 CSV_NAME = "manifest.csv"
 PARQUET_NAME = "manifest.parquet"
 IMAGES_DIR = "images"
+CLIPS_DIR = "clips"
 SIDECARS_DIR = "sidecars"
 
 
@@ -148,8 +162,14 @@ FIXED_COLUMNS: tuple[Column, ...] = (
 )
 _FIXED = {c.name: c for c in FIXED_COLUMNS}
 
+#: The ``clip.`` columns, in table order, and their dtypes (nullable: a still's cells are empty).
+CLIP_COLUMNS: dict[str, str] = {"clip.fps": "Int64", "clip.frames": "Int64", "clip.duration_ms": "float64",
+                                "clip.codec": "str", "clip.apex_onset_ms": "float64", "clip.apex_end_ms": "float64"}
+#: Clip format -> the ``clip.codec`` cell.
+CLIP_CODECS = {"webm": "vp9", "mp4": "h264", "mkv": "ffv1"}
+
 #: Column groups after the fixed columns, in table order: prefix -> dtype ("infer" for factors and tints).
-PREFIXES: dict[str, str] = {"factor.": "infer", "au.": "float64", "shape.": "float64", "skin.": "infer",
+PREFIXES: dict[str, str] = {"factor.": "infer", "clip.": "infer", "au.": "float64", "shape.": "float64", "skin.": "infer",
                             "tint.": "infer", "version.": "str"}
 
 
@@ -161,6 +181,11 @@ def image_file(stimulus_id: str, image_format: str) -> str:
     if not re.fullmatch(r"[A-Za-z0-9_-]+", str(stimulus_id)):
         raise ManifestError(f"stimulus id {stimulus_id!r} is not a safe file name (letters, digits, _ and - only)")
     return f"{IMAGES_DIR}/{stimulus_id}.{image_format}"
+
+
+def clip_file(stimulus_id: str, clip_format: str) -> str:
+    """A clip's path relative to the set folder: ``clips/<id>.<ext>``."""
+    return CLIPS_DIR + image_file(stimulus_id, clip_format)[len(IMAGES_DIR):]
 
 
 def sidecar_file(file: str) -> str:
@@ -202,8 +227,13 @@ def _colour_figures(colour: Mapping) -> dict:
 
 
 def make_row(*, stimulus_id: str, index: int, image_format: str, factors: Mapping, record: Mapping,
-             target_names: Sequence[str], sha256: str, file_bytes: int, seed: int, protocol_hash: str) -> dict:
+             target_names: Sequence[str], sha256: str, file_bytes: int, seed: int, protocol_hash: str,
+             clip: Mapping | None = None) -> dict:
     """One manifest row (a flat dict) from a rendered image's record (:func:`stimuli.picture.render_image`).
+
+    For a clip, ``image_format`` is the clip's format and ``clip`` its figures: ``fps``, ``frames``,
+    ``duration_ms``, ``apex_onset_ms``, ``apex_end_ms`` (the ``clip.`` cells; ``clip.codec`` follows from the
+    format); ``record["face"]`` is then the apex face's record.
 
     ``record`` needs ``face`` (``au_weights``, ``shape_weights``, ``warnings``), ``render`` (``size``,
     ``msaa_samples``, ``view``, ``light``, ``background``, ``mask``, ``dtype``), ``rig.version`` and
@@ -214,7 +244,7 @@ def make_row(*, stimulus_id: str, index: int, image_format: str, factors: Mappin
     row = {
         "id": str(stimulus_id),
         "index": int(index),
-        "file": image_file(stimulus_id, image_format),
+        "file": image_file(stimulus_id, image_format) if clip is None else clip_file(stimulus_id, image_format),
         "format": str(image_format),
         "width": int(render["size"]),
         "height": int(render["size"]),
@@ -233,6 +263,10 @@ def make_row(*, stimulus_id: str, index: int, image_format: str, factors: Mappin
     }
     for name, level in factors.items():
         row[f"factor.{name}"] = _level(level)
+    if clip is not None:
+        row.update({"clip.fps": int(clip["fps"]), "clip.frames": int(clip["frames"]),
+                    "clip.duration_ms": float(clip["duration_ms"]), "clip.codec": CLIP_CODECS[str(image_format)],
+                    "clip.apex_onset_ms": float(clip["apex_onset_ms"]), "clip.apex_end_ms": float(clip["apex_end_ms"])})
     for code, w in face["au_weights"].items():
         row[f"au.{code}"] = float(w)
     shapes = face["shape_weights"]
@@ -276,6 +310,8 @@ def _column_order(columns: Iterable[str]) -> list[str]:
             group.sort(key=_au_key)
         elif prefix in ("skin.", "tint."):  # which figures exist depends on the rows: sorted, not first-seen
             group.sort()
+        elif prefix == "clip.":
+            group.sort(key=lambda c: (list(CLIP_COLUMNS).index(c) if c in CLIP_COLUMNS else len(CLIP_COLUMNS), c))
         order += group
     return order
 
@@ -290,6 +326,16 @@ def _infer(series: pd.Series) -> pd.Series:
         return series.astype("float64")
     return series.map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else
                       (v if isinstance(v, str) else json.dumps(v))).astype("str")
+
+
+def _clip_cells(series: pd.Series, dtype: str) -> pd.Series:
+    """A ``clip.`` column in its dtype, empty cells kept empty (``<NA>``, NaN or None)."""
+    if dtype == "str":
+        return series.map(lambda v: None if v is None or (isinstance(v, float) and math.isnan(v)) else
+                          str(v)).astype(object)
+    if dtype == "Int64":
+        return series.astype("float64").astype("Int64") if series.dtype == object else series.astype("Int64")
+    return series.astype(dtype)
 
 
 def normalise(frame: pd.DataFrame) -> pd.DataFrame:
@@ -318,8 +364,10 @@ def normalise(frame: pd.DataFrame) -> pd.DataFrame:
         elif group in ("au.", "shape."):
             if group == "shape." or used[col]:
                 columns[col] = w[col]
-        elif group in ("skin.", "tint.") and series.isna().all():
+        elif group in ("skin.", "tint.", "clip.") and series.isna().all():
             continue
+        elif group == "clip.":
+            columns[col] = _clip_cells(series, CLIP_COLUMNS.get(col, "str"))
         elif group == "version.":
             columns[col] = series.astype("str")
         else:
@@ -438,9 +486,10 @@ def read_manifest(path: "str | os.PathLike") -> pd.DataFrame:
             types = {c.name: c.dtype for c in FIXED_COLUMNS}
             header = pd.read_csv(p, nrows=0).columns
             types.update({c: PREFIXES[_group(c)] for c in header if _group(c) in ("au.", "shape.", "version.")})
+            types.update({c: ("object" if t == "str" else t) for c, t in CLIP_COLUMNS.items() if c in header})
             frame = pd.read_csv(p, dtype={c: t for c, t in types.items() if c in header},
                                 keep_default_na=False, na_values={c: [""] for c in header
-                                                                  if _group(c) in ("factor.", "skin.", "tint.")})
+                                                                  if _group(c) in ("factor.", "skin.", "tint.", "clip.")})
     except (OSError, ValueError) as exc:
         raise ManifestError(f"cannot read the manifest {str(p)!r}: {exc}") from exc
     return normalise(frame)

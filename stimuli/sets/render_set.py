@@ -27,6 +27,14 @@ How it stays consistent (the design in one paragraph):
    Temporary files left by a killed worker are removed by the next run; a lock file stops two runs from
    writing one folder at once.
 
+**Clips.** A dynamic request (``request.motion``, see :class:`stimuli.protocol.design.MotionSpec`) is drawn
+by :func:`stimuli.picture.clip.render_clip` with the worker's renderer into ``clips/<id>.<ext>`` (encoded into a
+hidden temporary file, moved into place when complete) and counts as complete, is resumed, sharded and
+recorded exactly as an image is; its sidecar (in ``sidecars/``, never beside the clip) holds its row and the
+clip's full record (the timeline, every frame's time and weights), and its row the ``clip.`` figures
+(:mod:`stimuli.sets.manifest`). The encoders run bit-exact and single-threaded per clip, so a clip rendered
+again has the same bytes.
+
 Workers: ``jobs=1`` renders in this process; ``jobs=N>1`` starts N processes from the ``spawn`` context, each
 with its own EGL context, ``OPENBLAS_NUM_THREADS=1`` (BLAS threads fight llvmpipe's on small machines) and
 ``LP_NUM_THREADS`` = cores / N (llvmpipe's rasterizer threads; unless set already).
@@ -59,7 +67,8 @@ from ..errors import FacsimError, OutputError
 from ..face import resolve
 from ..output.files import file_sha256, write_atomically
 from ..output.images import SET_FORMATS, sample_types
-from ..picture.image import render_image
+from ..picture.clip import render_clip
+from ..picture.image import picture_record, render_image
 from ..protocol.design import StimulusRequest
 from ..render.renderer import FaceRenderer
 from ..rig import DEFAULT_RIG_PATH, FaceRig
@@ -118,8 +127,8 @@ def parse_shard(text: "str | tuple[int, int] | None") -> tuple[int, int]:
 
 @dataclass(frozen=True)
 class Task:
-    """One image to render: its position in the design, id, file (relative to the set folder) and request
-    (with its resolved face)."""
+    """One image or clip to render: its position in the design, id, file (relative to the set folder) and
+    request (with its resolved face: a clip's apex)."""
 
     index: int
     id: str
@@ -254,6 +263,11 @@ def _resolved_requests(requests: Sequence[StimulusRequest], rig: FaceRig) -> lis
             if req.options.dtype not in sample_types(req.image_format):
                 raise ValueError(f"{req.image_format} cannot hold {req.options.dtype} samples; use "
                                  f"{' or '.join(sample_types(req.image_format))}")
+            if req.motion is not None:
+                if req.motion.clip_format not in _mf.CLIP_CODECS:
+                    raise ValueError(f"clip format must be {', '.join(_mf.CLIP_CODECS)}, got {req.motion.clip_format!r}")
+                if req.options.dtype != "uint8":
+                    raise ValueError(f"clips hold uint8 samples, got {req.options.dtype}")
         except (ValueError, FacsimError) as exc:
             problems.append(f"stimulus {index}: {exc}")
         if req.resolved is None or req.resolved.spec != req.face:  # unresolved, or its face was replaced since
@@ -338,7 +352,7 @@ def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: 
     todo, kept, rewrite = [], [], []
     for i in mine:
         sid, req = order[i], checked[i]
-        file = _mf.image_file(sid, req.image_format)
+        file = _stimulus_file(sid, req)
         row = old.get(sid)
         path = folder / file
         if (row is not None and row["file"] == file and path.is_file()
@@ -357,6 +371,13 @@ def plan_set(requests: Sequence, folder: "str | os.PathLike", *, protocol_hash: 
     stale_files = [name for sid in stale for name in (old[sid]["file"], _mf.sidecar_file(old[sid]["file"]))]
     return SetPlan(folder, todo, kept, len(order), len(mine), shard, protocol_hash, stale, rewrite, had, up_to_date,
                    hashes, stale_files)
+
+
+def _stimulus_file(sid: str, request: StimulusRequest) -> str:
+    """``images/<id>.<ext>``, or ``clips/<id>.<ext>`` for a dynamic request."""
+    if request.motion is None:
+        return _mf.image_file(sid, request.image_format)
+    return _mf.clip_file(sid, request.file_format)
 
 
 def _clean(row: dict) -> dict:
@@ -442,14 +463,28 @@ class _Renderer:
     def render(self, task: Task) -> dict:
         req = task.request
         path = self.folder / task.file
-        record = render_image(req.resolved, path, req.options, renderer=self._renderer(req))
+        renderer = self._renderer(req)
+        clip = None
+        if req.motion is None:
+            record = row_record = render_image(req.resolved, path, req.options, renderer=renderer)
+        else:
+            path.parent.mkdir(exist_ok=True)
+            m = req.motion
+            record = render_clip(req.timeline(), path, req.options, fps=m.fps, rig=renderer.rig,
+                                 calibration=req.calibration(self.rig), renderer=renderer, sidecar=False)
+            frames = len(record["frames"])
+            clip = {"fps": m.fps, "frames": frames, "duration_ms": frames * 1000 / m.fps,
+                    "apex_onset_ms": m.apex_onset_ms, "apex_end_ms": m.apex_end_ms}
+            # the row's AU and shape cells are the apex face's (a still's record has them)
+            row_record = {**record, "face": picture_record(req.resolved, renderer, req.options)["face"]}
         try:
             sha, size = file_sha256(path), path.stat().st_size
         except OSError as exc:
             raise OutputError(f"cannot read back {str(path)!r}: {exc.strerror or exc}") from exc
-        row = _mf.make_row(stimulus_id=task.id, index=task.index, image_format=req.image_format,
-                           factors=req.factors, record=record, target_names=self.rig.target_names,
-                           sha256=sha, file_bytes=size, seed=req.seed, protocol_hash=self.protocol_hash)
+        row = _mf.make_row(stimulus_id=task.id, index=task.index, image_format=req.file_format,
+                           factors=req.factors, record=row_record, target_names=self.rig.target_names,
+                           sha256=sha, file_bytes=size, seed=req.seed, protocol_hash=self.protocol_hash,
+                           clip=clip)
         _write_text_atomic(self.folder / _mf.sidecar_file(task.file), _sidecar_text(row, record))
         return row
 
@@ -554,7 +589,7 @@ def _manifest_stamp(folder: Path) -> tuple:
 
 def _remove_temporaries(folder: Path) -> int:
     n = 0
-    for d in (folder, folder / _mf.IMAGES_DIR, folder / _mf.SIDECARS_DIR):
+    for d in (folder, folder / _mf.IMAGES_DIR, folder / _mf.CLIPS_DIR, folder / _mf.SIDECARS_DIR):
         for p in d.iterdir() if d.is_dir() else ():
             if _TEMP_PATTERN.match(p.name) and p.is_file():
                 try:
