@@ -18,7 +18,7 @@ PROTOCOLS = ROOT / "protocols"
 
 # the counts that each file's header comment and protocols/README.md state
 COUNTS = {"alkawaz2015.toml": 21, "emfacs-basic6.toml": 38, "continua.toml": 28, "domain-map.toml": 25,
-          "skin-tint.toml": 78}
+          "skin-tint.toml": 78, "dynamic-rise.toml": 24}
 
 
 def test_the_shipped_protocols_are_these():

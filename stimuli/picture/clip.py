@@ -2,7 +2,8 @@
 
 :func:`render_clip` checks the output and the options, samples the :class:`~stimuli.motion.Timeline` at
 ``t_k = k / fps`` exactly, resolves each frame's face (the record of every frame's time and weights is made
-first, cheaply, so the container's tags can hold it), then draws the frames with one
+once the first frame is drawn, before it is encoded, so the container's tags can hold it and its render
+settings are this clip's), then draws the frames with one
 :class:`~stimuli.render.renderer.FaceRenderer` (one GL context) through :func:`~stimuli.picture.image.render_pixels`,
 the function ``facsim render`` uses, and hands each to a :class:`~stimuli.output.clips.ClipWriter`. Bad input
 fails before any rendering; a failure leaves no file.
@@ -108,10 +109,15 @@ def render_clip(timeline: Timeline, output: "str | Path", options: RenderOptions
     r = renderer or FaceRenderer(rig, size=options.size, samples=options.samples, view=options.view,
                                  light=options.light, background=options.background)
     try:
+        frames = timeline.frames(fps, rig, calibration=calibration)
+        # the first frame is drawn before the record is made: the record's render settings (the appearance
+        # the skin was calibrated to, the wrinkle weights) are then this clip's, never those a reused
+        # renderer was left with by an earlier picture, so the same clip has the same record and bytes
+        first, _ = render_pixels(next(frames).face, options, r)
         record = clip_record(timeline, fps, rig, options, r, calibration=calibration)
         with ClipWriter(path, fps, (r.size, r.size), alpha=alpha) as writer:
-            for frame, row in zip(timeline.frames(fps, rig, calibration=calibration), record["frames"]):
-                img, _ = render_pixels(frame.face, options, r)
+            for i, row in enumerate(record["frames"]):
+                img = first if i == 0 else render_pixels(next(frames).face, options, r)[0]
                 writer.write(img, premultiplied=transparent, clip_metadata=record,
                              record={**{k: v for k, v in record.items() if k != "frames"}, "frame": row})
             writer.finish(record, sidecar=sidecar)
