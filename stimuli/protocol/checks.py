@@ -42,7 +42,6 @@ from .schema import (
     DomainMapBlock,
     FactorialBlock,
     ListBlock,
-    TIMELINE_KEYS,
     StimulusDefaults,
     did_you_mean,
     fill_block,
@@ -166,13 +165,14 @@ def _motion_rules(block, filled, defaults: StimulusDefaults, path: tuple) -> lis
     """The timeline keys of one block: where they apply, and what a clip can hold."""
     issues: list[Issue] = []
     motion = filled.motion
-    given = [k for k in TIMELINE_KEYS if getattr(block, k) is not None]
+    written = block.timeline_keys_written()
+    given = [k for k in written if k != "motion"]
     if "dynamic" not in motion:
         for key in given:
             issues.append((path + (key,), f"{key} applies to dynamic stimuli, and this block's motion is "
                                           f"{motion!r}; add \"dynamic\" to motion or remove {key}"))
         return issues
-    where = path + ("motion",) if block.motion is not None else path + (given[0],) if given else path
+    where = path + (written[0],) if written else path
     if isinstance(filled, (DomainMapBlock, ContinuumBlock)):
         issues.append((where, f"a {filled.design} block cannot make dynamic stimuli (its faces do not move in "
                               "this version: use a factorial or list block); give it motion = [\"static\"]"))

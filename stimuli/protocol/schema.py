@@ -41,6 +41,7 @@ from pydantic import (
     ConfigDict,
     Field,
     PlainValidator,
+    PrivateAttr,
     ValidationInfo,
     model_validator,
 )
@@ -415,6 +416,16 @@ class _Timed(_Model):
     easing: Optional[EasingLevels] = None
     fps: Optional[Fps] = None
     delays: Optional[Delays] = None
+    # the timeline keys written in the block itself (set when it is filled): the checks name them
+    _written: Optional[frozenset] = PrivateAttr(default=None)
+
+    def timeline_keys_written(self) -> tuple[str, ...]:
+        """The timeline keys (``motion`` first) written in this block, not inherited, in :data:`TIMELINE_KEYS`
+        order."""
+        written = self._written
+        if written is None:
+            written = frozenset(k for k in ("motion", *TIMELINE_KEYS) if getattr(self, k) is not None)
+        return tuple(k for k in ("motion", *TIMELINE_KEYS) if k in written)
 
 
 class _Crossed(_Timed):
@@ -665,7 +676,10 @@ def fill_block(block: BaseModel, defaults: StimulusDefaults, index: int) -> Base
         for plural, singular in _CROSSED:
             if getattr(block, plural) is None:
                 update[plural] = [getattr(defaults, singular)]
-    return block.model_copy(update=update)
+    written = block.timeline_keys_written()
+    block = block.model_copy(update=update)
+    block._written = frozenset(written)
+    return block
 
 
 def _timeline_fill(block: BaseModel, defaults: StimulusDefaults) -> dict[str, Any]:
@@ -748,12 +762,13 @@ class ProtocolModel(_Model):
 
         Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
         intensity calibration) are left out, so a protocol that uses none has the hash it had before they
-        existed. So are the timeline keys of a protocol without dynamic stimuli (``motion = ["static"]``, the
-        others ``None``) and ``clip_format = "webm"``."""
+        existed. So are the timeline keys of a block without dynamic stimuli (``motion = ["static"]``, the
+        others ``None``), those of ``[stimuli]`` (the blocks hold them filled in) and ``clip_format = "webm"``."""
         out = self.model_dump(mode="json", by_alias=True)
         stimuli = out["stimuli"]
-        _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False, clip_format="webm",
-              motion=None, **_NO_TIMING)
+        _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False, clip_format="webm")
+        for key in ("motion", *TIMELINE_KEYS):  # every block holds them filled in: the defaults say nothing more
+            stimuli.pop(key, None)
         for block in stimuli["blocks"]:
             _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], **_NO_TIMING)
             for item in block.get("items", []):
