@@ -1,6 +1,6 @@
 """Dynamic stimuli in a stimulus set, with the real renderer and encoders: static stills and clips from one
 protocol, clips decoded with PyAV, the apex still equal to the clip's apex frames (lossless FFV1), resume after
-an interrupted run, shards and two workers byte for byte, the same WebM bytes on a rerun."""
+an interrupted run, shards and two workers byte for byte, the same WebM bytes on a rerun, merge and preview."""
 
 from __future__ import annotations
 
@@ -9,6 +9,8 @@ import io
 import json
 import os
 import signal
+import subprocess
+import sys
 
 import numpy as np
 import pandas.testing as pdt
@@ -18,6 +20,7 @@ from stimuli.output.clips import read_clip
 from stimuli.output.images import read_image
 from stimuli.protocol import expand, load_protocol
 from stimuli.sets import manifest as mf
+from stimuli.sets.preview import make_preview
 from stimuli.sets.progress import Progress
 from stimuli.sets.render_set import render_set
 
@@ -54,6 +57,16 @@ def reference(tmp_path_factory):
     requests, digest = load(tmp)
     result = render_set(requests, tmp / "set", protocol_hash=digest, jobs=1, progress=False)
     return requests, digest, tmp / "set", result
+
+
+@pytest.fixture(scope="module")
+def shards(reference, tmp_path_factory):
+    """The design rendered in two shards."""
+    requests, digest, _, _ = reference
+    tmp = tmp_path_factory.mktemp("shards")
+    for i in range(2):
+        render_set(requests, tmp / f"part{i}", protocol_hash=digest, shard=f"{i}/2", progress=False)
+    return [tmp / f"part{i}" for i in range(2)]
 
 
 def files(folder):
@@ -139,14 +152,11 @@ def test_an_interrupted_run_resumes_to_the_same_set(reference, tmp_path):
     assert files(out) == files(folder)
 
 
-def test_shards_and_workers_give_the_same_set(reference, tmp_path):
+def test_shards_and_workers_give_the_same_set(reference, shards, tmp_path):
     requests, digest, folder, _ = reference
-    frames = []
-    for i in range(2):
-        render_set(requests, tmp_path / f"part{i}", protocol_hash=digest, shard=f"{i}/2", progress=False)
-        frames.append(mf.read_manifest(tmp_path / f"part{i}"))
-    pdt.assert_frame_equal(mf.merge(frames), mf.read_manifest(folder))
-    merged = {**files(tmp_path / "part0"), **files(tmp_path / "part1")}
+    pdt.assert_frame_equal(mf.merge([mf.read_manifest(p) for p in shards]), mf.read_manifest(folder))
+    assert [len(mf.read_manifest(p)) for p in shards] == [3, 2]
+    merged = {**files(shards[0]), **files(shards[1])}
     assert merged == files(folder)
     two = render_set(requests, tmp_path / "two", protocol_hash=digest, jobs=2, progress=False)
     assert two.n_rendered == 5 and files(tmp_path / "two") == files(folder)
@@ -163,3 +173,15 @@ def test_webm_clips_have_the_same_bytes_on_a_rerun(tmp_path):
     assert files(tmp_path / "a") == files(tmp_path / "b")
     decoded, _, _ = read_clip(tmp_path / "a" / frame["file"][0])
     assert len(decoded) == frame["clip.frames"][0] == 4  # 0, 100, 200, 300 ms
+
+
+def test_merge_and_preview_take_clips(reference, shards, tmp_path):
+    _, _, folder, _ = reference
+    done = subprocess.run([sys.executable, "-m", "facsim", "manifest", "merge", *map(str, shards),
+                           "-o", str(tmp_path / "merged")], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert files(tmp_path / "merged") == files(folder)
+    out, n = make_preview(folder, tmp_path / "sheet.png", by=["motion"])
+    assert n == 5 and out.is_file()
+    page, _ = make_preview(folder, tmp_path / "sheet.html")
+    assert page.read_text().count("<video ") == 2

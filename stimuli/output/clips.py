@@ -28,8 +28,9 @@ for a frame folder ``clip.json`` inside it) and, where the container has tags, t
 tag as one JSON object (WebM, Matroska and MP4; APNG and GIF have none FFmpeg writes). Frame times: frame
 ``k`` has ``pts = k`` in a time base of ``1/fps`` where the container keeps it (MP4, APNG); Matroska and WebM
 store times in whole milliseconds, so there a decoded time is ``k/fps`` rounded to the millisecond. The exact
-times are in the record. The encoders run bit-exact (no version or date strings, fixed segment ids), so the
-same frames give the same bytes.
+times are in the record. The encoders run bit-exact (no version or date strings, fixed segment ids) with a
+fixed number of threads (VP9 and H.264 bytes depend on it; by default they take one per core), so the same
+frames give the same bytes on any machine.
 """
 
 from __future__ import annotations
@@ -71,14 +72,20 @@ class ClipFormat:
     muxer_options: tuple = ()
 
 
+# encoder threads, fixed: libvpx and libx264 choose their threads by the machine's cores when left to
+# themselves, and their bytes depend on the thread count (VP9 at 512 px: 1 thread differs from 2, 4, 8, 16;
+# H.264 differs between every count), so a fixed count gives the same bytes on every machine
+_THREADS = "4"
+
 #: extension -> format (``""``: a folder of PNG frames).
 CLIP_FORMATS: dict[str, ClipFormat] = {
     # no alpha in WebM: libvpx writes it (alpha_mode 1), but PyAV's decoders give it back opaque, so it could
     # not be checked here
     ".webm": ClipFormat("webm", "libvpx-vp9", "yuv420p", None, False, True,
-                        (("crf", "18"), ("b", "0"), ("deadline", "realtime"), ("cpu-used", "8"), ("row-mt", "1"))),
+                        (("crf", "18"), ("b", "0"), ("deadline", "realtime"), ("cpu-used", "8"), ("row-mt", "1"),
+                         ("threads", _THREADS))),
     ".mp4": ClipFormat("mp4", "libx264", "yuv420p", None, False, True,
-                       (("crf", "18"), ("preset", "fast")), (("movflags", "+faststart"),)),
+                       (("crf", "18"), ("preset", "fast"), ("threads", _THREADS)), (("movflags", "+faststart"),)),
     ".mkv": ClipFormat("matroska", "ffv1", "bgr0", "bgra", True, True, (("level", "3"), ("g", "1"))),
     ".apng": ClipFormat("apng", "apng", "rgb24", "rgba", True, False, (("compression_level", "1"),), (("plays", "0"),)),
     ".gif": ClipFormat("gif", "gif", "pal8", None, False, False, (), (("loop", "0"),)),

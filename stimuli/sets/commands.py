@@ -226,6 +226,8 @@ def _place(src: Path, dst: Path) -> None:
     """Put a copy of ``src`` at ``dst`` atomically (a hard link when both are on one file system)."""
     if dst.exists() and os.path.samefile(src, dst):
         return
+    dst.parent.mkdir(exist_ok=True)  # clips/ exists only in a set that has clips
+
     def put(tmp: Path) -> None:
         try:
             os.link(src, tmp)

@@ -9,7 +9,9 @@ named in ``by`` (a section per combination of their levels, in design order), an
 * an HTML page with the same sections, whose tiles show the set's own image files (linked relative to the
   page, so it is read beside the set) with the same captions.
 
-Images are read with :func:`~stimuli.output.images.read_image`, decoded to linear light, composited over a
+Images are read with :func:`~stimuli.output.images.read_image` (a clip's tile is its frame farthest from
+the first, the apex, decoded with :func:`~stimuli.output.clips.read_clip`; the page plays the clip), decoded
+to linear light, composited over a
 light grey (a transparent background stays visible against the white page) and resized with OpenImageIO
 (aspect kept). Nothing is written unless every listed image reads.
 """
@@ -94,12 +96,30 @@ def preview_sections(frame, by: Sequence[str] = ()) -> list[Section]:
             for key, tiles in sections.items()]
 
 
+_CLIP_SUFFIXES = (".webm", ".mp4", ".mkv")
+
+
+def _clip_apex(path: Path) -> np.ndarray:
+    """A clip's frame farthest from its first (the apex of a face moving from neutral), ``(h, w, 3)`` uint8."""
+    from ..output.clips import read_clip
+
+    try:
+        frames, _, _ = read_clip(path)
+    except Exception as exc:  # PyAV's decoding errors: a damaged or foreign file
+        raise OSError(f"cannot decode the clip: {exc}") from exc
+    if not frames:
+        raise OSError("the clip has no frames")
+    first = frames[0].astype(np.int16)
+    return max(frames, key=lambda f: int(np.abs(f.astype(np.int16) - first).sum()))
+
+
 def picture(path: Path, tile: int) -> np.ndarray:
-    """The image at ``path`` as opaque linear RGB ``(h, w, 3)`` float32 fitted into ``tile`` x ``tile``."""
+    """The image at ``path`` as opaque linear RGB ``(h, w, 3)`` float32 fitted into ``tile`` x ``tile``; for a
+    clip (``.webm``, ``.mp4``, ``.mkv``) its frame farthest from the first, the apex."""
     import OpenImageIO as oiio
 
     try:
-        pixels, _ = read_image(path)
+        pixels = _clip_apex(path) if path.suffix.lower() in _CLIP_SUFFIXES else read_image(path)[0]
     except OSError as exc:
         raise OutputError(f"cannot read the set's image {str(path)!r}: {exc}") from exc
     values = pixels.astype(np.float32)
@@ -168,15 +188,17 @@ def _page(folder: Path, out: Path, title: str, sections: list[Section], tile: in
     parts = [f"<!doctype html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(title)}</title>"
              "<style>body{font:14px system-ui,sans-serif;margin:1.5em}h2{font-size:1.1em;border-bottom:1px solid #ccc}"
              f"figure{{display:inline-block;margin:0 8px 12px 0;width:{tile}px;vertical-align:top}}"
-             f"img{{width:{tile}px;height:{tile}px;object-fit:contain;background:#ccc}}"
+             f"img,video{{width:{tile}px;height:{tile}px;object-fit:contain;background:#ccc}}"
              "figcaption{font-size:11px;color:#555;overflow-wrap:anywhere}code{color:#000}</style></head><body>",
              f"<h1>{html.escape(title)}</h1>"]
     for section in sections:
         parts.append(f"<h2>{html.escape(section.title)} ({len(section.tiles)})</h2>")
         for t in section.tiles:
             src = html.escape((base / t.file).as_posix(), quote=True)
-            parts.append(f"<figure><a href=\"{src}\"><img src=\"{src}\" alt=\"{html.escape(t.id)}\" "
-                         f"loading=\"lazy\"></a><figcaption><code>{html.escape(t.id)}</code><br>"
+            media = (f"<video src=\"{src}\" muted loop autoplay playsinline></video>"
+                     if Path(t.file).suffix.lower() in _CLIP_SUFFIXES else
+                     f"<img src=\"{src}\" alt=\"{html.escape(t.id)}\" loading=\"lazy\">")
+            parts.append(f"<figure><a href=\"{src}\">{media}</a><figcaption><code>{html.escape(t.id)}</code><br>"
                          f"{'<br>'.join(html.escape(c) for c in t.caption)}</figcaption></figure>")
     parts.append("</body></html>\n")
     return "".join(parts)

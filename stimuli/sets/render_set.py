@@ -32,7 +32,7 @@ by :func:`stimuli.picture.clip.render_clip` with the worker's renderer into ``cl
 hidden temporary file, moved into place when complete) and counts as complete, is resumed, sharded and
 recorded exactly as an image is; its sidecar (in ``sidecars/``, never beside the clip) holds its row and the
 clip's full record (the timeline, every frame's time and weights), and its row the ``clip.`` figures
-(:mod:`stimuli.sets.manifest`). The encoders run bit-exact and single-threaded per clip, so a clip rendered
+(:mod:`stimuli.sets.manifest`). The encoders run bit-exact with a fixed thread count, so a clip rendered
 again has the same bytes.
 
 Workers: ``jobs=1`` renders in this process; ``jobs=N>1`` starts N processes from the ``spawn`` context, each
