@@ -92,6 +92,9 @@ def test_one_protocol_makes_stills_and_clips(reference):
     assert clips["clip.apex_onset_ms"].tolist() == [200.0, 100.0]
     assert clips["clip.apex_end_ms"].tolist() == [300.0, 200.0]
     assert clips["clip.fps"].tolist() == [10, 10]
+    csv = mf.read_manifest(folder / mf.CSV_NAME)  # the CSV gives the clip columns the same types
+    cols = [c for c in frame.columns if c.startswith("clip.")]
+    pdt.assert_frame_equal(csv[cols], frame[cols])
     for r in clips.to_dict("records"):
         data = (folder / r["file"]).read_bytes()
         assert hashlib.sha256(data).hexdigest() == r["sha256"] and len(data) == r["file_bytes"]
