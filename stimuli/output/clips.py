@@ -28,8 +28,9 @@ for a frame folder ``clip.json`` inside it) and, where the container has tags, t
 tag as one JSON object (WebM, Matroska and MP4; APNG and GIF have none FFmpeg writes). Frame times: frame
 ``k`` has ``pts = k`` in a time base of ``1/fps`` where the container keeps it (MP4, APNG); Matroska and WebM
 store times in whole milliseconds, so there a decoded time is ``k/fps`` rounded to the millisecond. The exact
-times are in the record. The encoders run bit-exact (no version or date strings, fixed segment ids), so the
-same frames give the same bytes.
+times are in the record. The encoders run bit-exact (no version or date strings, fixed segment ids) with a
+fixed number of threads (VP9 and H.264 bytes depend on it; by default they take one per core), so the same
+frames give the same bytes on any machine.
 """
 
 from __future__ import annotations
@@ -71,14 +72,20 @@ class ClipFormat:
     muxer_options: tuple = ()
 
 
+# encoder threads, fixed: libvpx and libx264 choose their threads by the machine's cores when left to
+# themselves, and their bytes depend on the thread count (VP9 at 512 px: 1 thread differs from 2, 4, 8, 16;
+# H.264 differs between every count), so a fixed count gives the same bytes on every machine
+_THREADS = "4"
+
 #: extension -> format (``""``: a folder of PNG frames).
 CLIP_FORMATS: dict[str, ClipFormat] = {
     # no alpha in WebM: libvpx writes it (alpha_mode 1), but PyAV's decoders give it back opaque, so it could
     # not be checked here
     ".webm": ClipFormat("webm", "libvpx-vp9", "yuv420p", None, False, True,
-                        (("crf", "18"), ("b", "0"), ("deadline", "realtime"), ("cpu-used", "8"), ("row-mt", "1"))),
+                        (("crf", "18"), ("b", "0"), ("deadline", "realtime"), ("cpu-used", "8"), ("row-mt", "1"),
+                         ("threads", _THREADS))),
     ".mp4": ClipFormat("mp4", "libx264", "yuv420p", None, False, True,
-                       (("crf", "18"), ("preset", "fast")), (("movflags", "+faststart"),)),
+                       (("crf", "18"), ("preset", "fast"), ("threads", _THREADS)), (("movflags", "+faststart"),)),
     ".mkv": ClipFormat("matroska", "ffv1", "bgr0", "bgra", True, True, (("level", "3"), ("g", "1"))),
     ".apng": ClipFormat("apng", "apng", "rgb24", "rgba", True, False, (("compression_level", "1"),), (("plays", "0"),)),
     ".gif": ClipFormat("gif", "gif", "pal8", None, False, False, (), (("loop", "0"),)),
@@ -181,7 +188,8 @@ class ClipWriter:
             raise OutputError(f"--size: {self.path.suffix} clips need an even width and height, got "
                               f"{self.size[0]}x{self.size[1]}")
         self.frames = 0
-        self._tmp = self.path.with_name(f".{self.path.name}.{os.urandom(8).hex()}.tmp")
+        # 32 hex digits: the pattern a stimulus set removes after a kill (stimuli.sets.render_set)
+        self._tmp = self.path.with_name(f".{self.path.name}.{os.urandom(16).hex()}.tmp")
         self._container = self._stream = None
         self._done = False
         self.threaded = bool(threaded)
@@ -307,11 +315,12 @@ class ClipWriter:
         except av.FFmpegError as exc:
             raise OutputError(f"encoding frame {index} of {str(self.path)!r} failed: {exc}") from exc
 
-    def finish(self, record: dict) -> Path:
+    def finish(self, record: dict, *, sidecar: bool = True) -> Path:
         """Flush the encoder, write the sidecar record and move both into place; returns the clip's path.
 
-        Raises :class:`~stimuli.errors.OutputError` when no frame was written or a write fails (nothing is
-        left behind)."""
+        ``sidecar=False`` writes no sidecar beside a clip file (a stimulus set keeps its records in its own
+        folder); a frame folder always holds its record. Raises :class:`~stimuli.errors.OutputError` when no
+        frame was written or a write fails (nothing is left behind)."""
         self._stop_worker()
         self._raise_worker_error()
         if self.frames == 0:
@@ -327,15 +336,18 @@ class ClipWriter:
                 except av.FFmpegError as exc:
                     raise OutputError(f"finishing {str(self.path)!r} failed: {exc}") from exc
                 self._container = None
-                side = sidecar_path(self.path)
-                side_tmp = side.with_name(f".{side.name}.{os.urandom(8).hex()}.tmp")
-                side_tmp.write_text(text, encoding="ascii")
-                try:
+                if not sidecar:
                     os.replace(self._tmp, self.path)
-                    os.replace(side_tmp, side)
-                finally:
-                    if side_tmp.exists():
-                        side_tmp.unlink()
+                else:
+                    side = sidecar_path(self.path)
+                    side_tmp = side.with_name(f".{side.name}.{os.urandom(16).hex()}.tmp")
+                    side_tmp.write_text(text, encoding="ascii")
+                    try:
+                        os.replace(self._tmp, self.path)
+                        os.replace(side_tmp, side)
+                    finally:
+                        if side_tmp.exists():
+                            side_tmp.unlink()
             else:
                 (self._tmp / _FOLDER_RECORD).write_text(text, encoding="ascii")
                 if self.path.exists():
