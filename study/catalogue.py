@@ -1,18 +1,22 @@
-"""The stimulus set as participants may see it: metadata-free copies of its images under opaque URLs.
+"""The stimulus set as participants may see it: metadata-free copies of its images and clips under opaque URLs.
 
 A rendered PNG embeds its whole render record (expression, intensity, AUs, skin: the condition) in text
 chunks (:mod:`stimuli.output.images`), and its file name is the stimulus id, which the manifest maps to the
 condition. Neither may reach a participant. :meth:`Catalogue.build` therefore
 
 1. reads the set's manifest (:func:`stimuli.sets.manifest.read_manifest`) and checks that it comes from one
-   protocol and holds PNG images (browsers show neither TIFF nor EXR);
-2. checks every image against the manifest's SHA-256 (a missing or changed file is an error naming it);
+   protocol and holds PNG images or WebM / MP4 clips (:data:`SERVED_FORMATS`: browsers show neither TIFF nor
+   EXR, nor play FFV1);
+2. checks every file against the manifest's SHA-256 (a missing or changed file is an error naming it);
 3. writes a copy of each image with every ancillary chunk removed but the colour ones (kept: ``IHDR``,
    ``PLTE``, ``IDAT``, ``IEND``, ``sRGB``, ``gAMA``, ``cHRM``, ``iCCP``, ``tRNS``; dropped: ``tEXt``, ``zTXt``,
-   ``iTXt``, ``tIME``, ``eXIf`` and every other chunk), so it decodes to the same pixels, named
-   ``<sha256 of its bytes>.png`` in the cache folder (atomic writes; a copy already there is reused);
-4. makes a mask for backward masking: the pixels of the set's first neutral face (or of its first image)
-   cut into a 16 x 16 grid of blocks and shuffled with a fixed seed, written the same way.
+   ``iTXt``, ``tIME``, ``eXIf`` and every other chunk), so it decodes to the same pixels, and of each clip
+   remuxed without its container's and streams' tags (the ``comment`` tag holds the render record; the coded
+   frames and their colour description are copied as they are, :func:`strip_clip`), named
+   ``<sha256 of its bytes>.<ext>`` in the cache folder (atomic writes; a copy already there is reused);
+4. makes a mask for backward masking: the pixels of the set's first neutral face (or of its first image, or
+   of its first clip's first frame) cut into a 16 x 16 grid of blocks and shuffled with a fixed seed, written
+   as a PNG the same way.
 
 The work of steps 2 to 4 is done once per set: the cache folder keeps an index (:data:`INDEX_NAME`) of what it
 was done for (the manifest's and each image's size and modification time, the mask seed, the served copies'
@@ -21,8 +25,8 @@ without reading an image; the manifest itself is then read on first use (:attr:`
 start. A set changed in place (re-rendered, an image replaced) no longer matches, and is checked and copied
 again in full.
 
-A stimulus's URL is ``/stimuli/<sha256>.png``: a content hash, which says nothing about the face but what
-its pixels show. :meth:`Catalogue.path` maps a digest back to the served file, for exact 64-hex digests of
+A stimulus's URL is ``/stimuli/<sha256>.png`` (a clip's ``.webm`` or ``.mp4``): a content hash, which says
+nothing about the face but what its pixels show. :meth:`Catalogue.path` maps a digest back to the served file, for exact 64-hex digests of
 this catalogue only (so no request can name another file).
 
 >>> catalogue = Catalogue.build("stimuli-out", "study-data/stimuli")     # doctest: +SKIP
@@ -52,27 +56,35 @@ from stimuli.sets.manifest import ManifestError, read_manifest
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Catalogue", "CatalogueError", "URL_PREFIX", "KEPT_CHUNKS", "strip_png", "MASK_GRID", "INDEX_NAME"]
+__all__ = ["Catalogue", "CatalogueError", "URL_PREFIX", "KEPT_CHUNKS", "strip_png", "strip_clip", "MASK_GRID",
+           "INDEX_NAME", "SERVED_FORMATS", "CLIP_FORMATS", "MEDIA_TYPES"]
 
-#: Where the server serves the catalogue's files: ``URL_PREFIX + digest + ".png"``.
+#: Where the server serves the catalogue's files: ``URL_PREFIX + digest + "." + format``.
 URL_PREFIX = "/stimuli/"
+#: The manifest formats a served set may hold: PNG images and the clips browsers play.
+SERVED_FORMATS = ("png", "webm", "mp4")
+#: The clip formats among them: format -> the PyAV (FFmpeg) muxer that writes the served copy.
+CLIP_FORMATS = {"webm": "webm", "mp4": "mp4"}
+#: The media type each served format goes out with.
+MEDIA_TYPES = {"png": "image/png", "webm": "video/webm", "mp4": "video/mp4"}
 #: PNG chunks a served copy keeps: the critical ones and those that say how to show the colours.
 KEPT_CHUNKS = frozenset({b"IHDR", b"PLTE", b"IDAT", b"IEND", b"sRGB", b"gAMA", b"cHRM", b"iCCP", b"tRNS"})
 #: The mask cuts the image into MASK_GRID x MASK_GRID blocks and shuffles them.
 MASK_GRID = 16
 #: The cache folder's index of the set its copies were made from (JSON).
 INDEX_NAME = "catalogue-index.json"
-_INDEX_VERSION = 1
+_INDEX_VERSION = 2
 _MANIFEST_FILES = ("manifest.parquet", "manifest.csv")
 
+_UNSERVED_CLIPS = ("mkv", "apng", "gif")  # FFV1 in Matroska; the previews
 _SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _DIGEST = re.compile(r"^[0-9a-f]{64}$")
 _COLOUR_CHUNKS = (b"sRGB", b"gAMA", b"cHRM", b"iCCP")
 
 
 class CatalogueError(FacsimError):
-    """A stimulus set cannot be served: no manifest, a missing or changed image, a format browsers cannot
-    show, images from several protocols, a malformed PNG, an unwritable cache folder."""
+    """A stimulus set cannot be served: no manifest, a missing or changed image or clip, a format browsers
+    cannot show, stimuli from several protocols, a malformed PNG or clip, an unwritable cache folder."""
 
 
 # ------------------------------------------------------------------------------------------------- PNG chunks
@@ -121,6 +133,55 @@ def strip_png(data: bytes, name: str = "the image") -> bytes:
     return b"".join(parts)
 
 
+def strip_clip(data: bytes, fmt: str, name: str = "the clip") -> bytes:
+    """Clip ``data`` (``fmt``: a key of :data:`CLIP_FORMATS`) remuxed without metadata: the video stream's
+    packets copied as they are (the same coded frames, times and colour description), every tag of the
+    container and of the stream dropped (what remains is the muxer's own ``encoder`` name, written bit-exact,
+    and Matroska's per-stream ``DURATION``). Deterministic. Other streams (audio, subtitles, attachments) are
+    not copied. A file PyAV cannot read, or one without a video stream, is a :class:`CatalogueError` naming
+    ``name``."""
+    import io
+
+    import av  # the demuxer: only when a clip set is built
+
+    if fmt not in CLIP_FORMATS:
+        raise CatalogueError(f"{name}: facsim serves clips as {', '.join(CLIP_FORMATS)}, not {fmt!r}")
+    out = io.BytesIO()
+    try:
+        with av.open(io.BytesIO(data), "r") as source:
+            if not source.streams.video:
+                raise CatalogueError(f"{name} holds no video stream")
+            video = source.streams.video[0]
+            options = {"fflags": "+bitexact", **({"movflags": "+faststart"} if fmt == "mp4" else {})}
+            with av.open(out, "w", format=CLIP_FORMATS[fmt], options=options) as target:
+                stream = target.add_stream_from_template(video)
+                for key in list(stream.metadata):
+                    del stream.metadata[key]
+                for packet in source.demux(video):
+                    if packet.dts is None:  # the demuxer's end-of-stream packet
+                        continue
+                    packet.stream = stream
+                    target.mux(packet)
+    except av.FFmpegError as exc:
+        raise CatalogueError(f"{name} is not a clip facsim can serve: {exc}") from exc
+    return out.getvalue()
+
+
+def _first_frame(data: bytes, name: str) -> "np.ndarray":
+    """The first frame of clip ``data`` as ``(H, W, 3)`` uint8 sRGB."""
+    import io
+
+    import av
+
+    try:
+        with av.open(io.BytesIO(data), "r") as source:
+            for frame in source.decode(video=0):
+                return frame.to_ndarray(format="rgb24")
+    except av.FFmpegError as exc:
+        raise CatalogueError(f"cannot decode {name} to make the mask: {exc}") from exc
+    raise CatalogueError(f"{name} holds no frame to make the mask from")
+
+
 def _encode_png(pixels: "np.ndarray", colour_chunks: list[tuple[bytes, bytes]]) -> bytes:
     """A PNG of ``(H, W, C)`` uint8 or uint16 pixels (C = 1..4: grey, grey+alpha, RGB, RGBA), unfiltered,
     zlib level 9, with ``colour_chunks`` (``(type, payload)``) after IHDR. Deterministic."""
@@ -157,10 +218,10 @@ def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _store(folder: Path, data: bytes) -> tuple[str, Path]:
-    """Write ``data`` as ``folder/<sha256>.png`` atomically unless a file with those bytes is there."""
+def _store(folder: Path, data: bytes, ext: str = "png") -> tuple[str, Path]:
+    """Write ``data`` as ``folder/<sha256>.<ext>`` atomically unless a file with those bytes is there."""
     digest = _sha256(data)
-    path = folder / f"{digest}.png"
+    path = folder / f"{digest}.{ext}"
     try:
         if path.is_file() and _sha256(path.read_bytes()) == digest:
             return digest, path
@@ -206,8 +267,8 @@ def _from_index(folder: Path, cache: Path, mask_seed: int):
     digests: dict[str, str] = {}
     files: dict[str, Path] = {}
     try:
-        for sid, rel, stat, digest, size in index["stimuli"]:
-            served = cache / f"{digest}.png"
+        for sid, rel, stat, digest, size, ext in index["stimuli"]:
+            served = cache / f"{digest}.{ext}"
             if _stat(folder / rel) != stat or (_stat(served) or [None])[0] != size:
                 return None
             digests[sid] = digest
@@ -240,7 +301,8 @@ class Catalogue:
 
     :attr:`manifest`: the set's manifest (:mod:`stimuli.sets.manifest`), rows in design order (read on first
     use when the build came from the index); ``protocol_hash``: the protocol it was rendered from;
-    ``mask_url``: the mask image's URL; ``folder``, ``cache_dir``: the set and where the served copies live;
+    ``mask_url``: the mask image's URL (a PNG, also for a set of clips); ``folder``, ``cache_dir``: the set and
+    where the served copies live;
     ``from_index``: whether the build trusted the cache's index (no image was read).
     """
 
@@ -286,7 +348,12 @@ class Catalogue:
         if len(hashes) != 1:
             raise CatalogueError(f"the stimulus set {str(folder)!r} mixes images of several protocols "
                                  f"(protocol_hash {', '.join(hashes)}): render it again from one protocol")
-        formats = sorted(set(manifest["format"]) - {"png"})
+        formats = sorted(set(manifest["format"]) - set(SERVED_FORMATS))
+        clips = [f for f in formats if f in _UNSERVED_CLIPS]
+        if clips:
+            raise CatalogueError(f"the stimulus set {str(folder)!r} holds {', '.join(clips)} clips, which "
+                                 "browsers cannot play: render it with clip_format = \"webm\" (or \"mp4\") in "
+                                 "[stimuli]")
         if formats:
             raise CatalogueError(f"the stimulus set {str(folder)!r} holds {', '.join(formats)} images, which "
                                  "browsers cannot show: render it with format = \"png\" in [stimuli]")
@@ -298,21 +365,23 @@ class Catalogue:
         digests: dict[str, str] = {}
         files: dict[str, Path] = {}
         rows: list = []
-        for sid, rel, expected in zip(manifest["id"], manifest["file"], manifest["sha256"]):
+        for sid, rel, expected, fmt in zip(manifest["id"], manifest["file"], manifest["sha256"], manifest["format"]):
             source = folder / rel
+            what = "clip" if fmt in CLIP_FORMATS else "image"
             stat = _stat(source)
             try:
                 data = source.read_bytes()
             except OSError as exc:
-                raise CatalogueError(f"the image {str(source)!r} of stimulus {sid} is missing or unreadable "
+                raise CatalogueError(f"the {what} {str(source)!r} of stimulus {sid} is missing or unreadable "
                                      f"({exc.strerror or exc}): render the set again") from exc
             if _sha256(data) != expected:
-                raise CatalogueError(f"the image {str(source)!r} of stimulus {sid} has changed since it was "
+                raise CatalogueError(f"the {what} {str(source)!r} of stimulus {sid} has changed since it was "
                                      "rendered (its SHA-256 differs from the manifest's): render the set again")
-            digest, path = _store(cache, strip_png(data, repr(str(source))))
+            served = strip_clip(data, fmt, repr(str(source))) if what == "clip" else strip_png(data, repr(str(source)))
+            digest, path = _store(cache, served, fmt)
             digests[str(sid)] = digest
             files[digest] = path
-            rows.append([str(sid), str(rel), stat, digest, path.stat().st_size])
+            rows.append([str(sid), str(rel), stat, digest, path.stat().st_size, fmt])
 
         mask_digest, mask_path = _store(cache, _mask_bytes(folder, manifest, mask_seed))
         files[mask_digest] = mask_path
@@ -325,32 +394,48 @@ class Catalogue:
         return tuple(self._digests)
 
     def digest(self, stimulus_id: str) -> str:
-        """The SHA-256 of the served copy of ``stimulus_id``'s image; :class:`CatalogueError` if unknown."""
+        """The SHA-256 of the served copy of ``stimulus_id``'s image or clip; :class:`CatalogueError` if
+        unknown."""
         try:
             return self._digests[stimulus_id]
         except (KeyError, TypeError):
             raise CatalogueError(f"no stimulus {stimulus_id!r} in the set {str(self.folder)!r}") from None
 
     def url(self, stimulus_id: str) -> str:
-        """``/stimuli/<sha256>.png``: the URL of ``stimulus_id``'s served copy; :class:`CatalogueError` if
-        unknown."""
-        return URL_PREFIX + self.digest(stimulus_id) + ".png"
+        """``/stimuli/<sha256>.<ext>`` (``.png`` for an image, ``.webm`` or ``.mp4`` for a clip): the URL of
+        ``stimulus_id``'s served copy; :class:`CatalogueError` if unknown."""
+        digest = self.digest(stimulus_id)
+        return URL_PREFIX + self._files[digest].name
 
-    def path(self, digest: object) -> Path | None:
-        """The served file of ``digest`` (64 lower-case hex digits, a stimulus's or the mask's), else
-        ``None``: nothing else can be named, so no path outside the cache can be reached."""
+    def is_clip(self, stimulus_id: str) -> bool:
+        """Whether ``stimulus_id`` is a clip (else an image); :class:`CatalogueError` if unknown."""
+        return self._files[self.digest(stimulus_id)].suffix[1:] in CLIP_FORMATS
+
+    def path(self, digest: object, ext: str | None = None) -> Path | None:
+        """The served file of ``digest`` (64 lower-case hex digits, a stimulus's or the mask's), and of
+        format ``ext`` (``png``, ``webm``, ``mp4``) when given, else ``None``: nothing else can be named, so no
+        path outside the cache can be reached."""
         if not isinstance(digest, str) or not _DIGEST.match(digest):
             return None
-        return self._files.get(digest)
+        path = self._files.get(digest)
+        if path is None or (ext is not None and path.suffix != "." + ext):
+            return None
+        return path
 
     def __len__(self) -> int:
         return len(self._digests)
 
 
 def _mask_bytes(folder: Path, manifest: "pd.DataFrame", seed: int) -> bytes:
-    """The mask image: the first neutral face (else the first image), its blocks shuffled (:func:`scramble`)."""
-    neutral = manifest.index[manifest["factor.expression"].eq("neutral")] if "factor.expression" in manifest else []
-    row = manifest.loc[neutral[0]] if len(neutral) else manifest.iloc[0]
+    """The mask image: the first neutral face (else the first image; in a set of clips only, the first frame
+    of the first clip), its blocks shuffled (:func:`scramble`)."""
+    images = manifest[manifest["format"].eq("png")]
+    if not len(images):
+        source = folder / manifest.iloc[0]["file"]
+        # clips hold sRGB (stimuli.output.clips tags them so): the mask says so too
+        return _encode_png(scramble(_first_frame(source.read_bytes(), repr(str(source))), seed), [(b"sRGB", b"\x00")])
+    neutral = images.index[images["factor.expression"].eq("neutral")] if "factor.expression" in images else []
+    row = images.loc[neutral[0]] if len(neutral) else images.iloc[0]
     source = folder / row["file"]
     try:
         pixels, _ = read_image(source)

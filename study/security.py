@@ -27,9 +27,10 @@ __all__ = [
 log = logging.getLogger("facsim.study")
 
 #: The page may load scripts, styles, images and data from its own origin only; no inline scripts, no eval,
-#: no framing. ``style-src 'unsafe-inline'`` is needed because jsPsych's plugins set ``style=`` attributes, and
-#: ``font-src data:`` because jspsych.css embeds its fonts.
-CSP = ("default-src 'self'; img-src 'self' data:; style-src 'self' 'unsafe-inline'; script-src 'self'; "
+#: no framing. ``style-src 'unsafe-inline'`` is needed because jsPsych's plugins set ``style=`` attributes,
+#: ``font-src data:`` because jspsych.css embeds its fonts, and ``media-src blob:`` because jsPsych preloads a
+#: clip into a blob URL of the page's own, which the video plugin plays.
+CSP = ("default-src 'self'; img-src 'self' data:; media-src 'self' blob:; style-src 'self' 'unsafe-inline'; script-src 'self'; "
        "connect-src 'self'; font-src 'self' data:; object-src 'none'; base-uri 'none'; form-action 'self'; "
        "frame-ancestors 'none'")
 

@@ -23,7 +23,7 @@ from stimuli.render.context import create_context
 from stimuli.render.renderer import FaceRenderer
 from stimuli.rig import FaceRig
 
-from .fixtures import analysis, assets, golden, postgres, servers, studies
+from .fixtures import analysis, assets, clipset, golden, postgres, servers, studies
 from .fixtures import browser as browsers, clock as clocks, node as nodejs, obj_head as heads
 from .fixtures import protocols as protocol_files, study_app as apps
 
@@ -119,6 +119,13 @@ def make_study(tmp_path_factory) -> studies.StudyBuilder:
     """``make_study("rich")`` (a protocol of ``tests/studies/``, default ``basic``) or ``make_study(text=...)``:
     the protocol file and its rendered stimulus set, made once per session."""
     return studies.StudyBuilder(tmp_path_factory.mktemp("studies"))
+
+
+@pytest.fixture(scope="session")
+def clip_study(tmp_path_factory) -> studies.Study:
+    """A study of two rendered WebM clips (64 px, 10 frames a second, a 300 ms rise to a 300 ms apex),
+    answered after each clip has played: ``tests/fixtures/clipset.py``, made once per session."""
+    return clipset.make_clip_study(tmp_path_factory.mktemp("clip-study"))
 
 
 @pytest.fixture

@@ -7,7 +7,8 @@ from __future__ import annotations
 
 import pytest
 
-TRIAL_KEYS = {"choice", "rt", "onset", "offset", "duration", "frame_interval", "ratings", "free_text",
+TRIAL_KEYS = {"choice", "rt", "rt_apex", "onset", "apex_onset", "offset", "duration", "frame_interval",
+              "frames_presented", "frames_dropped", "frames_repeated", "timing_source", "ratings", "free_text",
               "fullscreen_exits", "simulated"}
 
 

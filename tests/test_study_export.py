@@ -245,7 +245,8 @@ def test_column_order_and_dtypes(store):
     after = cols[12 + len(factors):]
     assert after == ["response_label", "response_text", "correct_label", "correct", "button_position", "n_buttons",
                      "button_order", "rt_ms", "onset_ms", "offset_ms", "duration_ms", "frame_interval_ms",
-                     "stimulus_ms",
+                     "rt_apex_ms", "apex_onset_ms", "frames_presented", "frames_dropped", "frames_repeated",
+                     "timing_source", "stimulus_ms",
                      "rating.intensity", "rating.intensity.start", "rating.intensity.moved", "rating.intensity.rt_ms",
                      "rating.valence", "rating.valence.start", "rating.valence.moved", "rating.valence.rt_ms",
                      "free_text", "attention_passed", "browser", "browser_version", "os", "mobile", "screen_width",

@@ -102,6 +102,9 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
         "button_order": _cat(drawn.button_code, drawn.button_orders),
         "rt_ms": rt, "onset_ms": onset, "offset_ms": onset + rt, "duration_ms": rt,
         "frame_interval_ms": np.full(N, 1000 / 60), "stimulus_ms": np.zeros(N, dtype=np.int64),
+        # pictures: a clip's frame columns are empty
+        **{c: _const(None, N) for c in ("rt_apex_ms", "apex_onset_ms", "frames_presented", "frames_dropped",
+                                        "frames_repeated", "timing_source")},
     })
     cols["correct"][~has_correct] = pd.NA
     for name, (value, start, rating_rt) in drawn.ratings.items():

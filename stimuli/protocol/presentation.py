@@ -134,6 +134,8 @@ class PresentationSection(Model):
     stimulus_ms      0: the face stays until the response; else it is shown this long   0
     after_stimulus   with ``stimulus_ms``: ``blank`` or ``mask`` (a scrambled face)     ``blank``
     image_px         the face's height on screen, CSS pixels                            400
+    response_during  clips: ``true``, the buttons work while the clip plays; ``false``,   ``true``
+    _clip            they are enabled once it has played to its end
     fullscreen       ask for fullscreen; exits are counted and recorded                 true
     min_width        browser check: the smallest window width, px (0: no check)         800
     min_height       browser check: the smallest window height, px                      600
@@ -158,6 +160,7 @@ class PresentationSection(Model):
     stimulus_ms: Annotated[int, Field(ge=0, le=60000)] = 0
     after_stimulus: Literal["blank", "mask"] = "blank"
     image_px: Annotated[int, Field(ge=64, le=4096)] = 400
+    response_during_clip: bool = True
     fullscreen: bool = True
     min_width: Annotated[int, Field(ge=0, le=8000)] = 800
     min_height: Annotated[int, Field(ge=0, le=8000)] = 600

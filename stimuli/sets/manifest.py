@@ -149,8 +149,8 @@ FIXED_COLUMNS: tuple[Column, ...] = (
 _FIXED = {c.name: c for c in FIXED_COLUMNS}
 
 #: Column groups after the fixed columns, in table order: prefix -> dtype ("infer" for factors and tints).
-PREFIXES: dict[str, str] = {"factor.": "infer", "au.": "float64", "shape.": "float64", "skin.": "infer",
-                            "tint.": "infer", "version.": "str"}
+PREFIXES: dict[str, str] = {"factor.": "infer", "clip.": "infer", "au.": "float64", "shape.": "float64",
+                            "skin.": "infer", "tint.": "infer", "version.": "str"}
 
 
 # ------------------------------------------------------------------------------------------------ rows

@@ -30,6 +30,9 @@ __all__ = ["COLUMNS", "DTYPES", "UNITS", "LEADING", "RESPONSE", "RATING_PARTS", 
            "describe_column", "type_word"]
 
 _CLOCK = "the browser's requestAnimationFrame timestamp (ms since the page's time origin, performance.now)"
+_VIDEO_CLOCK = ("the presentation time of the video frame (requestVideoFrameCallback's expectedDisplayTime, "
+                "else the requestAnimationFrame timestamp of the refresh that showed it; ms since the page's "
+                "time origin, performance.now)")
 
 #: Session and trial columns, before the ``factor.`` columns.
 LEADING: dict[str, tuple[str, str]] = {
@@ -72,16 +75,31 @@ RESPONSE: dict[str, tuple[str, str]] = {
                                    "sent), for position-bias checks; empty when none was chosen."),
     "n_buttons": ("Integer", "The number of buttons shown."),
     "button_order": ("Text", "The labels of the buttons in the order shown, left to right, joined by |."),
-    "rt_ms": ("Number", "Response time of the choice: ms from the face's measured onset to the click (jsPsych's "
-                        "rt where no onset was measured)."),
+    "rt_ms": ("Number", "Response time of the choice: ms from the face's measured onset (a clip's first frame) "
+                        "to the click (jsPsych's rt where no onset was measured)."),
     "onset_ms": ("Number", f"Measured onset of the face: {_CLOCK} of the first animation frame that "
-                           "showed it."),
+                           "showed it; for a clip, the presentation time of its first frame (see "
+                           "apex_onset_ms)."),
     "offset_ms": ("Number", f"Measured offset of the face: {_CLOCK} of the first animation frame after it "
                             "left the screen (after stimulus_ms, or at the response when it stayed)."),
     "duration_ms": ("Number", "Measured presentation duration, offset_ms - onset_ms (compare with "
                               "stimulus_ms)."),
     "frame_interval_ms": ("Number", "Median interval between the animation frames while the face was shown "
                                     "(1000 / the display's refresh rate)."),
+    "rt_apex_ms": ("Number", "For a clip: ms from the measured presentation of its apex frame (apex_onset_ms) to "
+                             "the click; empty when the click came before the apex, or for a picture."),
+    "apex_onset_ms": ("Number", f"For a clip: {_VIDEO_CLOCK} of its first frame at or after the apex (the "
+                                "manifest's clip.apex_onset_ms); onset_ms is then its first frame's. Empty for a "
+                                "picture."),
+    "frames_presented": ("Integer", "For a clip: how many of its frames were seen presented (compare with the "
+                                    "manifest's clip.frames)."),
+    "frames_dropped": ("Integer", "For a clip: frames between the first and the last presented that never were "
+                                  "(skipped by the player)."),
+    "frames_repeated": ("Integer", "For a clip: display refreshes on which a frame stayed on screen past its due "
+                                   "time (the player fell behind the clip's frame rate), summed over the clip."),
+    "timing_source": ("Text", "For a clip: how its frames were timed: requestVideoFrameCallback (the browser "
+                              "reports each video frame it presents) or requestAnimationFrame (the playback "
+                              "position read at each display refresh, where the browser lacks the former)."),
     "stimulus_ms": ("Integer", "The presentation duration the protocol asked for, ms (0: until the response)."),
 }
 
@@ -149,6 +167,7 @@ DTYPES: dict[str, str] = {"Text": "string", "Integer": "Int64", "Number": "Float
 #: Units of the columns that have one (schema.org ``unitText``).
 UNITS: dict[str, str] = {
     "rt_ms": "ms", "onset_ms": "ms", "offset_ms": "ms", "duration_ms": "ms", "frame_interval_ms": "ms",
+    "rt_apex_ms": "ms", "apex_onset_ms": "ms",
     "stimulus_ms": "ms", "screen_width": "px", "screen_height": "px", "window_width": "px",
     "window_height": "px", "client_time_us": "microseconds since 1970-01-01T00:00:00Z",
     "server_time_us": "microseconds since 1970-01-01T00:00:00Z", "rating.<name>.rt_ms": "ms",
@@ -176,6 +195,11 @@ _FACTOR_TEXT: dict[str, str] = {
     "repetition": "the repetition index of the stimulus in its block's design",
     "skin": "the skin colour asked for (canonical skin string)",
     "tints": "the emotional tints (flush, pallor) applied, canonical strings joined by ;",
+    "motion": "static (a still image) or dynamic (a clip)",
+    "rise_ms": "a clip's onset: ms from neutral to the apex",
+    "apex_ms": "a clip's apex hold, ms",
+    "offset_ms": "a clip's offset: ms from the apex back to neutral (0: the clip ends at the apex)",
+    "easing": "the curve of a clip's rise and fall (natural, linear, smoothstep, sigmoid:SLOPE)",
 }
 
 _RATING = re.compile(r"^rating\.(?P<name>.+?)(?P<part>\.start|\.moved|\.rt_ms)?$")

@@ -79,7 +79,8 @@ def tidy_table(store, study: str | None = None) -> pd.DataFrame:
 
         study protocol_hash participant session condition status seed phase block trial node_index
         stimulus_id  factor.<name>...  response_label response_text correct_label correct button_position
-        n_buttons button_order rt_ms onset_ms offset_ms duration_ms frame_interval_ms stimulus_ms
+        n_buttons button_order rt_ms onset_ms offset_ms duration_ms frame_interval_ms rt_apex_ms apex_onset_ms
+        frames_presented frames_dropped frames_repeated timing_source stimulus_ms
         rating.<name> rating.<name>.start rating.<name>.moved rating.<name>.rt_ms ...  free_text
         attention_passed browser browser_version os mobile screen_width screen_height window_width
         window_height fullscreen_exits fullscreen_exits_total simulated client_time_us server_time_us
@@ -185,6 +186,9 @@ def _trial_row(session, rec: dict, payload: dict, node: Mapping, session_part: d
         "n_buttons": len(choices), "button_order": "|".join(str(c.get("label")) for c in choices),
         "rt_ms": payload.get("rt"), "onset_ms": payload.get("onset"), "offset_ms": payload.get("offset"),
         "duration_ms": payload.get("duration"), "frame_interval_ms": payload.get("frame_interval"),
+        "rt_apex_ms": payload.get("rt_apex"), "apex_onset_ms": payload.get("apex_onset"),
+        "frames_presented": payload.get("frames_presented"), "frames_dropped": payload.get("frames_dropped"),
+        "frames_repeated": payload.get("frames_repeated"), "timing_source": payload.get("timing_source"),
         "stimulus_ms": node.get("stimulus_ms"),
     })
     asked = {str(r["name"]): r for r in (node.get("ratings") or ()) if isinstance(r, Mapping) and "name" in r}

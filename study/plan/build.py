@@ -27,6 +27,11 @@ The order of the nodes::
 * **Buttons.** ``button_order``: ``fixed`` as listed, ``participant`` one shuffle for the whole plan,
   ``trial`` a new shuffle per trial; the ``other`` choice is always last.
 
+* **Clips.** A stimulus that is a clip (a ``.webm`` or ``.mp4`` row of the set) makes a trial with ``clip``:
+  its frame rate, frame count, length and apex onset (the manifest's ``clip.*`` columns), which the client
+  needs to time the frames and find the apex, and ``response_during`` (``presentation.response_during_clip``);
+  the preload node lists clips under ``videos``.
+
 A trial's private part holds the stimulus id, the correct label (the face's ``factor.expression``; ``None``
 for a face that has none, such as a domain-map point or a morph) and its ``factor.*`` columns.
 """
@@ -122,23 +127,38 @@ class _Stimulus:
     block: str
     correct: str | None
     factors: dict
+    clip: dict | None = None
+
+
+def _clip(record: dict) -> dict | None:
+    """A manifest row's clip figures for the client (see the module docstring), or ``None`` for an image."""
+    frames, fps = _jsonable(record.get("clip.frames")), _jsonable(record.get("clip.fps"))
+    if frames is None or fps is None:
+        return None
+    apex = _jsonable(record.get("clip.apex_onset_ms"))
+    duration = _jsonable(record.get("clip.duration_ms"))
+    return {"fps": int(fps), "frames": int(frames),
+            "duration_ms": float(duration) if duration is not None else 1000.0 * frames / fps,
+            "apex_onset_ms": float(apex) if apex is not None else 0.0}
 
 
 def _stimuli(manifest, block_names: list[str]) -> dict[str, list[_Stimulus]]:
     """The stimuli of each block, in manifest (design) order."""
     factor_columns = [c for c in manifest.columns if c.startswith("factor.")]
+    clip_columns = [c for c in manifest.columns if c.startswith("clip.")]
     if "factor.block" not in factor_columns:
         raise PlanError("the stimulus set's manifest has no factor.block column: render it again with this facsim")
     wanted = set(block_names)
     out: dict[str, list[_Stimulus]] = {name: [] for name in block_names}
-    for record in manifest[["id", *factor_columns]].to_dict("records"):
+    for record in manifest[["id", "format", *factor_columns, *clip_columns]].to_dict("records"):
         block = record["factor.block"]
         if block not in wanted:
             continue
         factors = {c[len("factor."):]: _jsonable(record[c]) for c in factor_columns}
         expression = factors.get("expression")
         correct = expression if isinstance(expression, str) and expression else None
-        out[block].append(_Stimulus(str(record["id"]), block, correct, factors))
+        clip = _clip(record) if record["format"] != "png" else None
+        out[block].append(_Stimulus(str(record["id"]), block, correct, factors, clip))
     empty = [name for name, items in out.items() if not items]
     if empty:
         raise PlanError(f"the stimulus set has no stimuli of block{'s' if len(empty) > 1 else ''} "
@@ -215,7 +235,9 @@ def build_plan(protocol, catalogue, *, seed: int, condition: str) -> Plan:
                        image_px=pres.image_px, fixation_ms=pres.fixation_ms, stimulus_ms=pres.stimulus_ms,
                        after_stimulus=pres.after_stimulus, mask=mask, prompt=prompt or resp.prompt,
                        choices=choices(), feedback=shown_feedback, ratings=rating_nodes(model, rating_rng),
-                       free_text=resp.free_text_prompt if resp.free_text else None, private=private)
+                       free_text=resp.free_text_prompt if resp.free_text else None, private=private,
+                       clip=None if stim.clip is None else {**stim.clip,
+                                                            "response_during": pres.response_during_clip})
 
     # -- the nodes, in order
     out = [N.consent(pres.consent)]
@@ -226,8 +248,9 @@ def build_plan(protocol, catalogue, *, seed: int, condition: str) -> Plan:
     out.append(N.instructions(pres.instructions))
     if pres.demographics:
         out.append(N.demographics(pres.demographics))
-    images = [catalogue.url(s.id) for s in (*practice, *test, *(stim for stim, _ in checks))]
-    out.append(N.preload(images + ([mask] if mask else [])))
+    urls = [(catalogue.url(s.id), s.clip is not None) for s in (*practice, *test, *(stim for stim, _ in checks))]
+    out.append(N.preload([u for u, clip in urls if not clip] + ([mask] if mask else []),
+                         [u for u, clip in urls if clip]))
 
     for i, stim in enumerate(practice, 1):
         out.append(trial(stim, phase="practice", block=None, number=i, feedback=pres.practice.feedback))

@@ -19,10 +19,13 @@ kind                      record  rerun  public fields
 ``fullscreen``            yes     yes    ``message``
 ``instructions``          yes     no     ``pages``
 ``demographics``          yes     no     ``questions``: ``{"name", "prompt", "type", "choices"}`` each
-``preload``               no      yes    ``images``: every URL the trials use
+``preload``               no      yes    ``images``: every image URL the trials use; ``videos``: every clip URL
 ``trial``                 yes     no     ``phase``, ``block``, ``trial``, ``image``, ``image_px``,
                                          ``fixation_ms``, ``stimulus_ms``, ``after_stimulus``, ``mask``,
-                                         ``prompt``, ``choices``, ``feedback``, ``ratings``, ``free_text``
+                                         ``prompt``, ``choices``, ``feedback``, ``ratings``, ``free_text``,
+                                         ``clip`` (``None`` for an image; for a clip, whose URL ``image``
+                                         is: ``fps``, ``frames``, ``duration_ms``, ``apex_onset_ms``,
+                                         ``response_during``)
 ``break``                 yes     no     ``text``
 ``end``                   no      no     ``text``
 ========================  ======  =====  =========================================================================
@@ -80,20 +83,22 @@ def demographics(names: list[str]) -> dict:
     return _node("demographics", record=True, questions=questions)
 
 
-def preload(images: list[str]) -> dict:
-    return _node("preload", record=False, rerun=True, images=list(dict.fromkeys(images)))
+def preload(images: list[str], videos: list[str] = ()) -> dict:
+    return _node("preload", record=False, rerun=True, images=list(dict.fromkeys(images)),
+                 videos=list(dict.fromkeys(videos)))
 
 
 def trial(*, phase: str, block: str | None, number: int, image: str, image_px: int, fixation_ms: int,
           stimulus_ms: int, after_stimulus: str, mask: str | None, prompt: str, choices: list[dict],
-          feedback: dict | None, ratings: list[dict], free_text: str | None, private: dict) -> dict:
+          feedback: dict | None, ratings: list[dict], free_text: str | None, private: dict,
+          clip: dict | None = None) -> dict:
     """One face and its questions (see the module table)."""
     if phase not in PHASES:
         raise ValueError(f"phase is one of {', '.join(PHASES)}, got {phase!r}")
     return _node("trial", record=True, private=private, phase=phase, block=block, trial=int(number), image=image,
                  image_px=int(image_px), fixation_ms=int(fixation_ms), stimulus_ms=int(stimulus_ms),
                  after_stimulus=after_stimulus, mask=mask, prompt=prompt, choices=choices, feedback=feedback,
-                 ratings=ratings, free_text=free_text)
+                 ratings=ratings, free_text=free_text, clip=clip)
 
 
 def pause(text: str) -> dict:

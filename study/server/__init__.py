@@ -9,6 +9,7 @@ Routes:
 ``POST /api/sessions/{id}/records``       store records (``X-Write-Key``); 200 only once durable
 ``POST /api/sessions/{id}/complete``      completion code / redirect once every expected record is stored, else 409
 ``GET  /stimuli/{sha256}.png``            a stimulus image, metadata removed, by the hash of its bytes
+``GET  /stimuli/{sha256}.webm``           a clip (or ``.mp4``), its container tags removed; Range requests answered
 ``GET  /static/facsim/{file}``            the client's own scripts and styles (``study/web``, ``study/web/client``)
 ``GET  /static/npm/{package}/{path}``     jsPsych and its plugins from ``study/web/node_modules`` (dist/, css/)
 ``GET  /experimenter``                    the dashboard (token); ``/experimenter/export/...`` the exports

@@ -190,7 +190,7 @@ def create_app(protocol_path, stimuli_dir, *, db_url: str = "sqlite:///facsim-st
         Route("/api/sessions", api.open_session, methods=["POST"]),
         Route("/api/sessions/{session}/records", api.records, methods=["POST"]),
         Route("/api/sessions/{session}/complete", api.complete, methods=["POST"]),
-        Route("/stimuli/{digest}.png", stimulus),
+        Route("/stimuli/{digest}.{ext}", stimulus),
         Route("/static/facsim/{name:path}", web.own_file),
         Route("/static/npm/{path:path}", web.npm_file),
         Route("/experimenter", pages.dashboard),

@@ -111,13 +111,22 @@ class RatingData(_Strict):
     rt: Ms = None
 
 
+Frames = Optional[Annotated[StrictInt, Field(ge=0, le=1_000_000)]]
+
+
 class Trial(_Strict):
     choice: Optional[Annotated[StrictInt, Field(ge=0, le=100)]]
     rt: Ms
+    rt_apex: Ms = None
     onset: Ms = None
+    apex_onset: Ms = None
     offset: Ms = None
     duration: Ms = None
     frame_interval: Ms = None
+    frames_presented: Frames = None
+    frames_dropped: Frames = None
+    frames_repeated: Frames = None
+    timing_source: Optional[Literal["requestVideoFrameCallback", "requestAnimationFrame"]] = None
     ratings: Annotated[dict[Short, RatingData], Field(max_length=10)] = Field(default_factory=dict)
     free_text: Optional[Text] = None
     fullscreen_exits: Annotated[StrictInt, Field(ge=0, le=100000)] = 0

@@ -14,6 +14,8 @@ from starlette.responses import FileResponse, Response
 
 from stimuli.errors import FacsimError
 
+from ..catalogue import MEDIA_TYPES
+
 __all__ = ["WEB_DIR", "WebFiles", "WebSetupError"]
 
 #: The client's folder: the pages, ``lab.js``, ``client/`` (the participant client's ES modules),
@@ -94,9 +96,11 @@ class WebFiles:
 
 
 async def stimulus_file(request: Request, catalogue) -> Response:
-    """``GET /stimuli/{digest}.png``: a metadata-free image of the catalogue, cached forever by its hash."""
-    digest = request.path_params["digest"]
-    path = catalogue.path(digest) if _HASH.match(digest) else None
+    """``GET /stimuli/{digest}.{ext}``: a metadata-free image (``png``) or clip (``webm``, ``mp4``) of the
+    catalogue, cached forever by its hash. Starlette's file response answers a ``Range`` request with the part
+    asked for (206), as a media element may ask for a clip it streams rather than preloads."""
+    digest, ext = request.path_params["digest"], request.path_params["ext"]
+    path = catalogue.path(digest, ext) if _HASH.match(digest) and ext in MEDIA_TYPES else None
     if path is None:
         return _not_found()
-    return FileResponse(path, media_type="image/png", headers={"cache-control": IMMUTABLE})
+    return FileResponse(path, media_type=MEDIA_TYPES[ext], headers={"cache-control": IMMUTABLE})

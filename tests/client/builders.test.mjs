@@ -26,6 +26,7 @@ const PLUGIN_DATA = {
   SurveyHtmlForm: () => ({ response: { age: "41", gender: "woman" }, rt: 4000 }),
   SurveyLikert: () => ({ response: { Q0: 2 }, rt: 700 }),
   SurveyText: () => ({ response: { free_text: "looks cross" }, rt: 1500 }),
+  VideoButtonResponse: () => ({ response: 1, rt: 1210, stimulus: ["/stimuli/c.webm"] }),
 };
 
 /** Stand-ins for the plugin classes: each knows its name. */
@@ -58,6 +59,9 @@ const NODES = [
   { ...TRIAL, fixation_ms: 0, stimulus_ms: 150, after_stimulus: "mask", mask: "/stimuli/mask.png",
     ratings: [LIKERT], free_text: "One word?" },
   { ...TRIAL, stimulus_ms: 100, after_stimulus: "blank", ratings: [] },
+  { ...TRIAL, image: "/stimuli/c.webm", ratings: [LIKERT],
+    clip: { fps: 10, frames: 7, duration_ms: 700, apex_onset_ms: 300, response_during: false } },
+  { kind: "preload", record: false, rerun: true, images: [], videos: ["/stimuli/c.webm"] },
 ].map((node, index) => ({ index, ...node }));
 
 /** Run `node`'s parts as jsPsych would (no DOM: on_load is left out); what it recorded and stopped. */
@@ -199,5 +203,44 @@ describe("node builders", () => {
     assert.deepEqual(round([]), ["/b.png"], "only what is still missing is asked for again");
     assert.ok(!parts.loop() && pause.trial_duration() === 0 && pause.stimulus() === "");
     assert.deepEqual(waits, ["pictures", "pictures", null], "the status line waits, then clears");
+  });
+
+  test("preloading asks again for a clip until jsPsych holds its blob (a refused clip reports no error)", () => {
+    const buffers = {};
+    const run = { plugins, simulate: null, hooks: {}, record: () => {}, stop: () => {}, observation: () => null,
+                  waiting: () => {}, jsPsych: { pluginAPI: { getVideoBuffer: (src) => buffers[src] } } };
+    const node = { index: 0, kind: "preload", record: false, rerun: true, images: ["/a.png"],
+                   videos: ["/c.webm", "/d.webm"] };
+    const parts = BUILDERS.preload.build(node, run);
+    const [load] = parts;
+    load.on_start();
+    assert.deepEqual(load.video(), ["/c.webm", "/d.webm"]);
+    buffers["/c.webm"] = "blob:c";
+    load.on_finish({ success: true });
+    assert.ok(parts.loop(), "a clip without its blob is still missing");
+    assert.match(load.message(), /1 of 3 still to come/);
+    load.on_start();
+    assert.deepEqual(load.images(), [], "the pictures came");
+    assert.deepEqual(load.video(), ["/d.webm"]);
+    buffers["/d.webm"] = "blob:d";
+    load.on_finish({ success: true });
+    assert.ok(!parts.loop());
+  });
+
+  test("a clip trial plays the clip with the video plugin, its buttons live as the node says", () => {
+    const clip = NODES.find((n) => n.clip);
+    const run = { plugins, simulate: null, hooks: { fullscreenExits: 0 }, record: () => {}, stop: () => {},
+                  observation: () => null };
+    const parts = BUILDERS.trial.build(clip, run);
+    const video = parts.find((p) => p.type.pluginName === "VideoButtonResponse");
+    assert.deepEqual(video.stimulus, ["/stimuli/c.webm"]);
+    assert.equal(video.response_allowed_while_playing, false);
+    assert.equal(video.autoplay, true);
+    assert.equal(video.controls, false);
+    assert.equal(video.height, 240);
+    const during = BUILDERS.trial.build({ ...clip, clip: { ...clip.clip, response_during: true } }, run);
+    assert.equal(during.find((p) => p.type.pluginName === "VideoButtonResponse").response_allowed_while_playing, true);
+    const likert = parts.find((p) => p.type.pluginName === "SurveyLikert");
+    assert.equal(likert.preamble, null, "a clip is not shown again while it is rated");
   });
 });

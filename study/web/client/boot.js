@@ -62,7 +62,7 @@ import { esc, finite, plainText, SHORT_MAX, textHtml } from "./util.js";
 /** The jsPsych plugins the builders use, by the name they go by in `run.plugins` (global: jsPsych + name). */
 const PLUGINS = ["BrowserCheck", "CallFunction", "Fullscreen", "HtmlButtonResponse", "HtmlKeyboardResponse",
   "ImageButtonResponse", "ImageKeyboardResponse", "ImageSliderResponse", "Instructions", "Preload",
-  "SurveyHtmlForm", "SurveyLikert", "SurveyText"];
+  "SurveyHtmlForm", "SurveyLikert", "SurveyText", "VideoButtonResponse"];
 
 let outbox = null;
 

@@ -251,28 +251,34 @@ export const demographics = {
 };
 
 /**
- * Preloading, until every picture has arrived: the preload plugin loads what is still missing (continuing
- * after an error), then, while something is missing, a screen that says the page waits for the server stays
- * up for the backoff's wait (1 s doubling to 15 s) and the missing pictures are asked for again; a server
- * that was down, restarting or overloaded is waited for, and the study goes on by itself once it answers.
+ * Preloading, until every picture and clip has arrived: the preload plugin loads what is still missing
+ * (continuing after an error; clips as jsPsych preloads video, whole, into a blob the video plugin plays),
+ * then, while something is missing, a screen that says the page waits for the server stays up for the
+ * backoff's wait (1 s doubling to 15 s) and the missing files are asked for again; a server that was down,
+ * restarting or overloaded is waited for, and the study goes on by itself once it answers. A clip counts as
+ * arrived once jsPsych holds its blob (a refused request reports no error for video).
  */
 export const preload = {
   kind: "preload",
   fields: {}, // records nothing
   build(node, run) {
     const all = [...new Set(node.images || [])];
+    const allVideos = [...new Set(node.videos || [])];
     let pending = all; // the pictures not loaded yet
+    let pendingVideos = allVideos; // the clips not loaded yet
     let failed = new Set();
     let tries = 0;
     const backoff = new Backoff();
+    const missing = () => pending.length + pendingVideos.length;
     const waitingHtml = () =>
       '<div class="facsim-text"><p>Waiting for the study server to send the pictures ' +
-      `(${pending.length} of ${all.length} still to come). This page goes on by itself as soon as they ` +
-      "arrive: your answers so far are saved.</p></div>";
+      `(${missing()} of ${all.length + allVideos.length} still to come). This page goes on by itself as soon as ` +
+      "they arrive: your answers so far are saved.</p></div>";
     const parts = [
       {
         type: run.plugins.Preload,
         images: () => pending,
+        video: () => pendingVideos,
         show_progress_bar: true,
         message: () => (tries === 0 ? '<p class="facsim-quiet">Loading the pictures...</p>' : waitingHtml()),
         continue_after_error: true,
@@ -283,7 +289,9 @@ export const preload = {
         on_finish: () => {
           tries++;
           pending = pending.filter((src) => failed.has(src));
-          if (pending.length) {
+          const api = run.jsPsych && run.jsPsych.pluginAPI;
+          pendingVideos = pendingVideos.filter((src) => failed.has(src) || !(api && api.getVideoBuffer(src)));
+          if (missing()) {
             if (run.waiting) run.waiting("pictures");
           } else if (tries > 1 && run.waiting) {
             run.waiting(null);
@@ -293,12 +301,12 @@ export const preload = {
       {
         // the wait before the next try (none once everything has loaded)
         type: run.plugins.HtmlKeyboardResponse,
-        stimulus: () => (pending.length ? waitingHtml() : ""),
+        stimulus: () => (missing() ? waitingHtml() : ""),
         choices: "NO_KEYS",
-        trial_duration: () => (pending.length ? backoff.next() : 0),
+        trial_duration: () => (missing() ? backoff.next() : 0),
       },
     ];
-    parts.loop = () => pending.length > 0;
+    parts.loop = () => missing() > 0;
     return parts;
   },
 };

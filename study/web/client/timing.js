@@ -122,3 +122,105 @@ export function faceTiming(face = {}) {
     frame_interval: round3(median(intervals)),
   };
 }
+
+/** Which clock times a clip's frames here: "requestVideoFrameCallback" where the browser has it, else
+ * "requestAnimationFrame". */
+export function clipTimingSource(video = globalThis.HTMLVideoElement && HTMLVideoElement.prototype) {
+  return video && typeof video.requestVideoFrameCallback === "function"
+    ? "requestVideoFrameCallback"
+    : "requestAnimationFrame";
+}
+
+/**
+ * Measure the clip playing in `video` (`clip`: the node's {fps, frames, apex_onset_ms}). `t.face` gets the
+ * same {onset, offset, frames, running, measured} as a picture's (the rAF frames drawn while it is up, for
+ * the frame interval and the offset), and `t.clip` the clip's own: `shown` (clip frame index -> the time it
+ * was first presented), `source`, `fps`, `frames`, `apexFrame`, `measured`.
+ *
+ * With requestVideoFrameCallback, a frame's time is its callback's `expectedDisplayTime` and its index
+ * `round(mediaTime * fps)`; with rAF, a frame is taken as presented at the first animation frame whose
+ * `currentTime` has reached it. `source` forces one of the two (tests).
+ */
+export function watchClip(t, video, clip, { dataOnly = false, source = null } = {}) {
+  const face = { onset: null, offset: null, frames: [], running: true, hidden: false, measured: !dataOnly };
+  const state = { shown: new Map(), source: source || clipTimingSource(video), fps: clip.fps,
+    frames: clip.frames, apexFrame: apexFrame(clip), measured: !dataOnly };
+  t.face = face;
+  t.clip = state;
+  if (dataOnly) return;
+  const fps = clip.fps;
+  const seen = (index, ts) => {
+    if (!face.running || index < 0 || index >= clip.frames || state.shown.has(index)) return;
+    state.shown.set(index, ts);
+    if (face.onset === null) face.onset = ts;
+  };
+  const onVideoFrame = (now, meta) => {
+    if (!face.running) return;
+    seen(Math.round(meta.mediaTime * fps), meta.expectedDisplayTime ?? now);
+    video.requestVideoFrameCallback(onVideoFrame);
+  };
+  let last = null; // the rAF fallback: the clip frame shown at the last refresh, and since when
+  const loop = (ts) => {
+    if (!face.running) return;
+    if (face.onset !== null) face.frames.push(ts);
+    if (state.source === "requestAnimationFrame" && !video.paused && video.readyState >= 2) {
+      const index = Math.min(clip.frames - 1, Math.floor(video.currentTime * fps + 1e-6));
+      if (!last || index !== last.index) {
+        seen(index, ts);
+        last = { index, ts };
+      }
+    }
+    if (face.frames.length < 3600) requestAnimationFrame(loop);
+  };
+  if (state.source === "requestVideoFrameCallback") video.requestVideoFrameCallback(onVideoFrame);
+  requestAnimationFrame(loop);
+}
+
+/** The index of a clip's first frame at or after its apex onset (the frame at `k / fps` s is frame k). */
+export function apexFrame(clip) {
+  const k = Math.ceil(((clip.apex_onset_ms || 0) * clip.fps) / 1000 - 1e-6);
+  return Math.max(0, Math.min(clip.frames - 1, k));
+}
+
+/**
+ * A clip trial's frame fields from its measured `state` (watchClip's `t.clip`) and `face`: `apex_onset`
+ * (when the first frame at or after the apex was presented), `frames_presented` (the clip's frames seen
+ * presented), `frames_dropped` (frames between the first and the last presented that never were),
+ * `frames_repeated` (display refreshes on which a frame stayed past its due time: the gap to the next frame
+ * presented, less the frames between them at 1000 / fps ms each, in whole refreshes), `timing_source`.
+ * `refresh` is the display's frame interval (ms). Null fields where nothing was measured.
+ */
+export function clipTiming(state, refresh) {
+  if (!state || !state.measured) {
+    return { apex_onset: null, frames_presented: null, frames_dropped: null, frames_repeated: null,
+      timing_source: null };
+  }
+  const shown = [...state.shown.entries()].sort((a, b) => a[0] - b[0]);
+  if (!shown.length) {
+    return { apex_onset: null, frames_presented: 0, frames_dropped: null, frames_repeated: null,
+      timing_source: state.source };
+  }
+  let apex = null;
+  for (const [index, ts] of shown) {
+    if (index >= state.apexFrame) {
+      apex = ts;
+      break;
+    }
+  }
+  const span = shown[shown.length - 1][0] - shown[0][0] + 1;
+  let repeated = 0;
+  const period = 1000 / state.fps;
+  if (refresh > 0) {
+    for (let i = 1; i < shown.length; i++) {
+      const late = shown[i][1] - shown[i - 1][1] - (shown[i][0] - shown[i - 1][0]) * period;
+      if (late > refresh / 2) repeated += Math.round(late / refresh);
+    }
+  }
+  return {
+    apex_onset: round3(apex),
+    frames_presented: shown.length,
+    frames_dropped: span - shown.length,
+    frames_repeated: refresh > 0 ? repeated : null,
+    timing_source: state.source,
+  };
+}

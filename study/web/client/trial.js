@@ -1,9 +1,10 @@
-// The trial node: fixation, the face (with a mask: the face alone, then the mask with the buttons), one
-// rating screen per rating, free text, practice feedback; one record after the last part.
+// The trial node: fixation, the face (with a mask: the face alone, then the mask with the buttons; a clip:
+// jsPsych's video-button-response, the buttons live while it plays or once it has played, as the node says),
+// one rating screen per rating, free text, practice feedback; one record after the last part.
 
 import { finishWith } from "./nodes.js";
 import { simulationData } from "./observer.js";
-import { faceGone, faceTiming, watchClicks, watchFace } from "./timing.js";
+import { clipTiming, faceGone, faceTiming, watchClicks, watchClip, watchFace } from "./timing.js";
 import { BLANK_IMAGE, esc, finite, FREE_TEXT_MAX, plainText, round3 } from "./util.js";
 
 const ms = (description) => ({ type: "number", nullable: true, description });
@@ -21,15 +22,29 @@ function ratingLabels(r) {
   return labels;
 }
 
+/** The record's timing fields: a picture's (timing.js faceTiming), and a clip's frames (clipTiming). */
+function clipRecord(t) {
+  const face = faceTiming(t.face || {});
+  const { apex_onset, ...frames } = clipTiming(t.clip, face.frame_interval);
+  return { onset: face.onset, apex_onset, offset: face.offset, duration: face.duration,
+    frame_interval: face.frame_interval, ...frames };
+}
+
 export const trial = {
   kind: "trial",
   fields: {
     choice: { type: "integer", nullable: true, description: "the index of the button chosen, in the order shown" },
-    rt: ms("ms from the face's measured onset to the click (without an onset: the plugin's rt)"),
-    onset: ms("the rAF timestamp of the first frame that drew the face (performance.now() clock)"),
+    rt: ms("ms from the face's measured onset (a clip's first frame) to the click (without an onset: the plugin's rt)"),
+    rt_apex: ms("a clip: ms from its apex frame's measured presentation to the click (null: before it, or a picture)"),
+    onset: ms("the rAF timestamp of the first frame that drew the face; a clip: its first frame's presentation time"),
+    apex_onset: ms("a clip: the presentation time of its first frame at or after the apex (performance.now() clock)"),
     offset: ms("the rAF timestamp of the frame that took the face off"),
     duration: ms("offset - onset"),
     frame_interval: ms("the median interval between the frames drawn while the face was up"),
+    frames_presented: { type: "integer", nullable: true, description: "a clip: its frames seen presented" },
+    frames_dropped: { type: "integer", nullable: true, description: "a clip: frames never presented between the first and last presented" },
+    frames_repeated: { type: "integer", nullable: true, description: "a clip: display refreshes a frame stayed past its due time" },
+    timing_source: { type: "string", nullable: true, description: "a clip: requestVideoFrameCallback or requestAnimationFrame" },
     ratings: {
       type: "object",
       description: "rating name -> the answer",
@@ -47,7 +62,8 @@ export const trial = {
 
   build(node, run) {
     const { plugins } = run;
-    const t = { node, choice: null, rt: null, ratings: {}, free_text: null, face: null, clickAt: null };
+    const t = { node, choice: null, rt: null, rtApex: null, ratings: {}, free_text: null, face: null, clip: null,
+      clickAt: null };
     const parts = [];
     const timed = node.stimulus_ms > 0;
     const masked = timed && node.after_stimulus === "mask" && !!node.mask;
@@ -84,11 +100,35 @@ export const trial = {
       if (t.choice !== null) {
         if (t.face && t.face.onset !== null && t.clickAt !== null) t.rt = t.clickAt - t.face.onset;
         else t.rt = finite(data.rt) === null ? null : data.rt + (extra || 0);
+        const apex = t.clip ? clipTiming(t.clip, 0).apex_onset : null;
+        if (apex !== null && t.clickAt !== null && t.clickAt >= apex) t.rtApex = t.clickAt - apex;
       }
       return faceGone(t);
     };
 
-    if (masked) {
+    if (node.clip) {
+      // a clip: played muted (it has no sound; a muted clip may start without a gesture), its frames timed
+      parts.push({
+        type: plugins.VideoButtonResponse,
+        stimulus: [node.image],
+        height: node.image_px,
+        choices: buttons,
+        button_layout: "flex",
+        prompt,
+        autoplay: true,
+        controls: false,
+        response_allowed_while_playing: node.clip.response_during !== false,
+        on_load: () => {
+          const video = document.getElementById("jspsych-video-button-response-stimulus");
+          video.muted = true;
+          video.playsInline = true;
+          watchClip(t, video, node.clip, measure);
+          watchClicks(t, run.jsPsych.getDisplayElement());
+        },
+        on_finish: (data) => afterChoice(data, 0),
+      });
+      if (obs) parts[parts.length - 1].simulation_options = { data: { response: obs.choice, rt: obs.rt } };
+    } else if (masked) {
       // the face alone for stimulus_ms (no response possible), then the mask with the buttons
       parts.push({
         type: plugins.ImageKeyboardResponse,
@@ -149,7 +189,7 @@ export const trial = {
     }
 
     for (const r of node.ratings || []) {
-      const showFace = !timed; // a face shown for a set time is not shown again while it is rated
+      const showFace = !timed && !node.clip; // a face shown for a set time, or a clip, is not shown again while rated
       const ratingRt = obs ? (obs.rating_rts || {})[r.name] : undefined;
       if (r.scale === "likert") {
         parts.push({
@@ -254,7 +294,8 @@ export const trial = {
       run.record(node, {
         choice: t.choice,
         rt: round3(finite(t.rt)),
-        ...faceTiming(t.face || {}),
+        rt_apex: round3(finite(t.rtApex)),
+        ...clipRecord(t),
         ratings: t.ratings,
         free_text: t.free_text,
         fullscreen_exits: run.hooks.fullscreenExits - exits0,
