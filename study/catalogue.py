@@ -141,19 +141,31 @@ def strip_clip(data: bytes, fmt: str, name: str = "the clip") -> bytes:
     not copied. A file PyAV cannot read, or one without a video stream, is a :class:`CatalogueError` naming
     ``name``."""
     import io
+    import tempfile
 
     import av  # the demuxer: only when a clip set is built
 
     if fmt not in CLIP_FORMATS:
         raise CatalogueError(f"{name}: facsim serves clips as {', '.join(CLIP_FORMATS)}, not {fmt!r}")
-    out = io.BytesIO()
+    # a file, not memory: MP4's faststart moves the index to the front in a second pass over the file
+    with tempfile.TemporaryDirectory(prefix=".facsim-strip-") as tmp:
+        out = Path(tmp) / f"clip.{fmt}"
+        _remux(data, fmt, name, out)
+        return out.read_bytes()
+
+
+def _remux(data: bytes, fmt: str, name: str, out: Path) -> None:
+    import io
+
+    import av
+
     try:
         with av.open(io.BytesIO(data), "r") as source:
             if not source.streams.video:
                 raise CatalogueError(f"{name} holds no video stream")
             video = source.streams.video[0]
             options = {"fflags": "+bitexact", **({"movflags": "+faststart"} if fmt == "mp4" else {})}
-            with av.open(out, "w", format=CLIP_FORMATS[fmt], options=options) as target:
+            with av.open(str(out), "w", format=CLIP_FORMATS[fmt], options=options) as target:
                 stream = target.add_stream_from_template(video)
                 for key in list(stream.metadata):
                     del stream.metadata[key]
@@ -164,7 +176,6 @@ def strip_clip(data: bytes, fmt: str, name: str = "the clip") -> bytes:
                     target.mux(packet)
     except av.FFmpegError as exc:
         raise CatalogueError(f"{name} is not a clip facsim can serve: {exc}") from exc
-    return out.getvalue()
 
 
 def _first_frame(data: bytes, name: str) -> "np.ndarray":

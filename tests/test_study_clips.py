@@ -198,3 +198,55 @@ def test_the_clip_columns_are_documented():
         assert "clip" in text and len(text) > 40
         assert unit == ("ms" if column.endswith("_ms") else None)
     assert "clip" in describe_column("factor.rise_ms")[1]
+
+
+def test_an_mp4_clip_is_served_without_its_tags_too(tmp_path):
+    import numpy as np
+
+    from stimuli.output.clips import ClipWriter
+
+    with ClipWriter(tmp_path / "a.mp4", 10, (32, 32), threaded=False) as writer:
+        for k in range(4):
+            writer.write(np.full((32, 32, 4), k / 4, np.float32), clip_metadata={"secret": "fear"})
+        writer.finish({"secret": "fear"})
+    original = (tmp_path / "a.mp4").read_bytes()
+    assert b"secret" in original
+    served = strip_clip(original, "mp4", "'a.mp4'")
+    assert b"secret" not in served and b"fear" not in served
+    container, _ = _tags(served)
+    assert not {k.lower() for k in container} & {"comment", "title", "description"}
+    assert [f.tolist() for f in _frames(served)] == [f.tolist() for f in _frames(original)]
+
+
+def test_a_plan_of_clips_preloads_them_as_videos_and_tells_the_client_their_timing(clip_study, tmp_path):
+    from stimuli.protocol import load_protocol
+    from study.plan import build_plan
+
+    catalogue = Catalogue.build(clip_study.stimuli, tmp_path / "cache")
+    plan = build_plan(load_protocol(clip_study.protocol), catalogue, seed=7, condition="main")
+    preload = next(n for n in plan.nodes if n["kind"] == "preload")
+    trials = [n for n in plan.nodes if n["kind"] == "trial"]
+    assert sorted(preload["videos"]) == sorted(n["image"] for n in trials) and preload["images"] == []
+    for node in trials:
+        assert node["clip"] == {"fps": 10, "frames": 7, "duration_ms": 700.0, "apex_onset_ms": 300.0,
+                                "response_during": False}
+    public = plan.public()
+    assert all("private" not in n for n in public)
+
+
+def test_response_during_clip_is_a_boolean_and_leaves_the_hash_alone_at_its_default(tmp_path):
+    from stimuli.errors import FacsimError
+    from stimuli.protocol import load_protocol
+
+    base = ("facsim_protocol = 1\n[study]\nname = \"x\"\n[[stimuli.blocks]]\nname = \"b\"\ndesign = \"factorial\"\n"
+            "expressions = [\"anger\", \"happiness\"]\n")
+    paths = {}
+    for name, extra in {"none": "", "true": "response_during_clip = true\n",
+                        "false": "response_during_clip = false\n", "bad": "response_during_clip = \"yes\"\n"}.items():
+        paths[name] = tmp_path / f"{name}.toml"
+        paths[name].write_text(base + "[presentation]\n" + extra)
+    assert load_protocol(paths["none"]).hash == load_protocol(paths["true"]).hash
+    assert load_protocol(paths["false"]).hash != load_protocol(paths["none"]).hash
+    assert load_protocol(paths["false"]).model.presentation.response_during_clip is False
+    with pytest.raises(FacsimError, match="response_during_clip"):
+        load_protocol(paths["bad"])

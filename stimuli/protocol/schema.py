@@ -620,8 +620,9 @@ class ProtocolModel(_Model):
 
         Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
         intensity calibration) are left out, so a protocol that uses none has the hash it had before they
-        existed."""
+        existed; so is ``presentation.response_during_clip`` at its default (``true``)."""
         out = self.model_dump(mode="json", by_alias=True)
+        _drop(out["presentation"], response_during_clip=True)
         stimuli = out["stimuli"]
         _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False)
         for block in stimuli["blocks"]:
