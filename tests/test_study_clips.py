@@ -159,6 +159,19 @@ def test_a_visual_simulation_plays_each_clip_and_stores_its_measured_frames(clip
     assert str(table["frames_presented"].dtype) == "Int64" and str(table["timing_source"].dtype) == "string"
 
 
+def test_a_data_only_simulation_of_clips_measures_nothing(clips_served, new_page, hooks, check_declared):
+    page, console = new_page()
+    page.goto(clips_served.url + "/study?simulate=data-only")
+    h = hooks.wait_done(page, timeout=60)
+    assert h["state"] == "complete" and h["rejected"] == []
+    trials = [data for n, kind, data in clips_served.stored(h["session"]) if kind == "trial"]
+    assert len(trials) == 2
+    for data in trials:
+        check_declared("trial", data, "a clip trial")
+        assert data["rt"] > 0 and all(data[k] is None for k in CLIP_KEYS | {"onset", "offset"}), data
+    assert console.errors == []
+
+
 def test_a_participant_answers_while_the_clip_plays(chromium, web_client, tmp_path, serve, new_page, hooks,
                                                     check_declared):
     """A person (real clicks, no simulation) on a protocol with response_during_clip = true: the buttons work

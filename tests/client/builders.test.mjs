@@ -225,6 +225,12 @@ describe("node builders", () => {
     buffers["/d.webm"] = "blob:d";
     load.on_finish({ success: true });
     assert.ok(!parts.loop());
+    // a data-only simulation loads nothing (no blob ever comes): only an error keeps a clip missing
+    const dry = BUILDERS.preload.build(node, { ...run, simulate: "data-only",
+      jsPsych: { pluginAPI: { getVideoBuffer: () => undefined } } });
+    dry[0].on_start();
+    dry[0].on_finish({ success: true });
+    assert.ok(!dry.loop(), "a data-only run does not wait for blobs forever");
   });
 
   test("a clip trial plays the clip with the video plugin, its buttons live as the node says", () => {

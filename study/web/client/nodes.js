@@ -256,7 +256,8 @@ export const demographics = {
  * then, while something is missing, a screen that says the page waits for the server stays up for the
  * backoff's wait (1 s doubling to 15 s) and the missing files are asked for again; a server that was down,
  * restarting or overloaded is waited for, and the study goes on by itself once it answers. A clip counts as
- * arrived once jsPsych holds its blob (a refused request reports no error for video).
+ * arrived once jsPsych holds its blob (a refused request reports no error for video); in a data-only
+ * simulation, which loads nothing, once no error was reported.
  */
 export const preload = {
   kind: "preload",
@@ -289,8 +290,9 @@ export const preload = {
         on_finish: () => {
           tries++;
           pending = pending.filter((src) => failed.has(src));
-          const api = run.jsPsych && run.jsPsych.pluginAPI;
-          pendingVideos = pendingVideos.filter((src) => failed.has(src) || !(api && api.getVideoBuffer(src)));
+          // (a data-only simulation loads nothing: there only the errors count)
+          const api = run.simulate !== "data-only" && run.jsPsych && run.jsPsych.pluginAPI;
+          pendingVideos = pendingVideos.filter((src) => failed.has(src) || (api && !api.getVideoBuffer(src)));
           if (missing()) {
             if (run.waiting) run.waiting("pictures");
           } else if (tries > 1 && run.waiting) {

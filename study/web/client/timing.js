@@ -143,7 +143,7 @@ export function clipTimingSource(video = globalThis.HTMLVideoElement && HTMLVide
  */
 export function watchClip(t, video, clip, { dataOnly = false, source = null } = {}) {
   const face = { onset: null, offset: null, frames: [], running: true, hidden: false, measured: !dataOnly };
-  const state = { shown: new Map(), source: source || clipTimingSource(video), fps: clip.fps,
+  const state = { shown: new Map(), source: dataOnly ? null : source || clipTimingSource(video), fps: clip.fps,
     frames: clip.frames, apexFrame: apexFrame(clip), measured: !dataOnly };
   t.face = face;
   t.clip = state;

@@ -120,9 +120,11 @@ export const trial = {
         response_allowed_while_playing: node.clip.response_during !== false,
         on_load: () => {
           const video = document.getElementById("jspsych-video-button-response-stimulus");
-          video.muted = true;
-          video.playsInline = true;
-          watchClip(t, video, node.clip, measure);
+          if (video) {
+            video.muted = true;
+            video.playsInline = true;
+          }
+          watchClip(t, video, node.clip, { dataOnly: measure.dataOnly || !video });
           watchClicks(t, run.jsPsych.getDisplayElement());
         },
         on_finish: (data) => afterChoice(data, 0),
