@@ -766,13 +766,14 @@ class ProtocolModel(_Model):
 
         Skin, tint and identity keys at their defaults (the default skin, no tints, the base identity, no
         intensity calibration), the plausibility keys at theirs (``code_when_flagged`` true, no flag
-        exclusions) and ``recruitment.code_on_withdrawal`` at false are left out, so a protocol that uses none
-        has the hash it had before they existed. So are the timeline keys of a block without dynamic stimuli
-        (``motion = ["static"]``, the others ``None``), those of ``[stimuli]`` (the blocks hold them filled in)
-        and ``clip_format = "webm"``."""
+        exclusions), ``recruitment.code_on_withdrawal`` at false and ``presentation.response_during_clip`` at
+        true are left out, so a protocol that uses none has the hash it had before they existed. So are the
+        timeline keys of a block without dynamic stimuli (``motion = ["static"]``, the others ``None``), those of
+        ``[stimuli]`` (the blocks hold them filled in) and ``clip_format = "webm"``."""
         out = self.model_dump(mode="json", by_alias=True)
         _drop(out["study"], code_when_flagged=True)
         _drop(out["analysis"]["exclusions"], flagged=False, flags=[])
+        _drop(out["presentation"], response_during_clip=True)
         stimuli = out["stimuli"]
         _drop(stimuli, skin=None, tints=[], identity="base", calibrate_intensity=False, clip_format="webm")
         for key in ("motion", *TIMELINE_KEYS):  # every block holds them filled in: the defaults say nothing more

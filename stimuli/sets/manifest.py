@@ -169,8 +169,8 @@ CLIP_COLUMNS: dict[str, str] = {"clip.fps": "Int64", "clip.frames": "Int64", "cl
 CLIP_CODECS = {"webm": "vp9", "mp4": "h264", "mkv": "ffv1"}
 
 #: Column groups after the fixed columns, in table order: prefix -> dtype ("infer" for factors and tints).
-PREFIXES: dict[str, str] = {"factor.": "infer", "clip.": "infer", "au.": "float64", "shape.": "float64", "skin.": "infer",
-                            "tint.": "infer", "version.": "str"}
+PREFIXES: dict[str, str] = {"factor.": "infer", "clip.": "infer", "au.": "float64", "shape.": "float64",
+                            "skin.": "infer", "tint.": "infer", "version.": "str"}
 
 
 # ------------------------------------------------------------------------------------------------ rows
