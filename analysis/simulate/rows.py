@@ -63,8 +63,9 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
     -------
     DataFrame
         The columns of :mod:`study.export.columns` in its order (the ``factor.*`` columns after the leading
-        ones, each rating's columns after the response's) and dtypes; ``rt_apex_ms`` after ``rt_ms`` when
-        ``drawn`` has it (clips), and a column of the export the simulation does not draw written empty.
+        ones, each rating's columns after the response's) and dtypes; ``rt_apex_ms`` holds a clip's time from
+        its apex where ``drawn`` has it, and a column of the export the simulation does not draw is written
+        empty.
     """
     # study.export loads the image writers: imported when a table is made
     from study.export.columns import DTYPES, LEADING, RATING_PARTS, RESPONSE, TRAILING
@@ -109,11 +110,8 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
                                         "frames_repeated", "timing_source")},
     })
     cols["correct"][~has_correct] = pd.NA
-    extra = []
-    if drawn.rt_apex is not None:
-        # a clip trial's time from its apex (issue 21's rt_apex), written beside rt_ms
+    if drawn.rt_apex is not None:  # a clip trial's time from its apex (empty for stills)
         cols["rt_apex_ms"] = pd.array(drawn.rt_apex, dtype="Float64")
-        extra.append("rt_apex_ms")
     for name, (value, start, rating_rt) in drawn.ratings.items():
         cols[f"rating.{name}"] = value
         cols[f"rating.{name}.start"] = start
@@ -133,11 +131,7 @@ def tidy_rows(trials: pd.DataFrame, drawn: Drawn, labels: Sequence[str], *, n_pa
         for part, (kind, _) in RATING_PARTS.items():
             typed[f"rating.{name}{part}"] = DTYPES[kind]
     data = {c: _typed(v, typed.get(c)) for c, v in cols.items()}
-    response = list(RESPONSE)
-    for c in extra:
-        if c not in response:
-            response.insert(response.index("rt_ms") + 1 if "rt_ms" in response else len(response), c)
-    order_cols = [*LEADING, *factor_cols, *response,
+    order_cols = [*LEADING, *factor_cols, *RESPONSE,
                   *(f"rating.{n}{part}" for n in drawn.ratings for part in RATING_PARTS), *TRAILING]
     # a column of the export the simulation does not draw (a newer one) is written empty, in its dtype
     empty = {c: pd.Series(pd.array([None] * N, dtype=typed.get(c) or "string")) for c in order_cols if c not in data}
