@@ -35,7 +35,10 @@ SIX = ["anger", "disgust", "fear", "happiness", "sadness", "surprise"]
 #: The columns that may differ between --via browser and --via direct: ids and clocks, and what the browser
 #: says about itself (the browser check's measurements).
 MAY_DIFFER = {"session", "client_time_us", "server_time_us", "browser", "browser_version", "os", "mobile",
-              "screen_width", "screen_height", "window_width", "window_height"}
+              "screen_width", "screen_height", "window_width", "window_height",
+              # the browser run's participants all come from one browser, so the server flags them as one
+              # fingerprint with several participant ids; the direct run has no server to flag anything
+              "flag_duplicate_fingerprint", "flag_reasons"}
 
 #: The recovery study: neutral + four expressions at five intensities, each face shown twice.
 RECOVERY_PROTOCOL = """
@@ -262,6 +265,8 @@ def test_direct_and_browser_give_the_same_tidy_table(small, browser_run, tmp_pat
     same = [c for c in a.columns if c not in MAY_DIFFER]
     pd.testing.assert_frame_equal(a[same], b[same])
     assert (a.session != b.session).all()
+    assert not a.flag_duplicate_fingerprint.any() and b.flag_duplicate_fingerprint.all()
+    assert b.flag_reasons.str.startswith("duplicate_fingerprint: the same browser fingerprint").all()
     raw = {p: jsonl(r, "records") for p, r in (("a", direct), ("b", report))}
     trials = {p: [(r["node_index"], r["payload"]) for r in recs if r["kind"] == "trial"] for p, recs in raw.items()}
     assert trials["a"] == trials["b"]  # the raw trial records too, byte for byte

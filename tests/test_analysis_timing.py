@@ -64,7 +64,9 @@ def _by_rise(table: pd.DataFrame) -> pd.DataFrame:
 # ------------------------------------------------------------------------------------------------ the observer
 def test_the_simulated_rows_have_the_timeline_and_both_response_times(rows):
     assert {"factor.motion", "factor.rise_ms", "rt_ms", "rt_apex_ms"} <= set(rows.columns)
-    assert list(rows.columns).index("rt_apex_ms") == list(rows.columns).index("rt_ms") + 1
+    from study.export.columns import RESPONSE  # the simulated rows keep the export's order of its columns
+    shown = [c for c in rows.columns if c in RESPONSE]
+    assert shown == list(RESPONSE) and shown.index("rt_apex_ms") > shown.index("rt_ms")
     dyn = rows[rows["factor.motion"] == "dynamic"]
     still = rows[rows["factor.motion"] == "static"]
     # from the apex = from the onset - the apex's onset (here the rise time: no per-AU delays)
@@ -99,7 +101,7 @@ def test_a_timing_dependence_is_checked_and_needs_no_timeline_to_answer():
     a = observer().simulate(pictures, 5, seed=3)
     b = Observer(LABELS, {e: 0.6 for e in EMOTIONS} | {"neutral": 0.8}).simulate(pictures, 5, seed=3)
     pd.testing.assert_frame_equal(a, b)
-    assert "rt_apex_ms" not in a.columns
+    assert a["rt_apex_ms"].isna().all()  # the export's column, empty for pictures
 
 
 def test_the_expected_probabilities_follow_the_documented_formula():
