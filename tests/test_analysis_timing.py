@@ -283,7 +283,7 @@ TIMED = """
 facsim_protocol = 1
 [study]
 name = "timing-test"
-title = "Timing test: pictures standing in for clips"
+title = "Timing test: stills and clips of four emotions"
 [stimuli]
 recipes = "emfacs"
 size = 32
@@ -291,6 +291,11 @@ size = 32
 name = "emotions"
 design = "factorial"
 expressions = ["anger", "disgust", "happiness", "sadness"]
+motion = ["static", "dynamic"]
+rise = [200, 500, 1200]
+apex = [300]
+offset = [0]
+fps = 10
 [analysis]
 n_boot = 50
 factors = ["motion", "rise"]
@@ -302,8 +307,8 @@ rt_max_ms = 0
 
 @pytest.fixture(scope="module")
 def report(make_study, tmp_path_factory, analysis_kit):
-    """A real rendered set whose pictures stand in for clips (the trial list gives each one the timeline
-    factors of a dynamic design: three rise times and a still) and 40 simulated participants' export."""
+    """A real rendered set of stills and clips (``facsim stimuli`` of a protocol crossing motion with three rise
+    times) and 40 simulated participants' export."""
     from analysis.report import make_report
 
     root = tmp_path_factory.mktemp("timing")
@@ -311,10 +316,9 @@ def report(make_study, tmp_path_factory, analysis_kit):
     from stimuli.protocol import load_protocol
 
     protocol = load_protocol(protocol_path)
-    base = analysis_kit.manifest_trials(stimuli)
-    parts = [base.assign(**{"factor.motion": "dynamic", "factor.rise_ms": float(r)}) for r in RISES]
-    parts.append(base.assign(**{"factor.motion": "static", "factor.rise_ms": np.nan}))
-    trials = pd.concat(parts, ignore_index=True)
+    trials = analysis_kit.manifest_trials(stimuli)
+    assert sorted(trials["factor.motion"].unique()) == ["dynamic", "static"]
+    assert sorted(trials["factor.rise_ms"].dropna().unique()) == RISES
     obs = Observer(["anger", "disgust", "happiness", "sadness"], {e: 0.7 for e in EMOTIONS}, timing=Timing(),
                    participant_logit_sd=0.2)
     rows = obs.simulate(trials, 40, seed=6, study=protocol.name, protocol_hash=protocol.hash, repetitions=2)

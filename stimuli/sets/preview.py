@@ -33,7 +33,7 @@ from ..output.images import IMAGE_FORMATS, check_output_path, read_image, write_
 from ..output.text import Line, text_block
 from . import manifest as mf
 
-__all__ = ["make_preview", "preview_sections", "draw_sheet", "picture", "Section", "Tile", "DEFAULT_TILE",
+__all__ = ["make_preview", "preview_sections", "draw_sheet", "picture", "clip_apex", "CLIP_SUFFIXES", "Section", "Tile", "DEFAULT_TILE",
            "DEFAULT_COLUMNS", "BACKDROP"]
 
 #: The tile side (px) and the tiles per line unless told otherwise.
@@ -96,11 +96,13 @@ def preview_sections(frame, by: Sequence[str] = ()) -> list[Section]:
             for key, tiles in sections.items()]
 
 
-_CLIP_SUFFIXES = (".webm", ".mp4", ".mkv")
+#: The file suffixes of a set's clips.
+CLIP_SUFFIXES = (".webm", ".mp4", ".mkv")
 
 
-def _clip_apex(path: Path) -> np.ndarray:
-    """A clip's frame farthest from its first (the apex of a face moving from neutral), ``(h, w, 3)`` uint8."""
+def clip_apex(path: Path) -> np.ndarray:
+    """A clip's frame farthest from its first (the apex of a face moving from neutral), ``(h, w, 3)`` uint8;
+    OSError when it cannot be decoded."""
     from ..output.clips import read_clip
 
     try:
@@ -119,7 +121,7 @@ def picture(path: Path, tile: int) -> np.ndarray:
     import OpenImageIO as oiio
 
     try:
-        pixels = _clip_apex(path) if path.suffix.lower() in _CLIP_SUFFIXES else read_image(path)[0]
+        pixels = clip_apex(path) if path.suffix.lower() in CLIP_SUFFIXES else read_image(path)[0]
     except OSError as exc:
         raise OutputError(f"cannot read the set's image {str(path)!r}: {exc}") from exc
     values = pixels.astype(np.float32)
@@ -196,7 +198,7 @@ def _page(folder: Path, out: Path, title: str, sections: list[Section], tile: in
         for t in section.tiles:
             src = html.escape((base / t.file).as_posix(), quote=True)
             media = (f"<video src=\"{src}\" muted loop autoplay playsinline></video>"
-                     if Path(t.file).suffix.lower() in _CLIP_SUFFIXES else
+                     if Path(t.file).suffix.lower() in CLIP_SUFFIXES else
                      f"<img src=\"{src}\" alt=\"{html.escape(t.id)}\" loading=\"lazy\">")
             parts.append(f"<figure><a href=\"{src}\">{media}</a><figcaption><code>{html.escape(t.id)}</code><br>"
                          f"{'<br>'.join(html.escape(c) for c in t.caption)}</figcaption></figure>")

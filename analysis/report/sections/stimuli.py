@@ -69,25 +69,31 @@ def section(page: Page) -> str:
 
 
 def _thumbnails(page: Page, table: pd.DataFrame, limit: int = 400) -> dict[str, str]:
-    """Per stimulus id, an ``<img>`` of its face (a PNG of at most 96 px, shown at 48 px); none for a set above
-    ``limit`` stimuli, or for an image that cannot be read."""
+    """Per stimulus id, an ``<img>`` of its face (a PNG of at most 96 px, shown at 48 px; a clip's apex frame);
+    none for a set above ``limit`` stimuli, or for an image that cannot be read."""
     if "file" not in table.columns or len(table) > limit:
         return {}
     try:
         from PIL import Image  # optional here: without Pillow the table has no previews
     except ImportError:
         return {}
+    from stimuli.sets.preview import CLIP_SUFFIXES, clip_apex  # a clip's preview: its apex frame
+
     root = Path(page.results.provenance.get("files", {}).get("manifest", "")).parent
     out = {}
     for sid, file in zip(table["stimulus_id"].astype(str), table["file"]):
         if not isinstance(file, str):
             continue
         try:
-            with Image.open(root / file) as im:
-                im = im.convert("RGBA")
-                im.thumbnail((96, 96))
-                buf = io.BytesIO()
-                im.save(buf, format="PNG")
+            path = root / file
+            if path.suffix.lower() in CLIP_SUFFIXES:
+                im = Image.fromarray(clip_apex(path))
+            else:
+                with Image.open(path) as opened:
+                    im = opened.convert("RGBA")
+            im.thumbnail((96, 96))
+            buf = io.BytesIO()
+            im.save(buf, format="PNG")
         except (OSError, ValueError):
             continue
         data = base64.b64encode(buf.getvalue()).decode("ascii")
