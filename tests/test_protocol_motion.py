@@ -208,3 +208,151 @@ map = [0.5, 0.5]
     problems = {p.key: p.message for p in validate_file(path)}
     assert "does not move" in problems["stimuli.blocks[0].items[0].map"]
     assert "uint8" in problems["stimuli.dtype"]
+
+
+DESIGNER_ITEM = HEAD + """
+[[stimuli.blocks]]
+name = "saved"
+design = "list"
+[[stimuli.blocks.items]]
+expression = "happiness"
+intensity = 0.80
+aus = ["4:0.3"]
+recipes = "alkawaz2015"
+view = "frontal"
+size = 64
+motion = "dynamic"
+rise = 600
+apex = 300
+offset = 300
+easing = "natural"
+fps = 30
+delays = { "4" = 100 }
+"""
+
+
+def test_a_list_item_with_its_own_timeline_is_one_clip(tmp_path):
+    (request,) = expand(load(tmp_path, DESIGNER_ITEM))
+    assert request.motion == MotionSpec(600, 300, 300, "natural", 30, ((4, 100),), "webm")
+    assert (request.factors["motion"], request.factors["rise_ms"], request.factors["apex_ms"],
+            request.factors["offset_ms"], request.factors["easing"]) == ("dynamic", 600, 300, 300, "natural")
+    assert request.factors["expression"] == "happiness" and request.factors["aus"] == "4:0.3"
+    # the same clip as a block-level timeline: the same id
+    text = DESIGNER_ITEM.replace('name = "saved"', 'name = "saved"\nrise = [600]\napex = [300]\noffset = [300]\n'
+                                                   'fps = 30\ndelays = { "4" = 100 }')
+    block = load(tmp_path, text[:text.index('motion = "dynamic"')], "b.toml")
+    assert ids(expand(block)) == ids([request])
+    # a block's delays that every moving item replaces apply to no face
+    path = tmp_path / "c.toml"
+    path.write_text(text)
+    (problem,) = validate_file(path)
+    assert problem.key == "stimuli.blocks[0].delays" and "each dynamic item of the block gives its own" in problem.message
+
+
+def test_an_items_timeline_keys_replace_the_blocks_levels_of_those_keys_only(tmp_path):
+    still_block = load(tmp_path, HEAD + """[[stimuli.blocks]]
+design = "list"
+[[stimuli.blocks.items]]
+expression = "fear"
+[[stimuli.blocks.items]]
+expression = "anger"
+rise = 400
+""")
+    fear, anger = expand(still_block)
+    assert fear.motion is None and fear.factors["motion"] == "static"
+    assert anger.motion == MotionSpec(400, 1000, 500, "natural", 30, (), "webm")  # the rest: the defaults
+    plain = load(tmp_path, HEAD + '[[stimuli.blocks]]\ndesign = "list"\n[[stimuli.blocks.items]]\n'
+                                  'expression = "fear"\n', "plain.toml")
+    assert ids([fear]) == ids(expand(plain))  # the still item keeps its id
+    crossed = load(tmp_path, HEAD + """[[stimuli.blocks]]
+design = "list"
+motion = ["static", "dynamic"]
+rise = [100, 200]
+easing = ["linear", "smoothstep"]
+fps = 10
+[[stimuli.blocks.items]]
+expression = "fear"
+[[stimuli.blocks.items]]
+expression = "anger"
+rise = 800
+[[stimuli.blocks.items]]
+expression = "sadness"
+motion = "static"
+""", "crossed.toml")
+    got = [(r.factors["expression"], r.factors["motion"], r.factors["rise_ms"], r.factors["easing"],
+            r.motion and r.motion.fps) for r in expand(crossed)]
+    assert got == [("fear", "static", None, None, None)] + [
+        ("fear", "dynamic", r, e, 10) for r in (100, 200) for e in ("linear", "smoothstep")] + [
+        ("anger", "dynamic", 800, e, 10) for e in ("linear", "smoothstep")] + [("sadness", "static", None, None, None)]
+
+
+def test_an_items_timeline_enters_the_hash_and_unset_keys_leave_it_alone(tmp_path):
+    text = HEAD + '[[stimuli.blocks]]\ndesign = "list"\n[[stimuli.blocks.items]]\nexpression = "fear"\n'
+    plain, moving = load(tmp_path, text, "a.toml"), load(tmp_path, text + "rise = 400\n", "b.toml")
+    assert "rise" not in plain.model.canonical()["stimuli"]["blocks"][0]["items"][0]
+    assert plain.hash != moving.hash
+    # a still block whose item moves holds the inherited values the item takes for the keys it omits
+    assert moving.model.canonical()["stimuli"]["blocks"][0]["apex"] == [1000]
+
+
+BAD_ITEMS = HEAD + """
+[[stimuli.blocks]]
+design = "list"
+[[stimuli.blocks.items]]
+expression = "happiness"
+rise = -5
+apex = 1.5
+easing = "bouncy"
+fps = 500
+motion = "sometimes"
+[[stimuli.blocks.items]]
+expression = "sadness"
+offset = [0, 100]
+delays = { "99" = 10 }
+"""
+
+
+def test_bad_item_timeline_values_are_reported_at_their_lines(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(BAD_ITEMS)
+    problems = {(p.key, p.line): p.message for p in validate_file(path)}
+    at = "stimuli.blocks[0].items"
+    assert "0..600000" in problems[(f"{at}[0].rise", 11)]
+    assert "whole number of milliseconds" in problems[(f"{at}[0].apex", 12)]
+    assert "unknown easing 'bouncy'" in problems[(f"{at}[0].easing", 13)]
+    assert "1..120" in problems[(f"{at}[0].fps", 14)]
+    assert "'static' or 'dynamic'" in problems[(f"{at}[0].motion", 15)]
+    assert "one value, not a list of levels: write offset = 500" in problems[(f"{at}[1].offset", 18)]
+    assert "not an AU code" in problems[(f"{at}[1].delays", 19)]
+    assert len(problems) == 7
+
+
+@pytest.mark.parametrize("item, key, line, words", [
+    ('expression = "sadness"\ndelays = { "12" = 100 }', "items[0].delays.12", 11, "the item's face does not have"),
+    ('map = [0.5, 0.5]\nrise = 300', "items[0].rise", 11, "a map item does not move"),
+    ('morph = { from = "fear", to = "anger", t = 0.5 }\nmotion = "dynamic"', "items[0].motion", 11,
+     "a morph item does not move"),
+    ('expression = "neutral"\nrise = 300', "items[0].rise", 11, "neutral does not move"),
+    ('expression = "sadness"\nmotion = "static"\napex = 100', "items[0].apex", 12, "this item's motion is"),
+    ('expression = "sadness"\nsize = 63\nrise = 300', "items[0].size", 11, "even size"),
+    ('expression = "sadness"\nmask = true\nrise = 300', "items[0].mask", 11, "cannot hold transparency"),
+])
+def test_item_timeline_checks_name_the_items_key(tmp_path, item, key, line, words):
+    path = tmp_path / "p.toml"
+    path.write_text(HEAD + '\n[[stimuli.blocks]]\ndesign = "list"\n[[stimuli.blocks.items]]\n' + item + "\n")
+    problems = validate_file(path)
+    assert [(p.key, p.line) for p in problems] == [("stimuli.blocks[0]." + key, line)], [str(p) for p in problems]
+    assert words in problems[0].message
+
+
+def test_a_static_item_may_be_a_map_point_in_a_dynamic_block(tmp_path):
+    proto = load(tmp_path, HEAD + """[[stimuli.blocks]]
+design = "list"
+rise = [100]
+[[stimuli.blocks.items]]
+map = [0.5, 0.5]
+motion = "static"
+[[stimuli.blocks.items]]
+expression = "fear"
+""")
+    assert [(r.factors["map_x"], r.factors["motion"]) for r in expand(proto)] == [(0.5, "static"), (None, "dynamic")]

@@ -12,7 +12,9 @@ checks what needs several values, or the rig:
 * dynamic stimuli: timeline keys only in a block with a dynamic level; dynamic levels only in factorial and
   list blocks, for faces that move (not neutral alone, not a map point or morph item); clips hold uint8
   samples, WebM and MP4 an even size and no transparency; each per-AU delay names an AU that some face of its
-  block has;
+  block has; the same for a list item's own timeline keys (:class:`~stimuli.protocol.schema.ListItem`),
+  reported at the item's key (its delays at ``items[i].delays.CODE``), and no timing key on an item whose
+  ``motion`` is ``"static"``;
 * the whole set: block names are unique; every request resolves (:func:`stimuli.face.resolve`) on the rig;
   no two requests make the same stimulus (the same id).
 
@@ -45,6 +47,7 @@ from .schema import (
     StimulusDefaults,
     did_you_mean,
     fill_block,
+    item_timeline,
 )
 
 __all__ = ["check_defaults", "check_block", "check_item", "check_protocol", "key_string"]
@@ -171,64 +174,140 @@ def _motion_rules(block, filled, defaults: StimulusDefaults, path: tuple) -> lis
         for key in given:
             issues.append((path + (key,), f"{key} applies to dynamic stimuli, and this block's motion is "
                                           f"{motion!r}; add \"dynamic\" to motion or remove {key}"))
+        if isinstance(filled, ListBlock):  # its items may move by their own keys
+            issues += _item_motion_rules(filled, defaults, path)
         return issues
     where = path + (written[0],) if written else path
     if isinstance(filled, (DomainMapBlock, ContinuumBlock)):
         issues.append((where, f"a {filled.design} block cannot make dynamic stimuli (its faces do not move in "
                               "this version: use a factorial or list block); give it motion = [\"static\"]"))
         return issues
-    static = "static" in motion
-    if isinstance(filled, FactorialBlock):
-        if not static and [] in filled.aus:
-            for e, expression in enumerate(filled.expressions):
-                if expression == "neutral":
-                    issues.append((path + ("expressions", e), "neutral does not move, so a block whose motion is "
-                                   "only \"dynamic\" cannot make it; add \"static\" to motion (its still) or remove "
-                                   "neutral"))
-    else:
-        for i, item in enumerate(filled.items):
-            for key in ("map", "morph"):
-                if getattr(item, key) is not None:
-                    issues.append((path + ("items", i, key), f"a {key} item does not move in this version, so a "
-                                   "block with a dynamic level cannot make it; list it in a block without timeline "
-                                   "keys"))
-            if item.expression == "neutral" and not item.aus and not static:
-                issues.append((path + ("items", i, "expression"), "neutral does not move, so a block whose motion "
-                               "is only \"dynamic\" cannot make it; add \"static\" to motion or give it aus"))
+    if isinstance(filled, ListBlock):
+        return issues + _item_motion_rules(filled, defaults, path, where)
+    if "static" not in motion and [] in filled.aus:
+        for e, expression in enumerate(filled.expressions):
+            if expression == "neutral":
+                issues.append((path + ("expressions", e), "neutral does not move, so a block whose motion is "
+                               "only \"dynamic\" cannot make it; add \"static\" to motion (its still) or remove "
+                               "neutral"))
     if defaults.dtype != "uint8":
         issues.append((("stimuli", "dtype"), f"clips hold 8-bit sRGB samples: dynamic stimuli need dtype "
                                              f"\"uint8\", got {defaults.dtype!r}"))
     if defaults.clip_format in ("webm", "mp4"):
         fmt = defaults.clip_format
-        sizes = list(filled.sizes) if isinstance(filled, FactorialBlock) else [it.size for it in filled.items]
-        odd = sorted({z for z in sizes if z % 2})
+        odd = sorted({z for z in filled.sizes if z % 2})
         if odd:
-            issues.append((path + ("sizes",) if isinstance(filled, FactorialBlock) else path,
-                           f"{fmt} clips need an even size, got {', '.join(map(str, odd))}; use an even size or "
-                           f"clip_format = \"mkv\""))
-        if isinstance(filled, FactorialBlock):
-            alpha = "transparent" in filled.backgrounds or True in filled.masks
-        else:
-            alpha = any(it.background == "transparent" or it.mask for it in filled.items)
+            issues.append((path + ("sizes",), f"{fmt} clips need an even size, got {', '.join(map(str, odd))}; use "
+                                              f"an even size or clip_format = \"mkv\""))
+        alpha = "transparent" in filled.backgrounds or True in filled.masks
         if alpha:
             issues.append((where, f"{fmt} clips cannot hold transparency (a transparent background or a mask); "
                                   f"use clip_format = \"mkv\" or an opaque background without a mask"))
     return issues
 
 
+def _item_motion_rules(filled: ListBlock, defaults: StimulusDefaults, path: tuple,
+                       block_where: tuple | None = None) -> list[Issue]:
+    """The timeline rules of a list block's items (:func:`~stimuli.protocol.schema.item_timeline`): a problem
+    an item's own timeline keys cause is reported at the item's first such key, one its block causes as the
+    block's rules report it (``block_where``: the block's first timeline key)."""
+    issues: list[Issue] = []
+    odd: set = set()
+    alpha = False
+    clips = False  # some item has a dynamic level
+    for i, item in enumerate(filled.items):
+        at = path + ("items", i)
+        own = item.timeline_keys_written()
+        if item.motion == "static":
+            for key in own[1:]:
+                issues.append((at + (key,), f"{key} applies to dynamic stimuli, and this item's motion is "
+                                            f"\"static\"; remove {key} or give the item motion = \"dynamic\""))
+        levels = item_timeline(item, filled)["motion"]
+        if "dynamic" not in levels:
+            continue
+        clips = True
+        mine = item.moves_itself()
+        for key in ("map", "morph"):
+            if getattr(item, key) is not None:
+                if mine:
+                    issues.append((at + (own[0],), f"a {key} item does not move in this version; remove its "
+                                   f"timeline keys ({', '.join(own)}) or list an expression or AUs"))
+                else:
+                    issues.append((at + (key,), f"a {key} item does not move in this version, so a block with a "
+                                   "dynamic level cannot make it; list it in a block without timeline keys or give "
+                                   "it motion = \"static\""))
+        if item.map is not None or item.morph is not None:
+            continue
+        if item.expression == "neutral" and not item.aus:
+            if "static" not in levels:
+                issues.append((at + (own[0],) if mine else at + ("expression",),
+                               "neutral does not move, so a dynamic item cannot be neutral alone; give it aus or "
+                               "motion = \"static\"" if mine else "neutral does not move, so a block whose motion "
+                               "is only \"dynamic\" cannot make it; add \"static\" to motion or give it aus"))
+            continue
+        if defaults.clip_format in ("webm", "mp4"):
+            fmt = defaults.clip_format
+            if item.size % 2:
+                if mine:
+                    issues.append((at + ("size",), f"{fmt} clips need an even size, got {item.size}; use an even "
+                                                   f"size or clip_format = \"mkv\""))
+                else:
+                    odd.add(item.size)
+            if item.background == "transparent" or item.mask:
+                if mine:
+                    issues.append((at + ("mask" if item.mask else "background",), f"{fmt} clips cannot hold "
+                                   f"transparency (a transparent background or a mask); use clip_format = \"mkv\" "
+                                   "or an opaque background without a mask"))
+                else:
+                    alpha = True
+    if clips and defaults.dtype != "uint8":
+        issues.append((("stimuli", "dtype"), f"clips hold 8-bit sRGB samples: dynamic stimuli need dtype "
+                                             f"\"uint8\", got {defaults.dtype!r}"))
+    fmt = defaults.clip_format
+    if odd:
+        issues.append((path, f"{fmt} clips need an even size, got {', '.join(map(str, sorted(odd)))}; use an even "
+                             f"size or clip_format = \"mkv\""))
+    if alpha:
+        issues.append((block_where or path, f"{fmt} clips cannot hold transparency (a transparent background or a "
+                                            f"mask); use clip_format = \"mkv\" or an opaque background without a "
+                                            f"mask"))
+    return issues
+
+
 def _delay_issues(model, pairs) -> list[Issue]:
-    """Each per-AU delay of a block must name an AU that some face of the block moves."""
-    codes: dict[int, set] = {}
+    """Each per-AU delay (of a block, or of a list item's own ``delays``) must name an AU that some dynamic face
+    it applies to has."""
+    codes: dict[tuple, set] = {}  # the key of the delays table -> the AUs of the dynamic faces it applies to
     for request, where in pairs:
         if request.motion is not None:
-            codes.setdefault(where[2], set()).update(face_codes(request.face))
-    issues: list[Issue] = []
+            block = model.stimuli.blocks[where[2]]
+            own = isinstance(block, ListBlock) and block.items[where[4]].delays is not None
+            codes.setdefault(where[:5] + ("delays",) if own else where[:3] + ("delays",), set()).update(
+                face_codes(request.face))
+    tables: list[tuple[tuple, dict]] = []
     for b, block in enumerate(model.stimuli.blocks):
-        for code in (getattr(block, "delays", None) or {}):
-            if int(code) not in codes.get(b, set()):
-                have = ", ".join(str(c) for c in sorted(codes.get(b, set()))) or "none"
-                issues.append((("stimuli", "blocks", b, "delays", code),
-                               f"AU{code} has a delay but no dynamic face of this block has it (their AUs: {have})"))
+        bpath = ("stimuli", "blocks", b)
+        # a list block's delays that no item takes (each moving item gives its own) are checked only if written
+        if getattr(block, "delays", None) and (bpath + ("delays",) in codes or "delays" in
+                                               block.timeline_keys_written()):
+            tables.append((bpath + ("delays",), block.delays))
+        for i, item in enumerate(getattr(block, "items", None) or []):
+            if item.delays:
+                tables.append((bpath + ("items", i, "delays"), item.delays))
+    issues: list[Issue] = []
+    for key, delays in tables:
+        if "items" not in key and key not in codes:
+            issues.append((key, "the block's delays apply to no face: each dynamic item of the block gives its own "
+                                "delays; remove the block's"))
+            continue
+        have = codes.get(key, set())
+        for code in delays:
+            if int(code) not in have:
+                listed = ", ".join(str(c) for c in sorted(have)) or "none"
+                message = (f"AU{code} has a delay but the item's face does not have it (its AUs: {listed})"
+                           if "items" in key else
+                           f"AU{code} has a delay but no dynamic face of this block has it (their AUs: {listed})")
+                issues.append((key + (code,), message))
     return issues
 
 

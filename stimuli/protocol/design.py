@@ -40,6 +40,8 @@ its static level appears once, with the timing factors ``None``, and is the stil
 motion factor (the same parameters, so the same id). A dynamic request carries a :class:`MotionSpec`; only
 then do its parameters hold ``"motion"`` (rise, apex, offset, easing, fps, the delays of the AUs the face has)
 and the clip format as ``"format"``. A face that does not move (neutral alone) has the static level only.
+A list item's own timeline keys replace the block's levels of those keys for that item
+(:class:`~stimuli.protocol.schema.ListItem`, :func:`timeline_levels`).
 
 **Seeds**: each request's seed is the first 32 bits of the sha256 of the canonical JSON of the protocol's
 ``[stimuli].seed``, the request's parameters (seed aside) and its repetition index.
@@ -70,12 +72,15 @@ from .schema import (
     DomainMapBlock,
     FactorialBlock,
     ListBlock,
+    TIMELINE_KEYS,
     ListItem,
     ProtocolModel,
     StimuliSection,
+    item_timeline,
 )
 
-__all__ = ["FACTOR_KEYS", "TIMING_FACTORS", "MotionSpec", "StimulusRequest", "expand", "protocol_model", "expand_with_sources", "grid_points", "continuum_steps"]
+__all__ = ["FACTOR_KEYS", "TIMING_FACTORS", "MotionSpec", "StimulusRequest", "expand", "protocol_model", "expand_with_sources", "grid_points", "continuum_steps",
+           "timeline_levels"]
 
 #: The factor keys of every request, in this order.
 FACTOR_KEYS = ("block", "design", "recipes", "expression", "intensity", "aus", "map_x", "map_y", "poles",
@@ -300,15 +305,15 @@ class _Maker:
         self._bg: dict[str, tuple] = {}
 
     def make(self, factors: dict, face: FaceSpec, repetition: int, timing: dict | None = None,
-             block=None) -> StimulusRequest:
+             timed: dict | None = None) -> StimulusRequest:
         s = self.stimuli
         factors = dict(factors)
         motion = None
         if timing is not None:
             codes = face_codes(face)
-            delays = tuple((int(c), ms) for c, ms in (block.delays or {}).items() if int(c) in codes)
+            delays = tuple((int(c), ms) for c, ms in (timed["delays"] or {}).items() if int(c) in codes)
             motion = MotionSpec(timing["rise_ms"], timing["apex_ms"], timing["offset_ms"], timing["easing"],
-                                block.fps, delays, s.clip_format)
+                                timed["fps"], delays, s.clip_format)
         bg = factors["background"]
         if bg not in self._bg:
             self._bg[bg] = _linear_background(bg)
@@ -346,18 +351,26 @@ def _crossed_look(block, identity: str) -> Iterator[dict]:
                                        "light": light, "size": size, "background": background, "mask": mask}
 
 
-def _timings(block, face: FaceSpec) -> list[dict | None]:
+def timeline_levels(block, where: tuple) -> dict:
+    """The timeline levels (``motion``, ``rise``, ... ``delays``) of the entry at key path ``where`` of a
+    filled block: a list item's own (:func:`~stimuli.protocol.schema.item_timeline`), else the block's."""
+    if isinstance(block, ListBlock):
+        return item_timeline(block.items[where[4]], block)
+    return {key: getattr(block, key) for key in ("motion", *TIMELINE_KEYS)}
+
+
+def _timings(timed: dict, face: FaceSpec) -> list[dict | None]:
     """The motion levels of one face: ``None`` for the static level, then a dict of the timing factors per
     dynamic combination (rise, apex, offset, easing; the last varies fastest). A face that does not move has the
     static level only."""
-    motion = getattr(block, "motion", None) or ["static"]
+    motion = timed["motion"] or ["static"]
     out: list[dict | None] = []
     for level in motion:
         if level == "static":
             out.append(None)
         elif moves(face):
             out += [{"rise_ms": r, "apex_ms": a, "offset_ms": o, "easing": e}
-                    for r in block.rise for a in block.apex for o in block.offset for e in block.easing]
+                    for r in timed["rise"] for a in timed["apex"] for o in timed["offset"] for e in timed["easing"]]
     return out
 
 
@@ -478,11 +491,12 @@ def expand_with_sources(protocol) -> list[tuple[StimulusRequest, tuple]]:
         base = {"block": block.name, "design": block.design}
         for factors, face, where in _DESIGNS[type(block)](block, path):
             combos = [{}] if isinstance(block, ListBlock) else _crossed(block)
-            timings = _timings(block, face)
+            timed = timeline_levels(block, where)
+            timings = _timings(timed, face)
             for crossed in combos:
                 for timing in timings:
                     for rep in range(block.repetitions):
-                        out.append((maker.make({**base, **factors, **crossed}, face, rep, timing, block), where))
+                        out.append((maker.make({**base, **factors, **crossed}, face, rep, timing, timed), where))
     return out
 
 

@@ -94,6 +94,7 @@ __all__ = [
     "TIMELINE_DEFAULTS",
     "fill_block",
     "fill_item",
+    "item_timeline",
     "canonical_au",
     "did_you_mean",
     "toml_type",
@@ -401,6 +402,23 @@ Fps = Annotated[int, PlainValidator(_fps)]
 Delays = Annotated[dict[str, int], PlainValidator(_delays)]
 
 
+def _one_level(key: str, example: str) -> BeforeValidator:
+    """A list item's timeline key holds one value: a list of levels is refused with the spelling to use."""
+    def check(value: object) -> object:
+        if isinstance(value, list):
+            raise ValueError(f"a list item's {key} is one value, not a list of levels: write {key} = {example} "
+                             f"(levels to cross belong to the block: {key} = [{example}, ...])")
+        return value
+    return BeforeValidator(check)
+
+
+ItemMotion = Annotated[Literal[MOTIONS], _one_level("motion", '"dynamic"')]
+ItemRise = Annotated[Ms, _one_level("rise", "500")]
+ItemApex = Annotated[Ms, _one_level("apex", "1000")]
+ItemOffset = Annotated[Ms, _one_level("offset", "500")]
+ItemEasing = Annotated[EasingName, _one_level("easing", '"natural"')]
+
+
 class _Timed(_Model):
     """The timeline keys of a block (see :class:`StimulusDefaults`): ``motion``, ``rise``, ``apex``, ``offset`` and
     ``easing`` are level lists crossed with the block's other factors (for its dynamic stimuli), ``fps`` and
@@ -500,6 +518,19 @@ class ListItem(_Model):
     ``background``, ``mask``, ``skin``, ``tints`` (one combination) and ``identity`` override the ``[stimuli]``
     defaults for this item; ``poles`` (only with ``map``) overrides Algorithm 1's default poles (happiness,
     anger, sadness, fear at +y, -y, +x, -x).
+
+    **Timeline overrides** (what the designer saves for a dynamic face): ``motion`` (``"static"`` or
+    ``"dynamic"``), ``rise``, ``apex``, ``offset`` (whole ms), ``easing``, ``fps`` and ``delays`` (a table AU
+    code -> ms), each one value. Each key the item gives replaces that key's levels in the block (or
+    ``[stimuli]``) by its one value, for this item only; the keys it omits keep the block's levels (or, in a
+    block without a dynamic level, the ``[stimuli]`` defaults, else :data:`TIMELINE_DEFAULTS`), so an item in a
+    block with one level per key is one stimulus, and one in a block with ``rise = [200, 500]`` that gives only
+    ``apex`` is crossed with both rises. An item that gives any timeline key is dynamic only (its ``motion`` is
+    ``["dynamic"]``) unless it says ``motion = "static"``; ``motion = "static"`` alone makes the item the still
+    even in a dynamic block; an item with no timeline key takes the block's motion levels. ``delays`` replaces
+    the block's whole table. The block's rules hold for the item (see :mod:`stimuli.protocol.checks`), reported
+    at the item's key: a map or morph item cannot move, neither can neutral alone, and each delay must name an
+    AU the item's face has. :func:`item_timeline` gives an item's levels.
     """
 
     expression: Optional[ExpressionName] = None
@@ -517,13 +548,32 @@ class ListItem(_Model):
     skin: Skin = None
     tints: Optional[Tints] = None
     identity: Optional[IdentityName] = None
+    motion: Optional[ItemMotion] = None
+    rise: Optional[ItemRise] = None
+    apex: Optional[ItemApex] = None
+    offset: Optional[ItemOffset] = None
+    easing: Optional[ItemEasing] = None
+    fps: Optional[Fps] = None
+    delays: Optional[Delays] = None
+
+    def timeline_keys_written(self) -> tuple[str, ...]:
+        """The timeline keys (``motion`` first) this item gives, in :data:`TIMELINE_KEYS` order."""
+        return tuple(k for k in ("motion", *TIMELINE_KEYS) if getattr(self, k) is not None)
+
+    def moves_itself(self) -> bool:
+        """Whether the item's own keys make it dynamic: ``motion = "dynamic"``, or a timeline key without
+        ``motion``."""
+        return self.motion == "dynamic" or (self.motion is None and any(getattr(self, k) is not None
+                                                                         for k in TIMELINE_KEYS))
 
 
 class ListBlock(_Timed):
     """``design = "list"``: the stimuli of ``items`` (``[[stimuli.blocks.items]]``, at least one), in order,
     each made ``repetitions`` times (default ``[stimuli].repetitions``); with timeline keys each item is crossed
     with the block's motion and timing levels (expression and AU items only: a map point or a morph does not
-    move)."""
+    move). An item's own timeline keys override the block's for that item (see :class:`ListItem`); a block
+    without a dynamic level whose items move holds, after validation, the values its items take for the keys
+    they omit (the ``[stimuli]`` defaults, else :data:`TIMELINE_DEFAULTS`), ``motion`` staying ``["static"]``."""
 
     design: Literal["list"]
     name: Optional[BlockName] = None
@@ -684,18 +734,54 @@ def fill_block(block: BaseModel, defaults: StimulusDefaults, index: int) -> Base
 
 def _timeline_fill(block: BaseModel, defaults: StimulusDefaults) -> dict[str, Any]:
     """The timeline keys of ``block`` filled in (see :class:`_Timed`): every key ``None`` unless a level is
-    dynamic."""
+    dynamic, or (a list block) an item moves by its own keys."""
     given = any(getattr(block, k) is not None or getattr(defaults, k) is not None for k in TIMELINE_KEYS)
     motion = block.motion or defaults.motion or (["dynamic"] if given else ["static"])
     update: dict[str, Any] = {"motion": list(motion)}
+    # what a moving item of a still block takes for the keys it omits (so the protocol hash covers it)
+    items_move = isinstance(block, ListBlock) and any(item.moves_itself() for item in block.items)
     for key in TIMELINE_KEYS:
-        if "dynamic" not in motion:
+        if "dynamic" not in motion and not items_move:
             update[key] = None
         else:
             own, inherited = getattr(block, key), getattr(defaults, key)
             value = own if own is not None else inherited if inherited is not None else TIMELINE_DEFAULTS[key]
             update[key] = value.copy() if isinstance(value, (list, dict)) else value
     return update
+
+
+#: The timeline keys whose values are level lists (the others, ``fps`` and ``delays``, one value per block).
+_LEVEL_KEYS = ("motion", "rise", "apex", "offset", "easing")
+
+
+def item_timeline(item: ListItem, block: ListBlock) -> dict[str, Any]:
+    """The timeline levels of one item of a filled list block (:func:`fill_block`).
+
+    Parameters
+    ----------
+    item : ListItem
+        One of ``block.items``.
+    block : ListBlock
+        The block, filled with its inherited values.
+
+    Returns
+    -------
+    dict
+        ``motion``, ``rise``, ``apex``, ``offset``, ``easing`` (level lists), ``fps`` (int) and ``delays``
+        (AU code -> ms): each key the item gives as its one level, the others the block's (see
+        :class:`ListItem`); when the item has no dynamic level every key but ``motion`` is ``None``.
+    """
+    motion = [item.motion] if item.motion is not None else ["dynamic"] if item.moves_itself() else block.motion
+    out: dict[str, Any] = {"motion": list(motion)}
+    for key in TIMELINE_KEYS:
+        own = getattr(item, key)
+        if "dynamic" not in motion:
+            out[key] = None
+        elif own is not None:
+            out[key] = [own] if key in _LEVEL_KEYS else own
+        else:
+            out[key] = getattr(block, key)
+    return out
 
 
 class StimuliSection(StimulusDefaults):
@@ -768,8 +854,8 @@ class ProtocolModel(_Model):
         intensity calibration), the plausibility keys at theirs (``code_when_flagged`` true, no flag
         exclusions) and ``recruitment.code_on_withdrawal`` at false are left out, so a protocol that uses none
         has the hash it had before they existed. So are the timeline keys of a block without dynamic stimuli
-        (``motion = ["static"]``, the others ``None``), those of ``[stimuli]`` (the blocks hold them filled in)
-        and ``clip_format = "webm"``."""
+        (``motion = ["static"]``, the others ``None``), those of ``[stimuli]`` (the blocks hold them filled in),
+        the timeline keys a list item does not give, and ``clip_format = "webm"``."""
         out = self.model_dump(mode="json", by_alias=True)
         _drop(out["study"], code_when_flagged=True)
         _drop(out["analysis"]["exclusions"], flagged=False, flags=[])
@@ -781,7 +867,7 @@ class ProtocolModel(_Model):
         for block in stimuli["blocks"]:
             _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], **_NO_TIMING)
             for item in block.get("items", []):
-                _drop(item, skin=None, tints=[], identity="base")
+                _drop(item, skin=None, tints=[], identity="base", motion=None, **_NO_TIMING)
         # psychometric_over at its default (every factor it can run over) came later: left out the same way
         _drop(out["analysis"], psychometric_over=["intensity", "rise_ms"])
         return out
