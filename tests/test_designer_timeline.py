@@ -15,7 +15,10 @@ from starlette.testclient import TestClient
 
 from facsim.cli import build_parser, main
 from stimuli.commands import animate_timeline, render_options
-from stimuli.motion import Easing
+from stimuli.motion import Easing, parse_easing
+from stimuli.protocol.checks import check_protocol
+from stimuli.protocol.loader import check_text
+from stimuli.protocol.schema import ProtocolModel
 from stimuli.output.images import read_image
 from study.designer.app import create_design_app
 from study.designer.state import DesignState, Motion, StateError
@@ -149,3 +152,56 @@ def test_the_protocol_item_holds_the_timeline_keys():
     assert (item["expression"], item["intensity"]) == ("sadness", "D")
     assert "frame" not in item  # the frame shown is the page's, not the stimulus's
     assert "motion" not in tomllib.loads(state("expression=sadness:D").protocol_item())["stimuli"]["blocks"]["items"][0]
+
+
+def _saved_request(s: DesignState):
+    """The designer's saved item pasted into a list block: the check's problems and the one request it makes."""
+    text = ('facsim_protocol = 1\n[study]\nname = "saved"\n[stimuli]\n'
+            + ("calibrate_intensity = true\n" if s.calibrate else "")
+            + '[[stimuli.blocks]]\ndesign = "list"\n' + s.protocol_item())
+    model = ProtocolModel.model_validate(tomllib.loads(text))
+    issues, requests = check_protocol(model)
+    _, problems, _ = check_text(text)
+    return issues + problems, requests
+
+
+@pytest.mark.parametrize("query", [
+    "expression=happiness:D&au=4:0.3&rise=600&apex=300&offset=300&easing=natural&fps=30&size=64",
+    "expression=fear:C&recipes=emfacs&au=R12:0.25&rise=300&easing=sigmoid:6&fps=10&identity=f-old-b&calibrate=1"
+    "&view=three-quarter-left&size=64",
+    "au=4E&au=R12:0.5&rise=0&apex=300&offset=0&easing=smoothstep&fps=24&size=96",
+])
+def test_the_saved_item_validates_and_its_clip_has_the_designers_faces(query):
+    s = state(query)
+    problems, (request,) = _saved_request(s)
+    assert problems == []
+    m = request.motion
+    assert (m.rise, m.apex, m.offset, m.fps, parse_easing(m.easing)) == (s.motion.rise, s.motion.apex,
+                                                                          s.motion.offset, s.motion.fps, s.motion.easing)
+    ours, theirs = s.timeline(), request.timeline()
+    assert theirs.frame_times(m.fps) == ours.frame_times(s.motion.fps)
+    for t in ours.frame_times(s.motion.fps):
+        assert theirs.spec_at(t) == ours.spec_at(t), t
+    assert request.options == s.options and request.identity == s.identity
+
+
+DELAYED = "expression=happiness:D&au=4:0.3&rise=600&apex=300&offset=300&fps=30&delays=4:100&size=64"
+
+
+def test_a_saved_item_with_delays_validates_and_rises_as_the_designer_shows_it():
+    s = state(DELAYED)
+    problems, (request,) = _saved_request(s)
+    assert problems == [] and request.motion.delays == ((4, 100),)
+    ours, theirs = s.timeline(), request.timeline()
+    for t in ours.frame_times(s.motion.fps):
+        if t <= s.motion.rise + s.motion.apex:  # every AU rises and reaches its apex alike
+            assert theirs.spec_at(t) == ours.spec_at(t), t
+
+
+@pytest.mark.xfail(strict=True, reason="a delayed AU leaves its apex `delay` ms after the others in the designer "
+                   "(facsim animate's --au-timing), together with them in a protocol (stimuli.protocol.MotionSpec)")
+def test_a_saved_item_with_delays_falls_as_the_designer_shows_it():
+    s = state(DELAYED)
+    _, (request,) = _saved_request(s)
+    ours, theirs = s.timeline(), request.timeline()
+    assert [theirs.spec_at(t) for t in ours.frame_times(30)] == [ours.spec_at(t) for t in ours.frame_times(30)]
