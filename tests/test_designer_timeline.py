@@ -111,7 +111,7 @@ def test_the_clip_of_the_animate_command_has_the_designers_frames_pixel_for_pixe
     query = ("size=64&map=0.3,0.7&au=L12:0.4&au=4:0.3&rise=400&apex=200&offset=200&fps=5&delays=4:200"
              "&easing=smoothstep&view=three-quarter-right&light=studio&background=100")
     s = client.get(f"/api/state?{query}").json()
-    assert s["timeline"]["frames"] == 6  # 0, 200, ..., 1000 ms (AU4 ends 200 ms after the rest)
+    assert s["timeline"]["frames"] == 6  # 0, 200, ..., 1000 ms: AU4 starts 200 ms late, all leave the apex at 800
     argv = shlex.split(s["animate_command"])
     assert argv[-2] == "-o"
     out = tmp_path / "clip"  # a folder of PNG frames: lossless, as facsim render writes each
@@ -198,9 +198,9 @@ def test_a_saved_item_with_delays_validates_and_rises_as_the_designer_shows_it()
             assert theirs.spec_at(t) == ours.spec_at(t), t
 
 
-@pytest.mark.xfail(strict=True, reason="a delayed AU leaves its apex `delay` ms after the others in the designer "
-                   "(facsim animate's --au-timing), together with them in a protocol (stimuli.protocol.MotionSpec)")
 def test_a_saved_item_with_delays_falls_as_the_designer_shows_it():
+    """Delayed AUs start later and every AU leaves the apex together, in the designer as in a protocol's clip
+    (one rule: stimuli.motion.staggered), so the saved item moves as the designer showed it, frame for frame."""
     s = state(DELAYED)
     _, (request,) = _saved_request(s)
     ours, theirs = s.timeline(), request.timeline()

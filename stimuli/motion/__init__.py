@@ -7,7 +7,7 @@ layer sits above :mod:`stimuli.face` and below :mod:`stimuli.picture`, which dra
 
 from .easing import EASINGS, Easing, parse_easing
 from .timeline import FPS_RANGE, KINDS, Frame, Timeline
-from .timing import NATURAL_BLINK_RATE, Blinks, Phases
+from .timing import NATURAL_BLINK_RATE, Blinks, Phases, staggered
 
 __all__ = ["Timeline", "Frame", "Phases", "Blinks", "Easing", "EASINGS", "KINDS", "FPS_RANGE", "parse_easing",
-           "NATURAL_BLINK_RATE"]
+           "NATURAL_BLINK_RATE", "staggered"]

@@ -22,7 +22,7 @@ from numbers import Real
 
 from .easing import Easing
 
-__all__ = ["Phases", "Blinks", "to_ms", "BLINK_CLOSE_MS", "BLINK_CLOSED_MS", "BLINK_OPEN_MS", "NATURAL_BLINK_RATE"]
+__all__ = ["Phases", "Blinks", "staggered", "to_ms", "BLINK_CLOSE_MS", "BLINK_CLOSED_MS", "BLINK_OPEN_MS", "NATURAL_BLINK_RATE"]
 
 BLINK_CLOSE_MS, BLINK_CLOSED_MS, BLINK_OPEN_MS = 100, 50, 150
 #: Blinks a minute of the natural schedule (Bentivoglio et al. 1997, at rest).
@@ -175,3 +175,24 @@ class Blinks:
     def as_dict(self) -> dict:
         """JSON-ready: listed times, rate and seed."""
         return {"times": [_number(t) for t in self.times], "rate": self.rate, "seed": self.seed}
+
+
+def staggered(phases: Phases, delays) -> tuple[Phases, dict]:
+    """The envelopes of a movement whose AUs start at different times but leave the apex together.
+
+    ``phases`` is the movement as a protocol or the designer states it (``delay`` 0) and ``delays`` the
+    ``(AU code, ms)`` onset delays of some AUs. Every AU rises over ``phases.rise`` after its delay; with ``D``
+    the longest delay, the apex hold ``phases.apex`` is the time when every AU is at its apex, so an AU with
+    delay ``d`` holds ``D - d`` ms longer, and all of them fall together at ``D + rise + apex``.
+
+    Returns
+    -------
+    tuple
+        ``(main, own)``: the envelope of every AU without a delay, and ``{code: envelope}`` of the delayed ones
+        (:meth:`stimuli.motion.Timeline.expression`'s ``phases`` and ``au_phases``).
+    """
+    delays = [(int(code), to_ms(ms, f"the delay of AU{code}")) for code, ms in delays]
+    longest = max((ms for _, ms in delays), default=Fraction(0))
+    main = phases.replace(apex=phases.apex + longest)
+    own = {code: phases.replace(apex=phases.apex + longest - ms, delay=ms) for code, ms in delays}
+    return main, own

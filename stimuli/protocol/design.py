@@ -60,7 +60,7 @@ from ..facs.notation import AUSpec, parse_au
 from ..identity import identity_rig
 from ..facs.recipes import recipe_activations
 from ..identity.calibration import Calibration, calibration_factors
-from ..motion import Phases, Timeline, parse_easing
+from ..motion import Phases, Timeline, parse_easing, staggered
 from ..output.colour_encoding import srgb_to_linear
 from ..picture.options import RenderOptions
 from ..rig import FaceRig
@@ -145,11 +145,8 @@ class MotionSpec:
 
     def timeline(self, face: FaceSpec) -> Timeline:
         """The :class:`~stimuli.motion.Timeline` of ``face`` (an expression and/or AUs) moving this way."""
-        easing = parse_easing(self.easing)
-        d = self.longest_delay
-        main = Phases(rise=self.rise, apex=self.apex + d, offset=self.offset, easing=easing)
-        own = {code: Phases(rise=self.rise, apex=self.apex + d - ms, offset=self.offset, delay=ms, easing=easing)
-               for code, ms in self.delays}
+        phases = Phases(rise=self.rise, apex=self.apex, offset=self.offset, easing=parse_easing(self.easing))
+        main, own = staggered(phases, self.delays)
         if face.expression is not None and face.expression.name == "neutral":
             face = FaceSpec(recipes=face.recipes, aus=face.aus, poles=face.poles)
         return Timeline.expression(face, main, au_phases=own)

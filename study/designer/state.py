@@ -55,7 +55,7 @@ from stimuli.facs.notation import canonical_token, parse_au
 from stimuli.facs.recipes import expression_names, recipe_set_names
 from stimuli.identity import get_identity, identity_rig
 from stimuli.identity.calibration import calibration_factors
-from stimuli.motion import FPS_RANGE, Easing, Phases, Timeline, parse_easing
+from stimuli.motion import FPS_RANGE, Easing, Phases, Timeline, parse_easing, staggered
 from stimuli.picture.options import RenderOptions, parse_background
 from stimuli.protocol._base import did_you_mean
 from stimuli.rig import FaceRig
@@ -163,9 +163,15 @@ class Motion:
         """The main envelope."""
         return Phases(rise=self.rise, apex=self.apex, offset=self.offset, easing=self.easing)
 
-    def au_phases(self) -> dict:
-        """The delayed AUs' envelopes by FACS code (the main envelope, later)."""
-        return {code: self.phases.replace(delay=ms) for code, ms in self.delays}
+    @property
+    def longest_delay(self) -> int:
+        """The longest per-AU delay (ms), 0 without delays."""
+        return max((ms for _, ms in self.delays), default=0)
+
+    def envelopes(self) -> tuple:
+        """``(main, {code: envelope})``: the envelopes of the AUs, delayed ones starting later and all leaving
+        the apex together, as a protocol's clip moves (:func:`stimuli.motion.staggered`)."""
+        return staggered(self.phases, self.delays)
 
     def delays_text(self) -> str:
         """``CODE:MS,...`` as the query holds it."""
@@ -289,11 +295,12 @@ class DesignState:
         if self.motion is None:
             raise StateError("motion", "a static face has no timeline")
         m, f = self.motion, self.face
+        main, own = m.envelopes()
         try:
             if f.expression is not None or (f.map_point is None and f.aus):
-                return Timeline.expression(f, m.phases, au_phases=m.au_phases())
+                return Timeline.expression(f, main, au_phases=own)
             return Timeline.path(self.path_points(), easing=m.easing, recipes=f.recipes, poles=f.poles, aus=f.aus,
-                                 phases=m.phases, au_phases=m.au_phases())
+                                 phases=main, au_phases=own)
         except FacsimError as exc:
             raise StateError("delays" if m.delays and "own timing" in str(exc) else "motion", str(exc)) from None
 
@@ -302,9 +309,10 @@ class DesignState:
         apex, back to the centre over the offset (a zero-length phase leaves its point out); ``(x, y, ms)``."""
         m = self.motion
         x, y = self.face.map_point or (0.0, 0.0)
-        points = [(0.0, 0.0, 0), (x, y, m.rise), (x, y, m.rise + m.apex)]
+        hold = m.apex + m.longest_delay  # the point leaves with the delayed AUs
+        points = [(0.0, 0.0, 0), (x, y, m.rise), (x, y, m.rise + hold)]
         if m.offset:
-            points.append((0.0, 0.0, m.rise + m.apex + m.offset))
+            points.append((0.0, 0.0, m.rise + hold + m.offset))
         out = []
         for p in points:
             if out and out[-1][2] == p[2]:
@@ -328,7 +336,7 @@ class DesignState:
             return None
         timeline = self.timeline()
         times = timeline.frame_times(self.motion.fps)
-        onset = max([self.motion.rise] + [d + self.motion.rise for _, d in self.motion.delays])
+        onset = self.motion.rise + self.motion.longest_delay
         return {"frames": len(times), "end_ms": float(timeline.end_ms), "last_ms": float(times[-1]),
                 "apex_onset_ms": float(onset), "apex_end_ms": float(onset + self.motion.apex)}
 
@@ -506,8 +514,11 @@ class DesignState:
         if self.timeline().kind == "path":
             args.append("--path=" + ";".join(f"{_number_text(x)},{_number_text(y)}@{t}"
                                              for x, y, t in self.path_points()))
-        args += [f"--rise={m.rise}", f"--apex={m.apex}", f"--offset={m.offset}", f"--easing={m.easing.token()}"]
-        args += [f"--au-timing={code}:delay={ms}" for code, ms in m.delays]
+        # the envelopes written out: the undelayed AUs hold the longest delay longer, so that all leave together
+        main, own = m.envelopes()
+        args += [f"--rise={m.rise}", f"--apex={_number_text(main.apex)}", f"--offset={m.offset}",
+                 f"--easing={m.easing.token()}"]
+        args += [f"--au-timing={code}:delay={ms},apex={_number_text(own[code].apex)}" for code, ms in m.delays]
         args.append(f"--fps={m.fps}")
         return shlex.join(args + ["-o", output])
 
