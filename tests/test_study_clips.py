@@ -263,3 +263,33 @@ def test_response_during_clip_is_a_boolean_and_leaves_the_hash_alone_at_its_defa
     assert load_protocol(paths["false"]).model.presentation.response_during_clip is False
     with pytest.raises(FacsimError, match="response_during_clip"):
         load_protocol(paths["bad"])
+
+
+def test_a_set_of_stills_and_clips_of_the_same_faces_runs_as_one_study(make_study, chromium, web_client, serve,
+                                                                      new_page, hooks, check_declared):
+    """``motion = ["static", "dynamic"]``: each face as its apex still and as a clip, in one study; the preload
+    lists the pictures and the clips, the clip trials carry measured frames and the still trials none."""
+    from tests.fixtures.clipset import PROTOCOL
+
+    study = make_study(text=PROTOCOL.replace('name = "browser-clips"', 'name = "browser-mixed"')
+                       .replace('motion = ["dynamic"]', 'motion = ["static", "dynamic"]'))
+    with serve.study(study) as server:
+        page, console = new_page()
+        page.goto(server.url + "/study?simulate=visual")
+        h = hooks.wait_done(page, timeout=120)
+        assert h["state"] == "complete" and h["outbox"] == 0 and h["rejected"] == []
+        plan = {n["index"]: n for n in server.session_row(h["session"])["plan"]}
+        preload = next(n for n in plan.values() if n["kind"] == "preload")
+        assert len(preload["images"]) == 2 and len(preload["videos"]) == 2
+        rows = server.stored(h["session"])
+        for n, kind, data in rows:
+            check_declared(kind, data, f"node {n} ({kind})")
+        with Store(f"sqlite:///{server.db}") as store:
+            table = tidy_table(store)
+    assert console.errors == []
+    table = table[table["session"] == h["session"]]
+    assert sorted(table["factor.motion"]) == ["dynamic", "dynamic", "static", "static"]
+    clips, stills = table[table["factor.motion"] == "dynamic"], table[table["factor.motion"] == "static"]
+    assert (clips["frames_presented"] >= 5).all() and (clips["apex_onset_ms"] > clips["onset_ms"]).all()
+    assert stills[CLIP_COLUMNS].isna().all().all() and stills["factor.rise_ms"].isna().all()
+    assert set(clips["factor.rise_ms"]) == {300}
