@@ -66,7 +66,10 @@ def results(study):
 
 
 def test_every_table_runs_on_a_full_study(results):
-    assert set(results.tables) == set(TABLES) and not results.skipped
+    # a study of stills: every table but the timing ones, which say why they do not apply
+    timing = {name for name in TABLES if name.startswith("timing_") or name.endswith("_by_rise")}
+    assert set(results.tables) == set(TABLES) - timing and set(results.skipped) == timing
+    assert all("no timeline factors" in reason for reason in results.skipped.values()), results.skipped
     assert results.provenance["protocol_hashes"] == ["0" * 64]
     assert results.provenance["n_participants"] == 12 and results.provenance["labels"] == LABELS
     for name, table in results.tables.items():

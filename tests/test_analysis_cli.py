@@ -166,7 +166,7 @@ def test_the_command_writes_the_report_and_says_where(stored_report):
     out, result = stored_report
     assert result.stdout.strip() == str(out / "report.html")
     assert result.stderr.strip() == ("facsim analyse: 7 participant(s) analysed of 10 (3 excluded), 60 test trials, "
-                                     "14 tables, 3 not applicable")
+                                     "14 tables, 10 not applicable")  # 7 of them: the timing tables of a study of stills
     assert (out / "report.html").is_file() and (out / "results.json").is_file()
     for name in ("exclusions", "participants", "hit_rates", "psychometric_fits", "ratings_by_emotion", "stimuli"):
         assert (out / "tables" / f"{name}.csv").is_file() and (out / "tables" / f"{name}.json").is_file()
