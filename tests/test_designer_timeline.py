@@ -205,3 +205,23 @@ def test_a_saved_item_with_delays_falls_as_the_designer_shows_it():
     _, (request,) = _saved_request(s)
     ours, theirs = s.timeline(), request.timeline()
     assert [theirs.spec_at(t) for t in ours.frame_times(30)] == [ours.spec_at(t) for t in ours.frame_times(30)]
+
+
+@pytest.mark.parametrize("query", [
+    "map=0.3,0.5&rise=200&apex=100&offset=100&easing=linear&fps=10&size=64",
+    "map=-0.4,0.6&poles=fear,sadness,anger,happiness&au=12:0.3&delays=12:100&rise=300&apex=200&offset=0"
+    "&fps=10&size=64",
+])
+def test_a_saved_map_point_item_validates_and_moves_as_the_designer_shows_it(query):
+    """A dynamic map point travels from the map's centre to the point and back, in the designer as in a
+    protocol's clip (one path: stimuli.motion.map_path), so the saved item gives the designer's face at every frame."""
+    s = state(query)
+    problems, (request,) = _saved_request(s)
+    assert problems == [] and request.factors["motion"] == "dynamic"
+    ours, theirs = s.timeline(), request.timeline()
+    assert theirs.kind == ours.kind == "path" and theirs.points == ours.points == s.path_points()
+    times = ours.frame_times(s.motion.fps)
+    assert theirs.frame_times(request.motion.fps) == times
+    assert [theirs.spec_at(t) for t in times] == [ours.spec_at(t) for t in times]
+    assert theirs.spec_at(0).map_point == (0.0, 0.0)
+    assert theirs.spec_at(request.motion.apex_onset_ms).map_point == s.face.map_point

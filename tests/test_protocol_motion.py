@@ -171,7 +171,9 @@ def test_bad_timeline_keys_are_reported_at_their_lines(tmp_path):
     assert "unknown easing 'bouncy'" in problems[("stimuli.blocks[0].easing[0]", 12)]
     assert "1..120" in problems[("stimuli.blocks[0].fps", 13)]
     assert "applies to dynamic stimuli" in problems[("stimuli.blocks[1].apex", 19)]
-    assert "cannot make dynamic stimuli" in problems[("stimuli.blocks[2].rise", 24)]
+    # n = 3 has the map's centre, the neutral face: a still only, so a dynamic-only block cannot make it
+    assert "the map's centre (0, 0) is the neutral face" in problems[("stimuli.blocks[2].n", 23)]
+    assert "an even n has no centre" in problems[("stimuli.blocks[2].n", 23)]
     assert len(problems) == 7
 
 
@@ -196,18 +198,20 @@ def test_timeline_checks_name_the_key(tmp_path, block, key, line, words):
     assert words in problems[0].message
 
 
-def test_map_items_and_float_samples_are_refused_for_clips(tmp_path):
+def test_a_map_centre_item_and_float_samples_are_refused_for_clips(tmp_path):
     path = tmp_path / "p.toml"
     path.write_text(HEAD.replace("size = 64", 'size = 64\nformat = "tif"\ndtype = "float"') + """
 [[stimuli.blocks]]
 design = "list"
 rise = [100]
 [[stimuli.blocks.items]]
+map = [0.0, 0.0]
+[[stimuli.blocks.items]]
 map = [0.5, 0.5]
 """)
     problems = {p.key: p.message for p in validate_file(path)}
-    assert "does not move" in problems["stimuli.blocks[0].items[0].map"]
-    assert "uint8" in problems["stimuli.dtype"]
+    assert "the map's centre (0, 0) is the neutral face and does not move" in problems["stimuli.blocks[0].items[0].map"]
+    assert "uint8" in problems["stimuli.dtype"] and len(problems) == 2  # the other map point moves
 
 
 DESIGNER_ITEM = HEAD + """
@@ -329,9 +333,10 @@ def test_bad_item_timeline_values_are_reported_at_their_lines(tmp_path):
 
 @pytest.mark.parametrize("item, key, line, words", [
     ('expression = "sadness"\ndelays = { "12" = 100 }', "items[0].delays.12", 11, "the item's face does not have"),
-    ('map = [0.5, 0.5]\nrise = 300', "items[0].rise", 11, "a map item does not move"),
-    ('morph = { from = "fear", to = "anger", t = 0.5 }\nmotion = "dynamic"', "items[0].motion", 11,
-     "a morph item does not move"),
+    ('map = [0.0, 0.0]\nrise = 300', "items[0].rise", 11, "the map's centre (0, 0) is the neutral face"),
+    ('morph = { from = "fear", to = "anger", t = 0.5 }\ndelays = { "4" = 100 }', "items[0].delays.4", 11,
+     "the item's face does not have"),
+    ('map = [0.5, 0.5]\naus = ["12"]\ndelays = { "4" = 100 }', "items[0].delays.4", 12, "(its AUs: 12)"),
     ('expression = "neutral"\nrise = 300', "items[0].rise", 11, "neutral does not move"),
     ('expression = "sadness"\nmotion = "static"\napex = 100', "items[0].apex", 12, "this item's motion is"),
     ('expression = "sadness"\nsize = 63\nrise = 300', "items[0].size", 11, "even size"),
@@ -356,3 +361,116 @@ motion = "static"
 expression = "fear"
 """)
     assert [(r.factors["map_x"], r.factors["motion"]) for r in expand(proto)] == [(0.5, "static"), (None, "dynamic")]
+
+
+MAPS = HEAD + """clip_format = "mkv"
+[[stimuli.blocks]]
+design = "domain-map"
+n = 3
+[[stimuli.blocks]]
+design = "continuum"
+pairs = [["fear", "anger"]]
+steps = 3
+intensity = 0.8
+"""
+TIMED = {"motion": '["static", "dynamic"]', "rise": "[100, 200]", "apex": "[100]", "offset": "[0, 100]",
+         "fps": "10"}
+
+
+def _timed(text):
+    """Every block of ``text`` with the timeline keys of :data:`TIMED`."""
+    keys = "".join(f"{k} = {v}\n" for k, v in TIMED.items())
+    return text.replace('n = 3\n', 'n = 3\n' + keys).replace("intensity = 0.8\n", "intensity = 0.8\n" + keys)
+
+
+def test_map_points_and_continuum_steps_move_and_keep_their_still_ids(tmp_path):
+    stills = expand(load(tmp_path, MAPS, "a.toml"))
+    requests = expand(load(tmp_path, _timed(MAPS), "b.toml"))
+    # 9 map points (the centre static only) and 3 steps, each moving face x (1 static + 2 rises x 2 offsets)
+    assert len(stills) == 12 and len(requests) == 1 + 8 * 5 + 3 * 5
+    static = [r for r in requests if r.factors["motion"] == "static"]
+    assert ids(static) == ids(stills)  # the static level is the still it always was
+    dynamic = [r for r in requests if r.motion is not None]
+    assert len(set(ids(dynamic))) == len(dynamic) == 8 * 4 + 3 * 4
+    centre = [r for r in requests if r.factors["map_x"] == 0.0 and r.factors["map_y"] == 0.0]
+    assert [r.factors["motion"] for r in centre] == ["static"]  # the neutral face does not move
+    assert [(r.factors["morph_t"], r.factors["motion"], r.factors["rise_ms"], r.factors["offset_ms"])
+            for r in requests[-5:]] == [(1.0, "static", None, None), (1.0, "dynamic", 100, 0),
+                                        (1.0, "dynamic", 100, 100), (1.0, "dynamic", 200, 0),
+                                        (1.0, "dynamic", 200, 100)]
+
+
+def test_a_map_point_travels_from_the_centre_and_a_step_unfolds_from_neutral(tmp_path):
+    rig = FaceRig.default()
+    requests = expand(load(tmp_path, _timed(MAPS)))
+    point = next(r for r in requests if r.motion is not None and r.factors["map_x"] == 1.0
+                 and r.factors["map_y"] == -1.0 and r.factors["rise_ms"] == 200 and r.factors["offset_ms"] == 100)
+    timeline = point.timeline()
+    assert timeline.kind == "path" and timeline.points == ((0.0, 0.0, 0), (1.0, -1.0, 200), (1.0, -1.0, 300),
+                                                           (0.0, 0.0, 400))
+    assert timeline.frame_times(10)[-1] == 400 and point.motion.apex_onset_ms == 200.0
+    x, y = timeline.spec_at(100).map_point
+    assert 0 < x < 1 and -1 < y < 0  # on the way
+    for t in (200, 250, 300):  # over the apex the clip's face is the still's
+        assert timeline.spec_at(t) == point.face
+    assert not resolve(timeline.spec_at(0), rig).shape_weights.any()  # the map's centre: neutral
+    step = next(r for r in requests if r.motion is not None and r.factors["morph_t"] == 0.5
+                and r.factors["rise_ms"] == 100 and r.factors["offset_ms"] == 100)
+    timeline = step.timeline()
+    assert timeline.kind == "expression" and timeline.end_ms == 300
+    assert timeline.spec_at(100) == timeline.spec_at(200) == step.face  # the step's still, (1-t)A + tB
+    half = timeline.spec_at(50).morph
+    assert (half.a.name, half.b.name, half.t) == ("fear", "anger", 0.5) and 0 < half.a.intensity < 0.8
+    assert not resolve(timeline.spec_at(0), rig).shape_weights.any()
+    assert (timeline.face_at(100, rig).shape_weights == resolve(step.face, rig).shape_weights).all()
+    apex, rising = timeline.face_at(100, rig), timeline.face_at(50, rig)
+    assert apex.expression_weights == resolve(step.face, rig).expression_weights
+    assert set(rising.expression_weights) == set(apex.expression_weights)
+    assert 0 < rising.expression_weight() < apex.expression_weight()  # a coupled tint grows with the face
+
+
+def test_list_map_and_morph_items_move_with_their_extra_aus_delayed(tmp_path):
+    proto = load(tmp_path, HEAD + """[[stimuli.blocks]]
+design = "list"
+motion = ["static", "dynamic"]
+rise = [100]
+apex = [100]
+offset = [100]
+fps = 10
+delays = { "12" = 100 }
+[[stimuli.blocks.items]]
+map = [0.5, 0.5]
+aus = ["12:0.3"]
+[[stimuli.blocks.items]]
+morph = { from = "fear", to = "anger", t = 0.25 }
+[[stimuli.blocks.items]]
+map = [0.0, 0.0]
+""")
+    got = [(r.factors["map_x"], r.factors["morph_t"], r.factors["motion"]) for r in expand(proto)]
+    assert got == [(0.5, None, "static"), (0.5, None, "dynamic"), (None, 0.25, "static"), (None, 0.25, "dynamic"),
+                   (0.0, None, "static")]
+    point, morph = expand(proto)[1], expand(proto)[3]
+    assert point.motion.delays == ((12, 100),) and point.motion.apex_onset_ms == 200.0
+    timeline = point.timeline()
+    # the point reaches its place at the rise's end and leaves with AU12, which rose after its delay
+    assert timeline.points == ((0.0, 0.0, 0), (0.5, 0.5, 100), (0.5, 0.5, 300), (0.0, 0.0, 400))
+    assert [a.weight for a in timeline.spec_at(100).aus] == [0.0]
+    assert timeline.spec_at(200) == timeline.spec_at(300) == point.face
+    assert morph.timeline().spec_at(150) == morph.face
+
+
+@pytest.mark.parametrize("block, key, line, words", [
+    ('design = "domain-map"\nn = 3\nmotion = ["dynamic"]', "stimuli.blocks[0].n", 9, "an even n has no centre"),
+    ('design = "domain-map"\npoints = [[0.5, 0.5], [0.0, 0.0]]\nrise = [100]', "stimuli.blocks[0].points[1]", 9,
+     "the map's centre (0, 0) is the neutral face"),
+    ('design = "domain-map"\nn = 2\nrise = [100]\ndelays = { "6" = 100 }', "stimuli.blocks[0].delays.6", 11,
+     "no dynamic face of this block has it (their AUs: none)"),
+    ('design = "continuum"\npairs = [["fear", "anger"]]\nsteps = 3\nrise = [100]\nsizes = [63]',
+     "stimuli.blocks[0].sizes", 12, "even size"),
+])
+def test_map_and_continuum_timeline_checks_name_the_key(tmp_path, block, key, line, words):
+    path = tmp_path / "p.toml"
+    path.write_text(HEAD + "\n[[stimuli.blocks]]\n" + block + "\n")
+    problems = validate_file(path)
+    assert [(p.key, p.line) for p in problems] == [(key, line)], [str(p) for p in problems]
+    assert words in problems[0].message

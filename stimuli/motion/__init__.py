@@ -6,8 +6,8 @@ layer sits above :mod:`stimuli.face` and below :mod:`stimuli.picture`, which dra
 """
 
 from .easing import EASINGS, Easing, parse_easing
-from .timeline import FPS_RANGE, KINDS, Frame, Timeline
+from .timeline import FPS_RANGE, KINDS, Frame, Timeline, map_path
 from .timing import NATURAL_BLINK_RATE, Blinks, Phases, staggered
 
 __all__ = ["Timeline", "Frame", "Phases", "Blinks", "Easing", "EASINGS", "KINDS", "FPS_RANGE", "parse_easing",
-           "NATURAL_BLINK_RATE", "staggered"]
+           "NATURAL_BLINK_RATE", "staggered", "map_path"]

@@ -4,11 +4,16 @@ Three kinds of movement, each a constructor:
 
 - :meth:`Timeline.expression`: neutral -> expression (and/or an AU set) -> neutral. Every AU of the recipe
   and every extra AU follows the main :class:`~stimuli.motion.timing.Phases`, or its own (``au_phases``, so
-  AU6 can follow AU12 in a Duchenne smile).
+  AU6 can follow AU12 in a Duchenne smile). A face that is one step ``t`` of a morph continuum unfolds the
+  same way: the blend ``(1-t)A + tB`` with both ends at their intensity times the main envelope.
 - :meth:`Timeline.morph`: expression A -> B along the morph continuum (Eq. 1): the position ``t`` follows the
   envelope (rise: A to B, apex: B held, offset: back to A).
 - :meth:`Timeline.path`: a path over the domain control map (Algorithm 1) through points at given times, eased
-  between them.
+  between them. :func:`map_path` is the path of one map point moving like an expression (from the map's
+  centre, the neutral face, to the point and back).
+
+:meth:`Timeline.of_face` picks the kind for a still face that is to move like an expression (what a
+protocol's dynamic stimulus and the designer's dynamic face both use).
 
 Extra AUs (head codes 51-58 give head motion) and blinks (AU45, :class:`~stimuli.motion.timing.Blinks`) add
 to any kind. At time ``t`` the timeline makes a plain :class:`~stimuli.face.FaceSpec` (:meth:`Timeline.spec_at`:
@@ -32,15 +37,53 @@ from ..facs.au_table import AU_TABLE
 from ..facs.notation import AUSpec, format_au
 from ..facs.recipes import recipe_activations
 from .easing import Easing
-from .timing import Blinks, Phases, to_ms
+from .timing import Blinks, Phases, staggered, to_ms
 
-__all__ = ["Timeline", "Frame", "KINDS", "FPS_RANGE"]
+__all__ = ["Timeline", "Frame", "KINDS", "FPS_RANGE", "map_path"]
 
 #: The kinds of movement.
 KINDS = ("expression", "morph", "path")
 #: Frame rates accepted (whole frames a second, inclusive).
 FPS_RANGE = (1, 120)
 _BLINK = 45
+
+
+def map_path(point, phases: Phases = Phases(), delays=()) -> tuple:
+    """The path of a map point moving like an expression: from the map's centre ``(0, 0)`` (the neutral face
+    of Algorithm 1) at 0 ms to ``point`` at the end of the rise, held over the apex, back to the centre over
+    the offset.
+
+    With per-AU delays (of the face's extra AUs) the point holds the longest delay longer, so that it leaves
+    with the delayed AUs (:func:`~stimuli.motion.staggered`). A zero-length phase leaves its point out (the
+    later point wins at the same time), so the path's times increase.
+
+    Parameters
+    ----------
+    point : (float, float)
+        The map point, each coordinate in [-1, 1].
+    phases : Phases
+        Rise, apex hold and offset (ms); its delay is not used.
+    delays : iterable of (int, number)
+        ``(AU code, ms)``: only the longest is used.
+
+    Returns
+    -------
+    tuple of (float, float, Fraction)
+        ``(x, y, t_ms)`` for :meth:`Timeline.path`.
+    """
+    x, y = (float(c) for c in point)
+    longest = max((to_ms(ms, f"the delay of AU{code}") for code, ms in delays), default=Fraction(0))
+    hold = phases.apex + longest  # the point leaves with the delayed AUs
+    points = [(0.0, 0.0, Fraction(0)), (x, y, phases.rise), (x, y, phases.rise + hold)]
+    if phases.offset:
+        points.append((0.0, 0.0, phases.rise + hold + phases.offset))
+    out: list = []
+    for p in points:
+        if out and out[-1][2] == p[2]:
+            out[-1] = p  # the later point wins at the same time
+        else:
+            out.append(p)
+    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -111,7 +154,8 @@ class Timeline:
         Parameters
         ----------
         face : FaceSpec
-            An expression and/or extra AUs (no map point or morph).
+            An expression and/or extra AUs, or a morph step (``face.morph``: both ends' intensities follow
+            ``phases``, its position ``t`` stays); no map point (:meth:`path`).
         phases : Phases
             The main envelope (every AU without its own).
         au_phases : dict of int -> Phases, optional
@@ -127,13 +171,14 @@ class Timeline:
         Raises
         ------
         stimuli.errors.FACSError
-            An unknown recipe set, expression or AU, an AU timed that the face does not have, a map point or
-            morph in ``face``; ValueError for bad durations.
+            An unknown recipe set, expression or AU, an AU timed that the face does not have, a map point in
+            ``face``; ValueError for bad durations.
         """
-        if face.map_point is not None or face.morph is not None:
-            raise FACSError("an expression timeline takes an expression and AUs, not a map point or morph")
-        if face.expression is None and not face.aus:
-            raise FACSError("an expression timeline needs an expression or AUs to move")
+        if face.map_point is not None:
+            raise FACSError("an expression timeline takes an expression, AUs or a morph step, not a map point "
+                            "(a map point moves along a path)")
+        if face.expression is None and face.morph is None and not face.aus:
+            raise FACSError("an expression timeline needs an expression, AUs or a morph step to move")
         return cls._make("expression", face, phases, au_phases, (), blinks, duration)
 
     @classmethod
@@ -216,12 +261,48 @@ class Timeline:
                          au_phases, tuple(pts), blinks, duration)
 
     @classmethod
+    def of_face(cls, face: FaceSpec, phases: Phases = Phases(), delays=()) -> "Timeline":
+        """A still face moving like an expression: neutral -> ``face`` (held over the apex) -> neutral.
+
+        An expression, AUs or a morph step unfold along ``phases`` (:meth:`expression`); a map point (or a face
+        with none of these, the map's centre) travels from the map's centre, the neutral face, to the point and back (:meth:`path` along :func:`map_path`),
+        its extra AUs moving with ``phases``. AUs with a delay start later and all leave the apex together
+        (:func:`~stimuli.motion.staggered`). A protocol's dynamic stimuli and the designer's dynamic face
+        both move this way, so a saved item moves as the designer showed it.
+
+        Parameters
+        ----------
+        face : FaceSpec
+            The apex face (its still picture).
+        phases : Phases
+            Rise, apex hold, offset and easing, without a delay.
+        delays : iterable of (int, number)
+            ``(AU code, ms)`` onset delays of AUs the face has (extra AUs only, for a map point).
+
+        Returns
+        -------
+        Timeline
+
+        Raises
+        ------
+        stimuli.errors.FACSError
+            As :meth:`expression` and :meth:`path` (an AU delayed that the face does not move).
+        """
+        delays = tuple(delays)
+        main, own = staggered(phases, delays)
+        if face.expression is not None or face.morph is not None or (face.map_point is None and face.aus):
+            return cls.expression(face, main, au_phases=own)
+        # a map point, or the empty face (the map's centre: it stays neutral)
+        return cls.path(map_path(face.map_point or (0.0, 0.0), phases, delays), easing=phases.easing,
+                        recipes=face.recipes, poles=face.poles, aus=face.aus, phases=main, au_phases=own)
+
+    @classmethod
     def _make(cls, kind, face, phases, au_phases, points, blinks, duration) -> "Timeline":
         if kind == "expression" and face.expression is not None:
             apex = recipe_activations(face.recipes, face.expression.name, face.expression.intensity)
         else:
             apex = ()
-        if kind == "morph":
+        if face.morph is not None:
             for end in (face.morph.a, face.morph.b):
                 recipe_activations(face.recipes, end.name, end.intensity)  # checks the names
         if kind == "path":
@@ -324,7 +405,8 @@ class Timeline:
     def spec_at(self, t_ms) -> FaceSpec:
         """The plain face request at ``t_ms``: what ``facsim render`` would be asked for to draw this frame.
 
-        Expression kind: the recipe's AUs and the extra AUs, each weight times its envelope, as AUs; morph
+        Expression kind: the recipe's AUs and the extra AUs, each weight times its envelope, as AUs (a morph
+        step: the morph at its ``t``, both ends at their intensity times the main envelope); morph
         kind: the morph at the envelope's position; path kind: the path's map point. Extra AUs scaled by their
         envelopes, and AU45 at the blink's weight when a blink is under way, add to each."""
         face = self.face
@@ -334,7 +416,13 @@ class Timeline:
         if blink > 0:
             aus += (AUSpec(_BLINK, None, blink),)
         if self.kind == "expression":
-            return FaceSpec(recipes=face.recipes, aus=aus, poles=face.poles)
+            m = face.morph
+            if m is None:
+                return FaceSpec(recipes=face.recipes, aus=aus, poles=face.poles)
+            e = self.envelope(t_ms)  # 1.0 over the apex, so the apex is the step's still exactly
+            return FaceSpec(recipes=face.recipes, aus=aus, poles=face.poles,
+                            morph=Morph(Expression(m.a.name, m.a.intensity * e),
+                                        Expression(m.b.name, m.b.intensity * e), m.t))
         if self.kind == "morph":
             m = face.morph
             return FaceSpec(recipes=face.recipes, aus=aus, poles=face.poles,
@@ -367,9 +455,15 @@ class Timeline:
         if self.blinks is not None and not any(a.code == _BLINK for a in self._moving()):
             # the mapping's AU45 note says a still shows only the closed phase; a clip shows the whole blink
             face.warnings = [w for w in face.warnings if not w.startswith("AU45 ")]
-        e = self.face.expression
+        e, m = self.face.expression, self.face.morph
         if self.kind == "expression" and e is not None:
             face.expression_weights = {e.name: float(e.intensity) * self.envelope(t_ms), **face.expression_weights}
+        if self.kind == "expression" and m is not None:
+            # the ends' weights grow with the envelope (a coupled tint follows them), named as the still names them
+            env = self.envelope(t_ms)
+            face.expression_weights = {k: v for k, v in face.expression_weights.items() if not k.startswith("morph:")}
+            face.expression_weights.update({f"morph:{m.a.token()}": (1.0 - float(m.t)) * env,
+                                            f"morph:{m.b.token()}": float(m.t) * env})
         return face
 
     def shape_weights(self, t_ms, rig, mapping=None, *, calibration=None) -> np.ndarray:

@@ -35,7 +35,7 @@ from ..errors import FacsimError
 from ..face import resolve
 from ..facs.recipes import expression_names
 from ..output.images import sample_types
-from .design import expand_with_sources, face_codes
+from .design import item_face, block_faces, expand_with_sources, face_codes, moves
 from .hashing import canonical_json
 from .presentation import check_study_sections
 from .rig_view import as_rig
@@ -178,13 +178,12 @@ def _motion_rules(block, filled, defaults: StimulusDefaults, path: tuple) -> lis
             issues += _item_motion_rules(filled, defaults, path)
         return issues
     where = path + (written[0],) if written else path
-    if isinstance(filled, (DomainMapBlock, ContinuumBlock)):
-        issues.append((where, f"a {filled.design} block cannot make dynamic stimuli (its faces do not move in "
-                              "this version: use a factorial or list block); give it motion = [\"static\"]"))
-        return issues
     if isinstance(filled, ListBlock):
         return issues + _item_motion_rules(filled, defaults, path, where)
-    if "static" not in motion and [] in filled.aus:
+    if isinstance(filled, (DomainMapBlock, ContinuumBlock)):
+        if "static" not in motion:
+            issues += _still_faces(filled, path)
+    elif "static" not in motion and [] in filled.aus:
         for e, expression in enumerate(filled.expressions):
             if expression == "neutral":
                 issues.append((path + ("expressions", e), "neutral does not move, so a block whose motion is "
@@ -203,6 +202,31 @@ def _motion_rules(block, filled, defaults: StimulusDefaults, path: tuple) -> lis
         if alpha:
             issues.append((where, f"{fmt} clips cannot hold transparency (a transparent background or a mask); "
                                   f"use clip_format = \"mkv\" or an opaque background without a mask"))
+    return issues
+
+
+def _still_why(key: str) -> str:
+    """Why a map point or continuum step has no dynamic level (:func:`~stimuli.protocol.design.moves`)."""
+    if key == "map":
+        return "the map's centre (0, 0) is the neutral face and does not move"
+    return "this morph is the neutral face (its ends have no AUs at this step) and does not move"
+
+
+def _still_faces(filled, path: tuple) -> list[Issue]:
+    """A domain-map or continuum block whose motion is only ``dynamic``: each face of it that does not move
+    (the map's centre, a neutral step) has no stimulus."""
+    issues: list[Issue] = []
+    for factors, face, where in block_faces(filled, path):
+        if not moves(face):
+            if isinstance(filled, DomainMapBlock):
+                what = (f"{_still_why('map')}, so a block whose motion is only \"dynamic\" cannot make it; add "
+                        "\"static\" to motion (its still) or leave the point out" +
+                        (" (an even n has no centre)" if filled.n is not None else ""))
+            else:
+                what = (f"step t = {factors['morph_t']!r} of {factors['morph_from']} -> {factors['morph_to']} at "
+                        f"intensity {factors['intensity']!r} is the neutral face and does not move, so a block "
+                        "whose motion is only \"dynamic\" cannot make it; add \"static\" to motion (its still)")
+            issues.append((where, what))
     return issues
 
 
@@ -227,23 +251,20 @@ def _item_motion_rules(filled: ListBlock, defaults: StimulusDefaults, path: tupl
             continue
         clips = True
         mine = item.moves_itself()
-        for key in ("map", "morph"):
-            if getattr(item, key) is not None:
-                if mine:
-                    issues.append((at + (own[0],), f"a {key} item does not move in this version; remove its "
-                                   f"timeline keys ({', '.join(own)}) or list an expression or AUs"))
-                else:
-                    issues.append((at + (key,), f"a {key} item does not move in this version, so a block with a "
-                                   "dynamic level cannot make it; list it in a block without timeline keys or give "
-                                   "it motion = \"static\""))
-        if item.map is not None or item.morph is not None:
-            continue
         if item.expression == "neutral" and not item.aus:
             if "static" not in levels:
                 issues.append((at + (own[0],) if mine else at + ("expression",),
                                "neutral does not move, so a dynamic item cannot be neutral alone; give it aus or "
                                "motion = \"static\"" if mine else "neutral does not move, so a block whose motion "
                                "is only \"dynamic\" cannot make it; add \"static\" to motion or give it aus"))
+            continue
+        if (item.map is not None or item.morph is not None) and not moves(item_face(item)):
+            if "static" not in levels:
+                key = "map" if item.map is not None else "morph"
+                issues.append((at + (own[0],) if mine else at + (key,),
+                               f"{_still_why(key)}, so a dynamic item cannot make it; give it aus or "
+                               "motion = \"static\"" if mine else f"{_still_why(key)}, so a block whose motion is "
+                               "only \"dynamic\" cannot make it; add \"static\" to motion or give it aus"))
             continue
         if defaults.clip_format in ("webm", "mp4"):
             fmt = defaults.clip_format

@@ -39,7 +39,14 @@ with ``motion`` and, for its dynamic level, with ``rise`` x ``apex`` x ``offset`
 its static level appears once, with the timing factors ``None``, and is the still it would be without the
 motion factor (the same parameters, so the same id). A dynamic request carries a :class:`MotionSpec`; only
 then do its parameters hold ``"motion"`` (rise, apex, offset, easing, fps, the delays of the AUs the face has)
-and the clip format as ``"format"``. A face that does not move (neutral alone) has the static level only.
+and the clip format as ``"format"``. A face that does not move (neutral alone, the domain map's centre) has the
+static level only. Every design moves the same way, from the neutral face to the still and back
+(:meth:`MotionSpec.timeline`): an expression or AUs unfold along the envelopes; a domain-map point travels
+from the map's centre (the neutral face of Algorithm 1) to the point over the rise, holds it over the apex
+and returns over the offset; a continuum step ``t`` keeps its position on the continuum and unfolds like an
+expression (both ends' intensities times the envelope, so the blend ``(1-t)A + tB`` grows from neutral). The
+apex frames are the still. Delays apply to the AUs that move on their own: the recipe's and extra AUs of an
+expression, the extra AUs of a map point or a continuum step.
 A list item's own timeline keys replace the block's levels of those keys for that item
 (:class:`~stimuli.protocol.schema.ListItem`, :func:`timeline_levels`).
 
@@ -144,16 +151,18 @@ class MotionSpec:
                 "fps": self.fps, "delays": {str(code): ms for code, ms in self.delays}}
 
     def timeline(self, face: FaceSpec) -> Timeline:
-        """The :class:`~stimuli.motion.Timeline` of ``face`` (an expression and/or AUs) moving this way."""
+        """The :class:`~stimuli.motion.Timeline` of ``face`` moving this way (:meth:`Timeline.of_face
+        <stimuli.motion.Timeline.of_face>`, as the designer moves it): an expression and/or AUs, or a continuum
+        step, unfold from neutral; a map point travels from the map's centre (:func:`stimuli.motion.map_path`)."""
         phases = Phases(rise=self.rise, apex=self.apex, offset=self.offset, easing=parse_easing(self.easing))
-        main, own = staggered(phases, self.delays)
         if face.expression is not None and face.expression.name == "neutral":
             face = FaceSpec(recipes=face.recipes, aus=face.aus, poles=face.poles)
-        return Timeline.expression(face, main, au_phases=own)
+        return Timeline.of_face(face, phases, self.delays)
 
 
 def face_codes(face: FaceSpec) -> set[int]:
-    """The AU codes of a face that can move: its recipe's (at its intensity) and its extra AUs."""
+    """The AU codes of a face that can be delayed: its recipe's (at its intensity) and its extra AUs (a map
+    point's or a continuum step's extra AUs only: the map and the morph move as one)."""
     codes = {a.code for a in face.aus}
     e = face.expression
     if e is not None and e.name != "neutral" and face.map_point is None and face.morph is None:
@@ -162,8 +171,17 @@ def face_codes(face: FaceSpec) -> set[int]:
 
 
 def moves(face: FaceSpec) -> bool:
-    """Whether ``face`` can be dynamic: an expression (not neutral) or AUs, and no map point or morph."""
-    return face.map_point is None and face.morph is None and bool(face_codes(face))
+    """Whether ``face`` can be dynamic: it differs from the neutral face. An expression (not neutral), AUs, a
+    map point other than the map's centre (0, 0), or a continuum step whose ends have some AU at their share."""
+    if face_codes(face):
+        return True
+    if face.map_point is not None:
+        return tuple(float(c) for c in face.map_point) != (0.0, 0.0)
+    if face.morph is not None:
+        m = face.morph
+        return any(share > 0 and any(a.weight > 0 for a in recipe_activations(face.recipes, end.name, end.intensity))
+                   for end, share in ((m.a, 1.0 - m.t), (m.b, m.t)))
+    return False
 
 
 @dataclass(frozen=True)
@@ -394,10 +412,10 @@ def _factorial(block: FactorialBlock, path: tuple) -> Iterator[tuple[dict, FaceS
 
 def _list(block: ListBlock, path: tuple) -> Iterator[tuple[dict, FaceSpec, tuple]]:
     for i, item in enumerate(block.items):
-        yield _item_factors(item), _item_face(item), path + ("items", i)
+        yield _item_factors(item), item_face(item), path + ("items", i)
 
 
-def _item_face(item: ListItem) -> FaceSpec:
+def item_face(item: ListItem) -> FaceSpec:
     intensity = 1.0 if item.intensity is None else item.intensity
     aus = _aus(item.aus)
     if item.expression is not None:
@@ -455,6 +473,12 @@ def _continuum(block: ContinuumBlock, path: tuple) -> Iterator[tuple[dict, FaceS
 _DESIGNS = {FactorialBlock: _factorial, ListBlock: _list, DomainMapBlock: _domain_map, ContinuumBlock: _continuum}
 
 
+def block_faces(block, path: tuple) -> Iterator[tuple[dict, FaceSpec, tuple]]:
+    """The faces of a filled block in expansion order, before crossing: ``(factors, face, key path)`` each (one
+    per list item, expression x intensity x AU combination, map point, continuum step)."""
+    return _DESIGNS[type(block)](block, path)
+
+
 def protocol_model(protocol: "Protocol | ProtocolModel") -> ProtocolModel:
     """The validated model of a loaded :class:`~stimuli.protocol.Protocol`, or the model itself.
 
@@ -486,7 +510,7 @@ def expand_with_sources(protocol) -> list[tuple[StimulusRequest, tuple]]:
     for b, block in enumerate(stimuli.blocks):
         path = ("stimuli", "blocks", b)
         base = {"block": block.name, "design": block.design}
-        for factors, face, where in _DESIGNS[type(block)](block, path):
+        for factors, face, where in block_faces(block, path):
             combos = [{}] if isinstance(block, ListBlock) else _crossed(block)
             timed = timeline_levels(block, where)
             timings = _timings(timed, face)

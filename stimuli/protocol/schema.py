@@ -529,8 +529,10 @@ class ListItem(_Model):
     ``["dynamic"]``) unless it says ``motion = "static"``; ``motion = "static"`` alone makes the item the still
     even in a dynamic block; an item with no timeline key takes the block's motion levels. ``delays`` replaces
     the block's whole table. The block's rules hold for the item (see :mod:`stimuli.protocol.checks`), reported
-    at the item's key: a map or morph item cannot move, neither can neutral alone, and each delay must name an
-    AU the item's face has. :func:`item_timeline` gives an item's levels.
+    at the item's key: neutral alone cannot move (nor a ``map`` item at the map's centre without ``aus``), and
+    each delay must name an AU the item's face has (a map or morph item's extra ``aus``). A dynamic ``map``
+    item travels from the map's centre to its point and back, a dynamic ``morph`` item unfolds from neutral at
+    its ``t`` (:meth:`~stimuli.protocol.design.MotionSpec.timeline`). :func:`item_timeline` gives an item's levels.
     """
 
     expression: Optional[ExpressionName] = None
@@ -570,8 +572,8 @@ class ListItem(_Model):
 class ListBlock(_Timed):
     """``design = "list"``: the stimuli of ``items`` (``[[stimuli.blocks.items]]``, at least one), in order,
     each made ``repetitions`` times (default ``[stimuli].repetitions``); with timeline keys each item is crossed
-    with the block's motion and timing levels (expression and AU items only: a map point or a morph does not
-    move). An item's own timeline keys override the block's for that item (see :class:`ListItem`); a block
+    with the block's motion and timing levels (every kind of item moves: see
+    :meth:`~stimuli.protocol.design.MotionSpec.timeline`). An item's own timeline keys override the block's for that item (see :class:`ListItem`); a block
     without a dynamic level whose items move holds, after validation, the values its items take for the keys
     they omit (the ``[stimuli]`` defaults, else :data:`TIMELINE_DEFAULTS`), ``motion`` staying ``["static"]``."""
 
@@ -588,7 +590,12 @@ class DomainMapBlock(_Crossed):
     ``(2i - (n-1)) / (n-1)``, i = 0..n-1, row-major in y then x, so (0, 0), the neutral face, is on the grid when
     n is odd) and ``points`` (explicit ``[x, y]`` pairs in [-1, 1]). ``poles`` are the expressions at +y, -y,
     +x, -x (default happiness, anger, sadness, fear), each at full intensity, from every set of ``recipes``.
-    Count: ``S * P * K * T * V * L * Z * B * M * R`` with P = n^2 or len(points).
+    Count: ``S * P * K * T * V * L * Z * B * M * R`` with P = n^2 or len(points), times the motion levels.
+
+    With a dynamic level (timeline keys) each point other than the centre is also a clip: the face travels
+    from the map's centre (the neutral face) to the point over ``rise``, holds it over ``apex`` and returns over
+    ``offset``, as the designer moves a map point (:func:`stimuli.motion.map_path`); the centre has its still
+    only. The faces have no extra AUs, so the block takes no ``delays``.
     """
 
     design: Literal["domain-map"]
@@ -603,7 +610,13 @@ class ContinuumBlock(_Crossed):
     t = 0, 1/(k-1), ..., 1 (Eq. 1 between the two faces; t = 0 is the first expression of the pair).
 
     ``pairs`` lists ``[from, to]`` expression pairs of every set of ``recipes``; ``intensity`` (default 1) is the
-    intensity of both ends. Count: ``S * len(pairs) * k * K * T * V * L * Z * B * M * R``.
+    intensity of both ends. Count: ``S * len(pairs) * k * K * T * V * L * Z * B * M * R``, times the motion
+    levels.
+
+    With a dynamic level (timeline keys) each step is also a clip of that step unfolding like an expression:
+    the blend ``(1-t)A + tB`` with both ends' intensity times the envelope, from neutral over ``rise`` to the
+    step's still, held over ``apex``, back over ``offset``. (A clip that moves from A to B is ``facsim animate
+    --morph A,B``.) The faces have no extra AUs, so the block takes no ``delays``.
     """
 
     design: Literal["continuum"]

@@ -55,7 +55,7 @@ from stimuli.facs.notation import canonical_token, parse_au
 from stimuli.facs.recipes import expression_names, recipe_set_names
 from stimuli.identity import get_identity, identity_rig
 from stimuli.identity.calibration import calibration_factors
-from stimuli.motion import FPS_RANGE, Easing, Phases, Timeline, parse_easing, staggered
+from stimuli.motion import FPS_RANGE, Easing, Phases, Timeline, map_path, parse_easing, staggered
 from stimuli.picture.options import RenderOptions, parse_background
 from stimuli.protocol._base import did_you_mean
 from stimuli.rig import FaceRig
@@ -295,31 +295,17 @@ class DesignState:
         if self.motion is None:
             raise StateError("motion", "a static face has no timeline")
         m, f = self.motion, self.face
-        main, own = m.envelopes()
-        try:
-            if f.expression is not None or (f.map_point is None and f.aus):
-                return Timeline.expression(f, main, au_phases=own)
-            return Timeline.path(self.path_points(), easing=m.easing, recipes=f.recipes, poles=f.poles, aus=f.aus,
-                                 phases=main, au_phases=own)
+        try:  # the protocol's dynamic stimuli move the same way (stimuli.protocol.design.MotionSpec)
+            return Timeline.of_face(f, m.phases, m.delays)
         except FacsimError as exc:
             raise StateError("delays" if m.delays and "own timing" in str(exc) else "motion", str(exc)) from None
 
     def path_points(self) -> tuple:
         """A map point's movement: from the map's centre at 0 ms to the point at the rise's end, held over the
-        apex, back to the centre over the offset (a zero-length phase leaves its point out); ``(x, y, ms)``."""
+        apex, back to the centre over the offset (a zero-length phase leaves its point out); ``(x, y, ms)``
+        (:func:`stimuli.motion.map_path`, as a protocol's dynamic map point moves)."""
         m = self.motion
-        x, y = self.face.map_point or (0.0, 0.0)
-        hold = m.apex + m.longest_delay  # the point leaves with the delayed AUs
-        points = [(0.0, 0.0, 0), (x, y, m.rise), (x, y, m.rise + hold)]
-        if m.offset:
-            points.append((0.0, 0.0, m.rise + hold + m.offset))
-        out = []
-        for p in points:
-            if out and out[-1][2] == p[2]:
-                out[-1] = p  # the later point wins at the same time
-            else:
-                out.append(p)
-        return tuple(out)
+        return map_path(self.face.map_point or (0.0, 0.0), m.phases, m.delays)
 
     def frame_times(self) -> list[Fraction]:
         """The frame grid (ms, exact): ``1000 k / fps`` up to the clip's end."""
