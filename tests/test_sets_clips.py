@@ -188,3 +188,56 @@ def test_merge_and_preview_take_clips(reference, shards, tmp_path):
     assert n == 5 and out.is_file()
     page, _ = make_preview(folder, tmp_path / "sheet.html")
     assert page.read_text().count("<video ") == 2
+
+
+MOVING_MAPS = """
+facsim_protocol = 1
+[study]
+name = "moving-maps"
+[stimuli]
+size = 32
+clip_format = "mkv"
+motion = ["static", "dynamic"]
+rise = [100]
+apex = [100]
+offset = [100]
+fps = 10
+[[stimuli.blocks]]
+design = "list"
+motion = ["static"]
+[[stimuli.blocks.items]]
+expression = "neutral"
+[[stimuli.blocks]]
+design = "domain-map"
+points = [[0.6, -0.8]]
+[[stimuli.blocks]]
+design = "continuum"
+pairs = [["happiness", "sadness"]]
+steps = 3
+[[stimuli.blocks]]
+design = "list"
+[[stimuli.blocks.items]]
+map = [-0.5, 0.5]
+aus = ["4:0.5"]
+"""
+
+
+def test_a_map_points_and_a_continuum_steps_apex_frames_are_their_stills(tmp_path):
+    requests, digest = load(tmp_path, MOVING_MAPS)
+    render_set(requests, tmp_path / "set", protocol_hash=digest, progress=False)
+    frame = mf.read_manifest(tmp_path / "set")
+    assert frame["factor.motion"].tolist() == ["static"] + ["static", "dynamic"] * 5
+    neutral = read_image(tmp_path / "set" / frame["file"][0])[0][..., :3]
+    key = ["factor.block", "factor.map_x", "factor.morph_t"]
+    for _, rows in frame.iloc[1:].groupby(key, dropna=False, sort=False):
+        rows = rows.set_index("factor.motion")
+        still = read_image(tmp_path / "set" / rows.loc["static", "file"])[0][..., :3]
+        decoded, _, _ = read_clip(tmp_path / "set" / rows.loc["dynamic", "file"])
+        assert len(decoded) == rows.loc["dynamic", "clip.frames"] == 4  # 0, 100, 200, 300 ms
+        onset, end = rows.loc["dynamic", ["clip.apex_onset_ms", "clip.apex_end_ms"]]
+        apex = [f for k, f in enumerate(decoded) if onset <= k * 100 <= end]
+        assert apex and all(np.array_equal(f, still) for f in apex)  # FFV1: the still's pixels exactly
+        assert np.array_equal(decoded[0], neutral)                    # ... from the neutral face
+        assert not np.array_equal(neutral, still)
+        cols = [c for c in frame.columns if c.startswith(("au.", "shape."))]
+        assert rows.loc["static", cols].tolist() == rows.loc["dynamic", cols].tolist()
