@@ -474,3 +474,51 @@ def test_map_and_continuum_timeline_checks_name_the_key(tmp_path, block, key, li
     problems = validate_file(path)
     assert [(p.key, p.line) for p in problems] == [(key, line)], [str(p) for p in problems]
     assert words in problems[0].message
+
+
+A_TO_B = HEAD + """[[stimuli.blocks]]
+design = "continuum"
+pairs = [["fear", "anger"]]
+steps = 3
+intensity = 0.8
+"""
+
+
+def test_a_to_b_steps_move_along_the_continuum_and_keep_their_still_ids(tmp_path):
+    rig = FaceRig.default()
+    unfold = expand(load(tmp_path, A_TO_B + 'motion = ["static", "dynamic"]\nrise = [100]\nfps = 10\n', "a.toml"))
+    along = load(tmp_path, A_TO_B + 'motion = ["static", "dynamic"]\nrise = [100]\nfps = 10\n'
+                                    'morph_motion = "a-to-b"\n', "b.toml")
+    requests = expand(along)
+    # t = 0 is A itself: its still only; t = 0.5 and 1 static and dynamic
+    assert [(r.factors["morph_t"], r.factors["motion"]) for r in requests] == [
+        (0.0, "static"), (0.5, "static"), (0.5, "dynamic"), (1.0, "static"), (1.0, "dynamic")]
+    stills = [r for r in unfold if r.motion is None]
+    assert ids([r for r in requests if r.motion is None]) == ids(stills)
+    assert not set(ids(requests)) & set(ids([r for r in unfold if r.motion is not None]))
+    assert requests[2].parameters()["motion"]["morph_motion"] == "a-to-b"
+    assert "morph_motion" not in unfold[1].parameters()["motion"]  # the unfolding clips keep their ids
+    timeline = requests[2].timeline()
+    assert timeline.kind == "morph" and timeline.end_ms == 1600  # rise 100, apex 1000, offset 500
+    assert timeline.spec_at(0).morph.t == 0.0 and 0 < timeline.spec_at(50).morph.t < 0.5
+    assert timeline.spec_at(100) == timeline.spec_at(1100) == requests[2].face  # the step's still
+    assert (timeline.face_at(100, rig).shape_weights == resolve(requests[2].face, rig).shape_weights).all()
+    assert timeline.record()["face"]["morph"][2] == 0.5
+    # the default leaves the hash alone; a-to-b enters it
+    same = load(tmp_path, A_TO_B + 'motion = ["static", "dynamic"]\nrise = [100]\nfps = 10\n'
+                                   'morph_motion = "unfold"\n', "c.toml")
+    assert same.hash == load(tmp_path, A_TO_B + 'motion = ["static", "dynamic"]\nrise = [100]\nfps = 10\n',
+                             "d.toml").hash != along.hash
+
+
+@pytest.mark.parametrize("keys, key, line, words", [
+    ('morph_motion = "a-to-b"', "stimuli.blocks[0].morph_motion", 11, "applies to dynamic stimuli"),
+    ('morph_motion = "a-to-b"\nrise = [100]', "stimuli.blocks[0].pairs[0]", 8, "step t = 0 is fear itself"),
+    ('morph_motion = "b-to-a"\nrise = [100]', "stimuli.blocks[0].morph_motion", 11, "a-to-b"),
+])
+def test_a_to_b_checks_name_the_key(tmp_path, keys, key, line, words):
+    path = tmp_path / "p.toml"
+    path.write_text(A_TO_B + keys + "\n")
+    problems = validate_file(path)
+    assert [(p.key, p.line) for p in problems] == [(key, line)], [str(p) for p in problems]
+    assert words in problems[0].message

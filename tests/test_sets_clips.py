@@ -219,6 +219,12 @@ design = "list"
 [[stimuli.blocks.items]]
 map = [-0.5, 0.5]
 aus = ["4:0.5"]
+[[stimuli.blocks]]
+name = "along"
+design = "continuum"
+pairs = [["fear", "anger"]]
+steps = 2
+morph_motion = "a-to-b"
 """
 
 
@@ -226,10 +232,11 @@ def test_a_map_points_and_a_continuum_steps_apex_frames_are_their_stills(tmp_pat
     requests, digest = load(tmp_path, MOVING_MAPS)
     render_set(requests, tmp_path / "set", protocol_hash=digest, progress=False)
     frame = mf.read_manifest(tmp_path / "set")
-    assert frame["factor.motion"].tolist() == ["static"] + ["static", "dynamic"] * 5
+    assert frame["factor.motion"].tolist() == ["static"] + ["static", "dynamic"] * 5 + ["static"] * 2 + ["dynamic"]
     neutral = read_image(tmp_path / "set" / frame["file"][0])[0][..., :3]
     key = ["factor.block", "factor.map_x", "factor.morph_t"]
-    for _, rows in frame.iloc[1:].groupby(key, dropna=False, sort=False):
+    along = frame[frame["factor.block"] == "along"]
+    for _, rows in frame.iloc[1:len(frame) - len(along)].groupby(key, dropna=False, sort=False):
         rows = rows.set_index("factor.motion")
         still = read_image(tmp_path / "set" / rows.loc["static", "file"])[0][..., :3]
         decoded, _, _ = read_clip(tmp_path / "set" / rows.loc["dynamic", "file"])
@@ -241,3 +248,8 @@ def test_a_map_points_and_a_continuum_steps_apex_frames_are_their_stills(tmp_pat
         assert not np.array_equal(neutral, still)
         cols = [c for c in frame.columns if c.startswith(("au.", "shape."))]
         assert rows.loc["static", cols].tolist() == rows.loc["dynamic", cols].tolist()
+    # morph_motion = "a-to-b": from fear (the still of t = 0) to anger (t = 1), held, and back
+    a, b = (read_image(tmp_path / "set" / f)[0][..., :3] for f in along["file"].iloc[:2])
+    decoded, _, _ = read_clip(tmp_path / "set" / along["file"].iloc[2])
+    assert len(decoded) == 4 and np.array_equal(decoded[0], a) and not np.array_equal(a, b)
+    assert np.array_equal(decoded[1], b) and np.array_equal(decoded[2], b) and np.array_equal(decoded[3], a)

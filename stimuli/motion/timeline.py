@@ -123,7 +123,7 @@ class Timeline:
         One of :data:`KINDS`.
     face : FaceSpec
         The face at its apex: an expression and extra AUs; for ``morph`` the two ends (``face.morph``, its
-        ``t`` unused); for ``path`` the recipe set and poles.
+        ``t`` the position held over the apex); for ``path`` the recipe set and poles.
     phases : Phases
         The main envelope.
     au_phases : tuple of (int, Phases)
@@ -184,8 +184,9 @@ class Timeline:
     @classmethod
     def morph(cls, a: Expression, b: Expression, phases: Phases = Phases(), *, recipes: str = "alkawaz2015",
               aus: Iterable[AUSpec] = (), au_phases: dict | None = None, blinks: Blinks | None = None,
-              duration=None) -> "Timeline":
-        """Expression ``a`` -> ``b`` -> ``a`` along the morph continuum: the position follows ``phases``.
+              duration=None, t: float = 1.0) -> "Timeline":
+        """Expression ``a`` -> ``b`` -> ``a`` along the morph continuum: the position follows ``phases``
+        (times ``t``: the position the rise reaches).
 
         Parameters
         ----------
@@ -198,6 +199,9 @@ class Timeline:
             Extra AUs, moving with ``phases`` or their ``au_phases``.
         au_phases, blinks, duration
             As for :meth:`expression`.
+        t : float
+            The position held over the apex, in (0, 1] (default 1: ``b``); a protocol's continuum step t with
+            ``morph_motion = "a-to-b"``.
 
         Returns
         -------
@@ -206,9 +210,12 @@ class Timeline:
         Raises
         ------
         stimuli.errors.FACSError
-            An unknown recipe set, expression or AU; ValueError for bad durations.
+            An unknown recipe set, expression or AU, ``t`` outside (0, 1]; ValueError for bad durations.
         """
-        face = FaceSpec(recipes=recipes, aus=tuple(aus), morph=Morph(a, b, 1.0))
+        t = float(t)
+        if not 0.0 < t <= 1.0:
+            raise FACSError(f"a morph timeline's apex position t must lie in (0, 1], got {t}")
+        face = FaceSpec(recipes=recipes, aus=tuple(aus), morph=Morph(a, b, t))
         return cls._make("morph", face, phases, au_phases, (), blinks, duration)
 
     @classmethod
@@ -425,8 +432,9 @@ class Timeline:
                                         Expression(m.b.name, m.b.intensity * e), m.t))
         if self.kind == "morph":
             m = face.morph
+            # the position times the apex's t (exactly t over the apex, the envelope itself for t = 1)
             return FaceSpec(recipes=face.recipes, aus=aus, poles=face.poles,
-                            morph=Morph(m.a, m.b, self.envelope(t_ms)))
+                            morph=Morph(m.a, m.b, self.envelope(t_ms) * m.t))
         return FaceSpec(recipes=face.recipes, aus=aus, poles=face.poles, map_point=self.map_point(t_ms))
 
     def face_at(self, t_ms, rig, mapping=None, *, calibration=None) -> ResolvedFace:
@@ -500,7 +508,7 @@ class Timeline:
                "au_phases": {f"AU{c}": p.as_dict() for c, p in self.au_phases},
                "points": [[x, y, float(t)] for x, y, t in self.points],
                "end_ms": float(self.end_ms), "duration_ms": None if self.duration is None else float(self.duration)}
-        if self.kind == "morph":
+        if self.kind == "morph" and self.face.morph.t == 1.0:  # the rise reaches b: the ends say it all
             out["face"]["morph"] = out["face"]["morph"][:2]
         if self.blinks is not None:
             out["blinks"] = {**self.blinks.as_dict(), "starts_ms": [float(s) for s in self.blinks.starts(self.end_ms)]}

@@ -171,6 +171,8 @@ def _motion_rules(block, filled, defaults: StimulusDefaults, path: tuple) -> lis
     written = block.timeline_keys_written()
     given = [k for k in written if k != "motion"]
     if "dynamic" not in motion:
+        if isinstance(filled, ContinuumBlock) and filled.morph_motion != "unfold":
+            given = given + ["morph_motion"]
         for key in given:
             issues.append((path + (key,), f"{key} applies to dynamic stimuli, and this block's motion is "
                                           f"{motion!r}; add \"dynamic\" to motion or remove {key}"))
@@ -216,12 +218,17 @@ def _still_faces(filled, path: tuple) -> list[Issue]:
     """A domain-map or continuum block whose motion is only ``dynamic``: each face of it that does not move
     (the map's centre, a neutral step) has no stimulus."""
     issues: list[Issue] = []
+    morph_motion = getattr(filled, "morph_motion", "unfold")
     for factors, face, where in block_faces(filled, path):
-        if not moves(face):
+        if not moves(face, morph_motion):
             if isinstance(filled, DomainMapBlock):
                 what = (f"{_still_why('map')}, so a block whose motion is only \"dynamic\" cannot make it; add "
                         "\"static\" to motion (its still) or leave the point out" +
                         (" (an even n has no centre)" if filled.n is not None else ""))
+            elif morph_motion == "a-to-b" and factors["morph_t"] == 0:
+                what = (f"step t = 0 is {factors['morph_from']} itself, where morph_motion = \"a-to-b\" starts, and "
+                        "does not move, so a block whose motion is only \"dynamic\" cannot make it; add \"static\" "
+                        "to motion (its still)")
             else:
                 what = (f"step t = {factors['morph_t']!r} of {factors['morph_from']} -> {factors['morph_to']} at "
                         f"intensity {factors['intensity']!r} is the neutral face and does not move, so a block "

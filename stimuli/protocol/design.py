@@ -120,6 +120,9 @@ class MotionSpec:
         ``(AU code, ms)`` sorted by code: onset delays of AUs the face has.
     clip_format : str
         ``webm``, ``mp4`` or ``mkv``.
+    morph_motion : str
+        How a continuum step moves (:data:`~stimuli.protocol.schema.MORPH_MOTIONS`): ``unfold`` from neutral,
+        or ``a-to-b`` from the continuum's first end.
     """
 
     rise: int
@@ -129,6 +132,7 @@ class MotionSpec:
     fps: int = 30
     delays: tuple = ()
     clip_format: str = "webm"
+    morph_motion: str = "unfold"
 
     @property
     def longest_delay(self) -> int:
@@ -147,14 +151,23 @@ class MotionSpec:
 
     def as_dict(self) -> dict:
         """JSON-able, as it enters the stimulus id: the timing, the frame rate and the delays by AU code."""
-        return {"rise_ms": self.rise, "apex_ms": self.apex, "offset_ms": self.offset, "easing": self.easing,
-                "fps": self.fps, "delays": {str(code): ms for code, ms in self.delays}}
+        out = {"rise_ms": self.rise, "apex_ms": self.apex, "offset_ms": self.offset, "easing": self.easing,
+               "fps": self.fps, "delays": {str(code): ms for code, ms in self.delays}}
+        if self.morph_motion != "unfold":  # only when used: the other clips keep their ids
+            out["morph_motion"] = self.morph_motion
+        return out
 
     def timeline(self, face: FaceSpec) -> Timeline:
         """The :class:`~stimuli.motion.Timeline` of ``face`` moving this way (:meth:`Timeline.of_face
         <stimuli.motion.Timeline.of_face>`, as the designer moves it): an expression and/or AUs, or a continuum
-        step, unfold from neutral; a map point travels from the map's centre (:func:`stimuli.motion.map_path`)."""
+        step, unfold from neutral; a map point travels from the map's centre (:func:`stimuli.motion.map_path`).
+        With :attr:`morph_motion` ``a-to-b`` a continuum step moves from its first end to its t
+        (:meth:`Timeline.morph <stimuli.motion.Timeline.morph>`)."""
         phases = Phases(rise=self.rise, apex=self.apex, offset=self.offset, easing=parse_easing(self.easing))
+        if self.morph_motion == "a-to-b" and face.morph is not None:
+            m = face.morph
+            main, own = staggered(phases, self.delays)
+            return Timeline.morph(m.a, m.b, main, recipes=face.recipes, aus=face.aus, au_phases=own, t=m.t)
         if face.expression is not None and face.expression.name == "neutral":
             face = FaceSpec(recipes=face.recipes, aus=face.aus, poles=face.poles)
         return Timeline.of_face(face, phases, self.delays)
@@ -170,11 +183,14 @@ def face_codes(face: FaceSpec) -> set[int]:
     return codes
 
 
-def moves(face: FaceSpec) -> bool:
+def moves(face: FaceSpec, morph_motion: str = "unfold") -> bool:
     """Whether ``face`` can be dynamic: it differs from the neutral face. An expression (not neutral), AUs, a
-    map point other than the map's centre (0, 0), or a continuum step whose ends have some AU at their share."""
+    map point other than the map's centre (0, 0), or a continuum step whose ends have some AU at their share;
+    with ``morph_motion`` ``a-to-b`` (from the first end) a step other than t = 0."""
     if face_codes(face):
         return True
+    if face.morph is not None and morph_motion == "a-to-b":
+        return face.morph.t > 0
     if face.map_point is not None:
         return tuple(float(c) for c in face.map_point) != (0.0, 0.0)
     if face.morph is not None:
@@ -328,7 +344,7 @@ class _Maker:
             codes = face_codes(face)
             delays = tuple((int(c), ms) for c, ms in (timed["delays"] or {}).items() if int(c) in codes)
             motion = MotionSpec(timing["rise_ms"], timing["apex_ms"], timing["offset_ms"], timing["easing"],
-                                timed["fps"], delays, s.clip_format)
+                                timed["fps"], delays, s.clip_format, timed.get("morph_motion", "unfold"))
         bg = factors["background"]
         if bg not in self._bg:
             self._bg[bg] = _linear_background(bg)
@@ -368,10 +384,14 @@ def _crossed_look(block, identity: str) -> Iterator[dict]:
 
 def timeline_levels(block, where: tuple) -> dict:
     """The timeline levels (``motion``, ``rise``, ... ``delays``) of the entry at key path ``where`` of a
-    filled block: a list item's own (:func:`~stimuli.protocol.schema.item_timeline`), else the block's."""
+    filled block: a list item's own (:func:`~stimuli.protocol.schema.item_timeline`), else the block's (a
+    continuum's with its ``morph_motion``)."""
     if isinstance(block, ListBlock):
         return item_timeline(block.items[where[4]], block)
-    return {key: getattr(block, key) for key in ("motion", *TIMELINE_KEYS)}
+    out = {key: getattr(block, key) for key in ("motion", *TIMELINE_KEYS)}
+    if isinstance(block, ContinuumBlock):
+        out["morph_motion"] = block.morph_motion
+    return out
 
 
 def _timings(timed: dict, face: FaceSpec) -> list[dict | None]:
@@ -383,7 +403,7 @@ def _timings(timed: dict, face: FaceSpec) -> list[dict | None]:
     for level in motion:
         if level == "static":
             out.append(None)
-        elif moves(face):
+        elif moves(face, timed.get("morph_motion", "unfold")):
             out += [{"rise_ms": r, "apex_ms": a, "offset_ms": o, "easing": e}
                     for r in timed["rise"] for a in timed["apex"] for o in timed["offset"] for e in timed["easing"]]
     return out

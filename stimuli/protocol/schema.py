@@ -112,6 +112,8 @@ FORMATS = tuple(SET_FORMATS)
 DTYPES = SAMPLE_TYPES
 #: The levels of the ``motion`` factor: a still image at the apex, or a clip.
 MOTIONS = ("static", "dynamic")
+#: How a continuum block's dynamic steps move (``morph_motion``): ``unfold`` from neutral, or ``a-to-b``.
+MORPH_MOTIONS = ("unfold", "a-to-b")
 #: The values of ``[stimuli].clip_format``: the extension of the clips of dynamic stimuli.
 CLIP_FORMATS = ("webm", "mp4", "mkv")
 #: The timeline keys of a block (and of ``[stimuli]``): given, they make the block's stimuli dynamic unless
@@ -615,8 +617,10 @@ class ContinuumBlock(_Crossed):
 
     With a dynamic level (timeline keys) each step is also a clip of that step unfolding like an expression:
     the blend ``(1-t)A + tB`` with both ends' intensity times the envelope, from neutral over ``rise`` to the
-    step's still, held over ``apex``, back over ``offset``. (A clip that moves from A to B is ``facsim animate
-    --morph A,B``.) The faces have no extra AUs, so the block takes no ``delays``.
+    step's still, held over ``apex``, back over ``offset``. With ``morph_motion = "a-to-b"`` the face moves
+    along the continuum instead: from A (t = 0) to the step's t over ``rise``, held over ``apex``, back to A over
+    ``offset`` (``facsim animate --morph A,B`` is the step t = 1), so the step t = 0 has its still only. Either
+    way the apex frames are the step's still. The faces have no extra AUs, so the block takes no ``delays``.
     """
 
     design: Literal["continuum"]
@@ -625,6 +629,7 @@ class ContinuumBlock(_Crossed):
                      _unique(tuple)]
     steps: Annotated[int, Field(ge=2, le=1001)]
     intensity: Intensity = 1.0
+    morph_motion: Literal[MORPH_MOTIONS] = "unfold"
 
 
 #: One ``[[stimuli.blocks]]`` entry; its ``design`` key says which model applies.
@@ -868,8 +873,8 @@ class ProtocolModel(_Model):
         exclusions), ``recruitment.code_on_withdrawal`` at false and ``presentation.response_during_clip`` at
         true are left out, so a protocol that uses none has the hash it had before they existed. So are the
         timeline keys of a block without dynamic stimuli (``motion = ["static"]``, the others ``None``), those of
-        ``[stimuli]`` (the blocks hold them filled in), the timeline keys a list item does not give, and
-        ``clip_format = "webm"``."""
+        ``[stimuli]`` (the blocks hold them filled in), the timeline keys a list item does not give, a continuum's
+        ``morph_motion = "unfold"`` and ``clip_format = "webm"``."""
         out = self.model_dump(mode="json", by_alias=True)
         _drop(out["study"], code_when_flagged=True)
         _drop(out["analysis"]["exclusions"], flagged=False, flags=[])
@@ -880,7 +885,8 @@ class ProtocolModel(_Model):
             stimuli.pop(key, None)
         _drop(out.get("recruitment") or {}, code_on_withdrawal=False)
         for block in stimuli["blocks"]:
-            _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], **_NO_TIMING)
+            _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], morph_motion="unfold",
+                  **_NO_TIMING)
             for item in block.get("items", []):
                 _drop(item, skin=None, tints=[], identity="base", motion=None, **_NO_TIMING)
         # psychometric_over at its default (every factor it can run over) came later: left out the same way
