@@ -35,7 +35,7 @@ from ..errors import FacsimError
 from ..face import resolve
 from ..facs.recipes import expression_names
 from ..output.images import sample_types
-from .design import item_face, block_faces, expand_with_sources, face_codes, moves
+from .design import block_faces, expand_with_sources, face_codes, item_face, moves
 from .hashing import canonical_json
 from .presentation import check_study_sections
 from .rig_view import as_rig
