@@ -112,6 +112,8 @@ FORMATS = tuple(SET_FORMATS)
 DTYPES = SAMPLE_TYPES
 #: The levels of the ``motion`` factor: a still image at the apex, or a clip.
 MOTIONS = ("static", "dynamic")
+#: How a continuum block's dynamic steps move (``morph_motion``): ``unfold`` from neutral, or ``a-to-b``.
+MORPH_MOTIONS = ("unfold", "a-to-b")
 #: The values of ``[stimuli].clip_format``: the extension of the clips of dynamic stimuli.
 CLIP_FORMATS = ("webm", "mp4", "mkv")
 #: The timeline keys of a block (and of ``[stimuli]``): given, they make the block's stimuli dynamic unless
@@ -529,8 +531,10 @@ class ListItem(_Model):
     ``["dynamic"]``) unless it says ``motion = "static"``; ``motion = "static"`` alone makes the item the still
     even in a dynamic block; an item with no timeline key takes the block's motion levels. ``delays`` replaces
     the block's whole table. The block's rules hold for the item (see :mod:`stimuli.protocol.checks`), reported
-    at the item's key: a map or morph item cannot move, neither can neutral alone, and each delay must name an
-    AU the item's face has. :func:`item_timeline` gives an item's levels.
+    at the item's key: neutral alone cannot move (nor a ``map`` item at the map's centre without ``aus``), and
+    each delay must name an AU the item's face has (a map or morph item's extra ``aus``). A dynamic ``map``
+    item travels from the map's centre to its point and back, a dynamic ``morph`` item unfolds from neutral at
+    its ``t`` (:meth:`~stimuli.protocol.design.MotionSpec.timeline`). :func:`item_timeline` gives an item's levels.
     """
 
     expression: Optional[ExpressionName] = None
@@ -570,8 +574,8 @@ class ListItem(_Model):
 class ListBlock(_Timed):
     """``design = "list"``: the stimuli of ``items`` (``[[stimuli.blocks.items]]``, at least one), in order,
     each made ``repetitions`` times (default ``[stimuli].repetitions``); with timeline keys each item is crossed
-    with the block's motion and timing levels (expression and AU items only: a map point or a morph does not
-    move). An item's own timeline keys override the block's for that item (see :class:`ListItem`); a block
+    with the block's motion and timing levels (every kind of item moves: see
+    :meth:`~stimuli.protocol.design.MotionSpec.timeline`). An item's own timeline keys override the block's for that item (see :class:`ListItem`); a block
     without a dynamic level whose items move holds, after validation, the values its items take for the keys
     they omit (the ``[stimuli]`` defaults, else :data:`TIMELINE_DEFAULTS`), ``motion`` staying ``["static"]``."""
 
@@ -588,7 +592,12 @@ class DomainMapBlock(_Crossed):
     ``(2i - (n-1)) / (n-1)``, i = 0..n-1, row-major in y then x, so (0, 0), the neutral face, is on the grid when
     n is odd) and ``points`` (explicit ``[x, y]`` pairs in [-1, 1]). ``poles`` are the expressions at +y, -y,
     +x, -x (default happiness, anger, sadness, fear), each at full intensity, from every set of ``recipes``.
-    Count: ``S * P * K * T * V * L * Z * B * M * R`` with P = n^2 or len(points).
+    Count: ``S * P * K * T * V * L * Z * B * M * R`` with P = n^2 or len(points), times the motion levels.
+
+    With a dynamic level (timeline keys) each point other than the centre is also a clip: the face travels
+    from the map's centre (the neutral face) to the point over ``rise``, holds it over ``apex`` and returns over
+    ``offset``, as the designer moves a map point (:func:`stimuli.motion.map_path`); the centre has its still
+    only. The faces have no extra AUs, so the block takes no ``delays``.
     """
 
     design: Literal["domain-map"]
@@ -603,7 +612,15 @@ class ContinuumBlock(_Crossed):
     t = 0, 1/(k-1), ..., 1 (Eq. 1 between the two faces; t = 0 is the first expression of the pair).
 
     ``pairs`` lists ``[from, to]`` expression pairs of every set of ``recipes``; ``intensity`` (default 1) is the
-    intensity of both ends. Count: ``S * len(pairs) * k * K * T * V * L * Z * B * M * R``.
+    intensity of both ends. Count: ``S * len(pairs) * k * K * T * V * L * Z * B * M * R``, times the motion
+    levels.
+
+    With a dynamic level (timeline keys) each step is also a clip of that step unfolding like an expression:
+    the blend ``(1-t)A + tB`` with both ends' intensity times the envelope, from neutral over ``rise`` to the
+    step's still, held over ``apex``, back over ``offset``. With ``morph_motion = "a-to-b"`` the face moves
+    along the continuum instead: from A (t = 0) to the step's t over ``rise``, held over ``apex``, back to A over
+    ``offset`` (``facsim animate --morph A,B`` is the step t = 1), so the step t = 0 has its still only. Either
+    way the apex frames are the step's still. The faces have no extra AUs, so the block takes no ``delays``.
     """
 
     design: Literal["continuum"]
@@ -612,6 +629,7 @@ class ContinuumBlock(_Crossed):
                      _unique(tuple)]
     steps: Annotated[int, Field(ge=2, le=1001)]
     intensity: Intensity = 1.0
+    morph_motion: Literal[MORPH_MOTIONS] = "unfold"
 
 
 #: One ``[[stimuli.blocks]]`` entry; its ``design`` key says which model applies.
@@ -855,8 +873,8 @@ class ProtocolModel(_Model):
         exclusions), ``recruitment.code_on_withdrawal`` at false and ``presentation.response_during_clip`` at
         true are left out, so a protocol that uses none has the hash it had before they existed. So are the
         timeline keys of a block without dynamic stimuli (``motion = ["static"]``, the others ``None``), those of
-        ``[stimuli]`` (the blocks hold them filled in), the timeline keys a list item does not give, and
-        ``clip_format = "webm"``."""
+        ``[stimuli]`` (the blocks hold them filled in), the timeline keys a list item does not give, a continuum's
+        ``morph_motion = "unfold"`` and ``clip_format = "webm"``."""
         out = self.model_dump(mode="json", by_alias=True)
         _drop(out["study"], code_when_flagged=True)
         _drop(out["analysis"]["exclusions"], flagged=False, flags=[])
@@ -867,7 +885,8 @@ class ProtocolModel(_Model):
             stimuli.pop(key, None)
         _drop(out.get("recruitment") or {}, code_on_withdrawal=False)
         for block in stimuli["blocks"]:
-            _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], **_NO_TIMING)
+            _drop(block, skins=[None], tints=[[]], identities=["base"], motion=["static"], morph_motion="unfold",
+                  **_NO_TIMING)
             for item in block.get("items", []):
                 _drop(item, skin=None, tints=[], identity="base", motion=None, **_NO_TIMING)
         # psychometric_over at its default (every factor it can run over) came later: left out the same way
