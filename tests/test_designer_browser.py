@@ -298,8 +298,9 @@ def test_a_timeline_is_scrubbed_played_and_saved(page, server):
         assert line in item.splitlines(), line
     clip = shlex.split(page.locator("#clip-command").input_value())
     assert clip[:2] == ["facsim", "animate"] and clip[-2:] == ["-o", "clip.webm"]
-    for arg in ("--expression=happiness:0.80", "--rise=600", "--apex=300", "--offset=300", "--easing=sigmoid:10.0",
-                "--au-timing=4:delay=100", "--fps=10", "--size=128"):
+    # AU4 starts 100 ms late and every AU leaves the apex together: the others hold it 100 ms longer
+    for arg in ("--expression=happiness:0.80", "--rise=600", "--apex=400", "--offset=300", "--easing=sigmoid:10.0",
+                "--au-timing=4:delay=100,apex=300", "--fps=10", "--size=128"):
         assert arg in clip, arg
     assert page.locator("#command").input_value().startswith("facsim render --expression=happiness:0.80")
     assert "frame=" not in page.locator("#download").get_attribute("href")
