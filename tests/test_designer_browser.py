@@ -286,6 +286,7 @@ def test_a_timeline_is_scrubbed_played_and_saved(page, server):
     play = page.evaluate("() => window.facsimDesigner.play")
     assert len(set(play["shown"])) >= 3 and play["shown"] == sorted(play["shown"])  # forward in time, frames skipped
     assert page.locator("#time-out").inner_text().startswith("t = 1300 / 1300 ms · frame 14 of 14 · offset")
+    page.wait_for_function("() => location.search.includes('frame=13')")  # the link follows within 200 ms
     assert url_state(page)["frame"] == ["13"]
     assert (shown(page) != rising).any()
     page.wait_for_function("() => document.getElementById('play-note').textContent.startsWith('Last play')")
