@@ -33,18 +33,12 @@ from ..store import StoreError
 from ..store.control import (audit_log, erase_session, find_sessions, progress, recruitment, set_recruitment)
 from .experimenter import _page
 
-__all__ = ["ExperimenterControls", "session_flags"]
+__all__ = ["ExperimenterControls"]
 
 _SESSION = re.compile(r"^[A-Za-z0-9_-]{10,64}$")
 #: An active session with no write for this long is shown as abandoned (as in the dashboard's summary).
 ABANDONED_S = 3600
 _ACTIONS = {"pause": "paused", "resume": "open", "close": "closed"}
-
-
-def session_flags(store, session_ids: list[str]) -> dict[str, list[str]]:
-    """The plausibility flags of each of ``session_ids`` (id -> sorted flag names; :mod:`study.store.flags`)."""
-    wanted = set(session_ids)
-    return {sid: sorted(found) for sid, found in store.flags_by_session().items() if sid in wanted}
 
 
 def _json(data, status: int = 200) -> Response:
@@ -108,7 +102,7 @@ class ExperimenterControls:
     def _participants(self) -> dict:
         st = self.state
         rows = progress(st.store, st.protocol.name, st.protocol.hash)
-        flags = session_flags(st.store, [r["id"] for r in rows])
+        flags = {sid: sorted(found) for sid, found in st.store.flags_by_session(st.protocol.name).items()}
         now = time.time()
         out = []
         for r in rows:
